@@ -1,0 +1,63 @@
+"""The `rover-drake` command. Thin: each subcommand parses its flags, then calls the library.
+
+Each subcommand lives in a library module that defines `add_arguments(parser)` and `run(args) -> int`;
+the import is lazy so that `rover-drake --help` stays fast and one broken extra cannot break the rest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help)
+COMMANDS = {
+    "collect": ("rover_drake.data.collect", "record scripted-expert demonstrations"),
+    "train-prm": ("rover_drake.prm.train", "train the RoVer process reward model"),
+    "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
+    "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
+}
+BENCHES = {
+    "sim": ("rover_drake.bench.sim", "station speed: wall s per sim s, render ms"),
+    "prm": ("rover_drake.bench.prm", "PRM scoring speed with and without the perception cache"),
+    "loop": ("rover_drake.bench.loop", "closed-loop tick breakdown and real-time factor"),
+}
+
+
+def _add(sub, name, module, help_text):
+    p = sub.add_parser(name, help=help_text, description=help_text)
+    p.set_defaults(_module=module)
+    try:
+        importlib.import_module(module).add_arguments(p)
+    except ImportError as exc:  # keep the rest of the CLI usable
+        p.set_defaults(_import_error=exc)
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rover-drake", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module, help_text) in COMMANDS.items():
+        _add(sub, name, module, help_text)
+    bench = sub.add_parser("bench", help="benchmarks; each compares two things in one run")
+    bench_sub = bench.add_subparsers(dest="bench", required=True)
+    for name, (module, help_text) in BENCHES.items():
+        _add(bench_sub, name, module, help_text)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "_import_error", None) is not None:
+        print(f"rover-drake: {args._module} is not available: {args._import_error}", file=sys.stderr)
+        return 2
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        # Library errors already name the problem and the expected form.
+        print(f"rover-drake: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
