@@ -1,0 +1,56 @@
+"""Test-time-scaling settings (Algorithm 1 of the RoVer paper) with documented defaults."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+ACTION_DIM = 7  # [dx, dy, dz, drx, dry, drz, g], as in docs/interfaces.md
+POSE_DIM = 6  # expansion noise touches these components only; the gripper is never noised
+
+MODES = ("dg", "random")
+
+
+@dataclass(frozen=True)
+class TtsConfig:
+    """How RoVer expands and selects candidates at one control tick.
+
+    Attributes:
+        num_proposals: N, base-policy proposals per tick (paper default 8).
+        num_expansions: M, extra candidates split across the N proposals (paper default 24); 0 is Best-of-N.
+        mode: "dg" (direction-guided cone sampling, Algorithm 1) or "random" (Gaussian N(0, sigma^2 I6), the
+            paper's unguided baseline).
+        alpha: angular bound of the cone around the PRM direction, radians (default 30 degrees).
+        sigma: expansion magnitude scale in normalized action units; sigma_base = 0.1 (paper, appendix A.2).
+        refine_rounds: extra rounds that expand M candidates around the current best with its direction and keep
+            the best (0 = Algorithm 1 as written).
+        clip: clip generated candidates' pose to [-1, 1] so that the scored action is the executed one (the station
+            clips anyway); the N proposals themselves are never altered.
+    """
+
+    num_proposals: int = 8
+    num_expansions: int = 24
+    mode: str = "dg"
+    alpha: float = math.radians(30.0)
+    sigma: float = 0.1
+    refine_rounds: int = 0
+    clip: bool = True
+
+    def __post_init__(self) -> None:
+        if int(self.num_proposals) != self.num_proposals or self.num_proposals < 1:
+            raise ValueError(f"num_proposals (N) must be an integer >= 1, got {self.num_proposals!r}")
+        if int(self.num_expansions) != self.num_expansions or self.num_expansions < 0:
+            raise ValueError(f"num_expansions (M) must be an integer >= 0, got {self.num_expansions!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not (math.isfinite(self.alpha) and 0.0 <= self.alpha <= math.pi):
+            raise ValueError(f"alpha must be an angle in [0, pi] radians, got {self.alpha!r}")
+        if not (math.isfinite(self.sigma) and self.sigma >= 0.0):
+            raise ValueError(f"sigma must be a finite number >= 0, got {self.sigma!r}")
+        if int(self.refine_rounds) != self.refine_rounds or self.refine_rounds < 0:
+            raise ValueError(f"refine_rounds must be an integer >= 0, got {self.refine_rounds!r}")
+
+    @property
+    def num_candidates(self) -> int:
+        """K = N + M, the candidates scored in the main batched call."""
+        return self.num_proposals + self.num_expansions

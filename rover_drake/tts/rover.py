@@ -1,0 +1,165 @@
+"""Algorithm 1 of the RoVer paper for one control tick, as a pure function of a score function.
+
+`rover_select` is what `RoVerSelector` runs; it has no Drake in it so that the math can be tested directly.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from rover_drake.tts.config import ACTION_DIM, POSE_DIM, TtsConfig
+from rover_drake.tts.expansion import cone_sample, expand_proposals, gaussian_sample, split_budget
+from rover_drake.tts.gripper import apply_gripper, gripper_vote
+from rover_drake.tts.selection import FALLBACK_FIRST_PROPOSAL, FALLBACK_NONE, select_best
+
+FALLBACK_HOLD = "hold"  # no finite proposal at all: hold the pose (zero deltas, current gripper)
+
+ScoreFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class TtsResult:
+    """What one tick of test-time scaling did (the selector's diagnostics carry it)."""
+
+    action: np.ndarray  # [7], world frame, always finite
+    candidates: np.ndarray  # [K, 7] scored in the main call (proposals first), then any refinement candidates
+    rewards: np.ndarray  # [K]
+    directions: np.ndarray  # [K, 6]
+    parents: np.ndarray  # [K] index of the proposal each candidate came from
+    chosen: int  # index into candidates (-1 when the hold fallback acted)
+    chosen_parent: int  # proposal index the chosen candidate came from (-1 for hold)
+    fallback: str = FALLBACK_NONE
+    nonfinite_proposals: int = 0
+    bad_directions: int = 0
+    score_calls: int = 0
+    timings: dict = field(default_factory=dict)  # seconds: "expand", "score"
+
+
+def _score(score_fn: ScoreFn, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rewards, dirs = score_fn(actions)
+    rewards = np.asarray(_to_numpy(rewards), dtype=np.float64).reshape(-1)
+    dirs = np.asarray(_to_numpy(dirs), dtype=np.float64)
+    k = actions.shape[0]
+    if rewards.shape != (k,):
+        raise ValueError(f"PRM score must return rewards of shape [{k}], got {rewards.shape}")
+    if dirs.shape != (k, POSE_DIM):
+        raise ValueError(f"PRM score must return directions of shape [{k}, {POSE_DIM}], got {dirs.shape}")
+    return rewards, dirs
+
+
+def _to_numpy(x):
+    if hasattr(x, "detach"):  # torch tensor, on any device
+        return x.detach().cpu().numpy()
+    return x
+
+
+def hold_action(state: np.ndarray | None) -> np.ndarray:
+    """Zero pose deltas and the gripper as last commanded (state[7] is the 'closed' one-hot)."""
+    g = -1.0
+    if state is not None:
+        s = np.asarray(state, dtype=np.float64).reshape(-1)
+        if s.shape[0] >= 8 and np.isfinite(s[7]) and s[7] > 0.5:
+            g = 1.0
+    out = np.zeros(ACTION_DIM)
+    out[-1] = g
+    return out
+
+
+def rover_select(
+    proposals: np.ndarray,
+    score_fn: ScoreFn | None,
+    config: TtsConfig,
+    rng: np.random.Generator,
+    hold: np.ndarray | None = None,
+) -> TtsResult:
+    """Expand N world-frame proposals, score all candidates in one batched call and return the argmax.
+
+    Args:
+        proposals: [N, 7] world-frame actions (N may differ from config.num_proposals; M is split across the
+            finite ones). Rows with NaN/inf are dropped and counted.
+        score_fn: actions [K, 7] -> (rewards [K], directions [K, 6]) for this tick's cached observation. None (or
+            N = 1 with M = 0) skips scoring: the single finite proposal executes.
+        hold: the action used when no proposal is finite (default: `hold_action(None)`).
+    """
+    proposals = np.asarray(proposals, dtype=np.float64)
+    if proposals.ndim != 2 or proposals.shape[1] != ACTION_DIM or proposals.shape[0] < 1:
+        raise ValueError(f"proposals must have shape [N, {ACTION_DIM}] with N >= 1, got {proposals.shape}")
+    t0 = time.perf_counter()
+    finite_rows = np.all(np.isfinite(proposals), axis=1)
+    n_bad = int((~finite_rows).sum())
+    idx = np.flatnonzero(finite_rows)
+    if idx.size == 0:
+        act = hold_action(None) if hold is None else np.asarray(hold, dtype=np.float64).copy()
+        return TtsResult(
+            action=act, candidates=np.zeros((0, ACTION_DIM)), rewards=np.zeros(0), directions=np.zeros((0, POSE_DIM)),
+            parents=np.zeros(0, dtype=np.int64), chosen=-1, chosen_parent=-1, fallback=FALLBACK_HOLD,
+            nonfinite_proposals=n_bad, timings={"expand": time.perf_counter() - t0, "score": 0.0},
+        )
+    props = apply_gripper(proposals[idx], gripper_vote(proposals[idx]))
+    timings = {"expand": time.perf_counter() - t0, "score": 0.0}
+
+    M = config.num_expansions
+    if score_fn is None or (props.shape[0] == 1 and M == 0 and config.refine_rounds == 0):
+        # Nothing to compare: the proposal is the action (N = 1, M = 0 reproduces the base policy).
+        return TtsResult(
+            action=props[0].copy(), candidates=props, rewards=np.full(props.shape[0], np.nan),
+            directions=np.full((props.shape[0], POSE_DIM), np.nan), parents=idx.copy(), chosen=0,
+            chosen_parent=int(idx[0]), nonfinite_proposals=n_bad, timings=timings,
+        )
+
+    calls = 0
+    dirs_p = None
+    if config.mode == "dg" and M > 0:
+        t = time.perf_counter()
+        _, dirs_p = _score(score_fn, props)  # directions at each proposal
+        calls += 1
+        timings["score"] += time.perf_counter() - t
+    t = time.perf_counter()
+    counts = split_budget(M, props.shape[0])
+    exp, exp_parent, bad_dirs = expand_proposals(
+        props, counts, rng, mode=config.mode, sigma=config.sigma, alpha=config.alpha, directions=dirs_p,
+        clip=config.clip,
+    )
+    cands = np.concatenate([props, exp])
+    parents = np.concatenate([idx, idx[exp_parent]])
+    timings["expand"] += time.perf_counter() - t
+
+    t = time.perf_counter()
+    rewards, dirs = _score(score_fn, cands)  # all N + M in one batched call
+    calls += 1
+    timings["score"] += time.perf_counter() - t
+    chosen, fallback = select_best(rewards, first_proposal=0)
+
+    for _ in range(config.refine_rounds):
+        if fallback == FALLBACK_FIRST_PROPOSAL or M == 0:
+            break
+        t = time.perf_counter()
+        best, u = cands[chosen], dirs[chosen]
+        usable = config.mode == "dg" and np.all(np.isfinite(u)) and np.linalg.norm(u) > 1e-12
+        eps = cone_sample(u, M, config.alpha, config.sigma, rng) if usable else gaussian_sample(M, config.sigma, rng)
+        new = np.repeat(best[None], M, axis=0)
+        new[:, :POSE_DIM] += eps
+        if config.clip:
+            new[:, :POSE_DIM] = np.clip(new[:, :POSE_DIM], -1.0, 1.0)
+        new[:, -1] = best[-1]
+        timings["expand"] += time.perf_counter() - t
+        t = time.perf_counter()
+        r_new, d_new = _score(score_fn, new)
+        calls += 1
+        timings["score"] += time.perf_counter() - t
+        cands = np.concatenate([cands, new])
+        rewards = np.concatenate([rewards, r_new])
+        dirs = np.concatenate([dirs, d_new])
+        parents = np.concatenate([parents, np.full(M, parents[chosen])])
+        fin = np.isfinite(rewards)
+        if fin.any():
+            chosen = int(np.argmax(np.where(fin, rewards, -np.inf)))
+    return TtsResult(
+        action=cands[chosen].copy(), candidates=cands, rewards=rewards, directions=dirs, parents=parents,
+        chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
+        bad_directions=bad_dirs, score_calls=calls, timings=timings,
+    )

@@ -1,0 +1,143 @@
+"""Algorithm 1 end to end with a PRM double: reward -||a - a*||, direction (a* - a)/||a* - a||."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rover_drake.tts import (
+    FALLBACK_BEST_FINITE,
+    FALLBACK_FIRST_PROPOSAL,
+    FALLBACK_HOLD,
+    TtsConfig,
+    rover_select,
+)
+
+
+class OracleScore:
+    """Reward -||a - a*|| on the pose, direction the unit vector toward a*; counts calls and batch sizes."""
+
+    def __init__(self, target):
+        self.target = np.asarray(target, dtype=float)
+        self.batches = []
+
+    def __call__(self, actions):
+        self.batches.append(len(actions))
+        diff = self.target[None, :6] - actions[:, :6]
+        n = np.linalg.norm(diff, axis=1)
+        return -n, diff / np.maximum(n, 1e-12)[:, None]
+
+
+def _episode(seed, mode, N=8, M=24):
+    rng = np.random.default_rng(seed)
+    target = np.append(rng.uniform(-0.5, 0.5, 6), 1.0)
+    props = np.repeat(target[None], N, axis=0)
+    props[:, :6] += rng.normal(0, 0.3, size=(N, 6))  # a noisy base policy
+    oracle = OracleScore(target)
+    res = rover_select(props, oracle, TtsConfig(num_proposals=N, num_expansions=M, mode=mode), rng)
+    best_prop = np.min(np.linalg.norm(props[:, :6] - target[:6], axis=1))
+    return np.linalg.norm(res.action[:6] - target[:6]), best_prop, res, oracle
+
+
+def test_dg_beats_best_proposal_and_random_at_equal_budget():
+    dg, rnd, best = [], [], []
+    for seed in range(200):
+        d, b, _, _ = _episode(seed, "dg")
+        r, _, _, _ = _episode(seed, "random")
+        dg.append(d)
+        rnd.append(r)
+        best.append(b)
+    dg, rnd, best = map(np.asarray, (dg, rnd, best))
+    assert dg.mean() < best.mean() and np.all(dg <= best + 1e-12)  # proposals are candidates too
+    assert dg.mean() < rnd.mean()
+    assert np.mean(dg < rnd) > 0.6
+
+
+def test_all_candidates_scored_in_one_batched_call_and_argmax_executes():
+    _, _, res, oracle = _episode(0, "dg")
+    assert oracle.batches == [8, 32]  # directions at the N proposals, then all N + M at once
+    assert res.candidates.shape == (32, 7) and res.score_calls == 2
+    assert res.chosen == int(np.argmax(res.rewards))
+    assert np.array_equal(res.action, res.candidates[res.chosen])
+    _, _, res, oracle = _episode(0, "random")
+    assert oracle.batches == [32]
+
+
+def test_gripper_vote_applies_to_every_candidate():
+    rng = np.random.default_rng(0)
+    props = np.zeros((5, 7))
+    props[:, 6] = [1, 1, 1, -1, -1]
+    res = rover_select(props, OracleScore(np.ones(7) * 0.2), TtsConfig(num_proposals=5, num_expansions=10), rng)
+    assert np.all(res.candidates[:, 6] == 1.0)
+
+
+def test_n1_m0_returns_the_proposal_exactly():
+    a = np.array([[0.123, -0.4, 0.9, 0.01, -0.02, 0.3, -0.7]])
+    res = rover_select(a, OracleScore(np.zeros(7)), TtsConfig(num_proposals=1, num_expansions=0),
+                       np.random.default_rng(0))
+    assert np.array_equal(res.action, a[0])
+
+
+def test_nan_proposals_are_dropped_and_nan_scores_fall_back():
+    rng = np.random.default_rng(0)
+    props = np.random.default_rng(1).uniform(-0.5, 0.5, (4, 7))
+    props[0, 2] = np.nan
+    res = rover_select(props, OracleScore(np.zeros(7)), TtsConfig(num_proposals=4, num_expansions=8), rng)
+    assert res.nonfinite_proposals == 1 and np.all(np.isfinite(res.action)) and np.all(res.parents != 0)
+
+    def nan_prm(actions):
+        r = -np.linalg.norm(actions[:, :6], axis=1)
+        r[::2] = np.nan
+        return r, np.tile(np.eye(6)[0], (len(actions), 1))
+
+    res = rover_select(props, nan_prm, TtsConfig(num_proposals=4, num_expansions=8), rng)
+    assert res.fallback == FALLBACK_BEST_FINITE and np.isfinite(res.rewards[res.chosen])
+
+    def all_nan(actions):
+        return np.full(len(actions), np.nan), np.full((len(actions), 6), np.nan)
+
+    res = rover_select(props, all_nan, TtsConfig(num_proposals=4, num_expansions=8), rng)
+    assert res.fallback == FALLBACK_FIRST_PROPOSAL and np.array_equal(res.action, props[1])
+    assert res.bad_directions == 3
+
+    res = rover_select(np.full((3, 7), np.inf), all_nan, TtsConfig(), rng, hold=np.r_[np.zeros(6), 1.0])
+    assert res.fallback == FALLBACK_HOLD and res.action.tolist() == [0, 0, 0, 0, 0, 0, 1.0]
+
+
+def test_bad_shapes_raise():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match=r"\[N, 7\]"):
+        rover_select(np.zeros((3, 6)), OracleScore(np.zeros(7)), TtsConfig(), rng)
+
+    def wrong(actions):
+        return np.zeros(len(actions) + 1), np.zeros((len(actions), 6))
+
+    with pytest.raises(ValueError, match="rewards of shape"):
+        rover_select(np.zeros((3, 7)), wrong, TtsConfig(num_proposals=3, num_expansions=3), rng)
+
+
+def test_refinement_rounds_never_worsen_and_usually_help():
+    gains = []
+    for seed in range(50):
+        rng = np.random.default_rng(seed)
+        target = np.append(rng.uniform(-0.5, 0.5, 6), 1.0)
+        props = target + np.r_[rng.normal(0, 0.3, 6), 0.0]
+        props = props[None].repeat(4, 0) + np.c_[rng.normal(0, 0.3, (4, 6)), np.zeros(4)]
+        base = rover_select(props, OracleScore(target), TtsConfig(num_proposals=4, num_expansions=8),
+                            np.random.default_rng(seed))
+        ref = rover_select(props, OracleScore(target), TtsConfig(num_proposals=4, num_expansions=8, refine_rounds=2),
+                           np.random.default_rng(seed))
+        d0 = np.linalg.norm(base.action[:6] - target[:6])
+        d1 = np.linalg.norm(ref.action[:6] - target[:6])
+        assert d1 <= d0 + 1e-12
+        gains.append(d0 - d1)
+    assert np.mean(gains) > 0
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="mode"):
+        TtsConfig(mode="beam")
+    with pytest.raises(ValueError, match="num_proposals"):
+        TtsConfig(num_proposals=0)
+    with pytest.raises(ValueError, match="alpha"):
+        TtsConfig(alpha=math.inf)
