@@ -1,0 +1,184 @@
+"""`PrmConfig`: every size and training hyperparameter of the RoVer process reward model, saved as config.json."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+ACTION_DIM = 7  # [dx, dy, dz, drx, dry, drz, g], see docs/interfaces.md
+POSE_DIM = 6
+STATE_DIM = 8  # 6-D pose + 2-D one-hot gripper
+CAMERAS = ("overhead", "wrist")
+
+
+@dataclass
+class PrmConfig:
+    """Architecture and training hyperparameters (names follow the paper's verifier table)."""
+
+    # --- backbone (GPT-2 style, pre-LN) ---
+    hidden_size: int = 128
+    num_layers: int = 4
+    num_heads: int = 4
+    ffn_mult: int = 4
+    dropout: float = 0.1
+    max_positions: int = 1024
+    # --- vision: a ViT giving a global (CLS) token and patch tokens per camera ---
+    image_size: int = 128
+    patch_size: int = 16
+    vision_width: int = 128
+    vision_layers: int = 2
+    vision_heads: int = 4
+    freeze_vision: bool = False
+    # --- Perceiver Resampler over the patch tokens ---
+    resampler_latents: int = 9
+    resampler_depth: int = 3
+    resampler_dim_head: int = 128
+    resampler_heads: int = 4
+    # --- text: byte-level tokenizer + small causal transformer, one token out ---
+    text_max_len: int = 64
+    text_width: int = 128
+    text_layers: int = 2
+    text_heads: int = 4
+    text_embed_dim: int = 128  # the text feature size before the linear to H (CLIP: 512)
+    freeze_text: bool = False
+    # --- inputs / outputs ---
+    state_dim: int = STATE_DIM
+    action_dim: int = ACTION_DIM
+    dir_dim: int = POSE_DIM
+    # --- anchor-centered sampling (paper Sec. 3.2) ---
+    sigma_base: float = 0.1
+    k_adapt: float = 1.0
+    sigma_min: float = 0.01
+    num_better: int = 2
+    num_worse: int = 2
+    # --- training ---
+    lambda_dir: float = 1.0
+    lambda_rew: float = 1.0
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    grad_clip: float = 1.0
+    batch_size: int = 32
+    epochs: int = 20
+    warmup_steps: int = 100
+    seed: int = 0
+    preset_name: str = "small"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # ------------------------------------------------------------------ checks
+    def validate(self) -> None:
+        """Raise ValueError naming the first inconsistent field."""
+        pos = {
+            "hidden_size": self.hidden_size, "num_layers": self.num_layers, "num_heads": self.num_heads,
+            "image_size": self.image_size, "patch_size": self.patch_size, "vision_width": self.vision_width,
+            "vision_heads": self.vision_heads, "resampler_latents": self.resampler_latents,
+            "resampler_dim_head": self.resampler_dim_head, "resampler_heads": self.resampler_heads,
+            "text_max_len": self.text_max_len, "text_width": self.text_width, "text_heads": self.text_heads,
+            "text_embed_dim": self.text_embed_dim, "batch_size": self.batch_size, "ffn_mult": self.ffn_mult,
+        }
+        for name, value in pos.items():
+            if not isinstance(value, int) or value <= 0:
+                raise ValueError(f"PrmConfig.{name} must be a positive int, got {value!r}")
+        for name, value, heads in (("hidden_size", self.hidden_size, self.num_heads),
+                                   ("vision_width", self.vision_width, self.vision_heads),
+                                   ("text_width", self.text_width, self.text_heads)):
+            if value % heads:
+                raise ValueError(f"PrmConfig.{name}={value} must be divisible by its head count {heads}")
+        if self.hidden_size % 4:
+            raise ValueError(f"PrmConfig.hidden_size={self.hidden_size} must be divisible by 4 (reward head H/4)")
+        if self.image_size % self.patch_size:
+            raise ValueError(f"PrmConfig.image_size={self.image_size} must be a multiple of patch_size={self.patch_size}")
+        if self.text_max_len < 3:
+            raise ValueError("PrmConfig.text_max_len must be >= 3 (BOS, a byte, EOS)")
+        if self.seq_len > self.max_positions:
+            raise ValueError(f"sequence length {self.seq_len} exceeds max_positions={self.max_positions}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"PrmConfig.dropout must be in [0, 1), got {self.dropout}")
+        if not (self.sigma_base > 0 and self.sigma_min > 0 and self.k_adapt > 0):
+            raise ValueError("PrmConfig.sigma_base, sigma_min and k_adapt must be > 0")
+        if self.sigma_min > self.sigma_base:
+            raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
+        if self.num_better < 0 or self.num_worse < 0 or self.num_better + self.num_worse < 1:
+            raise ValueError("PrmConfig.num_better and num_worse must be >= 0 with at least one sample in total")
+        if (self.action_dim, self.state_dim, self.dir_dim) != (ACTION_DIM, STATE_DIM, POSE_DIM):
+            raise ValueError(f"PrmConfig expects action_dim=7, state_dim=8, dir_dim=6 (docs/interfaces.md)")
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def num_patches(self) -> int:
+        return (self.image_size // self.patch_size) ** 2
+
+    @property
+    def prefix_len(self) -> int:
+        """Observation tokens: text, state, then per camera a global token and the resampler latents."""
+        return 2 + len(CAMERAS) * (1 + self.resampler_latents)
+
+    @property
+    def seq_len(self) -> int:
+        return self.prefix_len + 3  # + action, reward query, direction query
+
+    @property
+    def tuple_size(self) -> int:
+        return 1 + self.num_better + self.num_worse
+
+    # ----------------------------------------------------------------- presets
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> "PrmConfig":
+        """`paper`: the paper's verifier table, ViT-B/16- and CLIP-text-sized frozen encoders.
+        `small`: a CPU-trainable model for the simulated tasks. `tiny`: for tests."""
+        presets = {
+            "paper": dict(
+                hidden_size=384, num_layers=12, num_heads=12, dropout=0.1,
+                patch_size=16, vision_width=768, vision_layers=12, vision_heads=12, freeze_vision=True,
+                text_max_len=77, text_width=512, text_layers=12, text_heads=8, text_embed_dim=512,
+                freeze_text=True, lr=1e-4, batch_size=32, epochs=100,
+            ),
+            "small": dict(),
+            "tiny": dict(
+                hidden_size=64, num_layers=2, num_heads=4, dropout=0.0, image_size=32, patch_size=8,
+                vision_width=32, vision_layers=1, vision_heads=2, resampler_depth=1, resampler_dim_head=16,
+                resampler_heads=2, text_max_len=24, text_width=32, text_layers=1, text_heads=2,
+                text_embed_dim=32, batch_size=32, lr=1e-3, warmup_steps=20,
+            ),
+        }
+        if name not in presets:
+            raise ValueError(f"unknown PRM preset {name!r}; known presets: {sorted(presets)}")
+        values = dict(presets[name], preset_name=name)
+        values.update(overrides)
+        return cls(**values)
+
+    # -------------------------------------------------------------------- json
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PrmConfig":
+        if not isinstance(data, dict):
+            raise ValueError(f"PRM config must be a JSON object, got {type(data).__name__}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"PRM config has unknown fields {unknown}; known fields: {sorted(known)}")
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise ValueError(f"PRM config is malformed: {exc}") from exc
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "PrmConfig":
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"PRM config not found: {path} (expected a config.json)")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"PRM config {path} is not valid JSON: {exc}") from exc
+        return cls.from_dict(data)

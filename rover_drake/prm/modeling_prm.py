@@ -1,0 +1,548 @@
+"""The RoVer process reward model: a GPT-2-style verifier with a per-tick perception cache.
+
+Token order (causal attention, so every observation token comes before the action and the queries):
+
+    [text, state, overhead global, overhead latents x9, wrist global, wrist latents x9 | action, reward q, dir q]
+
+`pre_encode(obs)` runs the encoders and the transformer over the observation prefix once per control tick and keeps
+every layer's prefix keys and values (`PerceptionCache`). `score(cache, actions[K, 7])` then runs only the three
+suffix tokens of all K candidates through the layers in batched GEMMs. Because the prefix never attends to the
+suffix, this is exactly the full forward (`forward`), which re-runs everything per candidate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder, check_state_dict, load_tensors,
+                         save_tensors)
+from .configuration_prm import CAMERAS, PrmConfig
+from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
+                       load_encoder_weights)
+from .resampler import PerceiverResampler
+
+
+def default_device() -> torch.device:
+    """CUDA when present, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+class GptBlock(nn.Module):
+    """GPT-2 pre-LN block with a fused QKV projection (`c_attn`)."""
+
+    def __init__(self, hidden: int, heads: int, ffn_mult: int, dropout: float):
+        super().__init__()
+        self.heads, self.dropout = heads, dropout
+        self.ln_1 = nn.LayerNorm(hidden)
+        self.c_attn = nn.Linear(hidden, 3 * hidden)
+        self.c_proj = nn.Linear(hidden, hidden)
+        self.ln_2 = nn.LayerNorm(hidden)
+        self.c_fc = nn.Linear(hidden, ffn_mult * hidden)
+        self.mlp_proj = nn.Linear(ffn_mult * hidden, hidden)
+        self.drop = nn.Dropout(dropout)
+
+    def qkv(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """[B, T, H] -> q, k, v each [B, heads, T, d]."""
+        b, t, h = x.shape
+        out = self.c_attn(self.ln_1(x)).view(b, t, 3, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)
+        return out[0], out[1], out[2]
+
+    def finish(self, x: torch.Tensor, attn: torch.Tensor) -> torch.Tensor:
+        """Residual attention output, then the MLP. `attn`: [B, heads, T, d]."""
+        b, t, h = x.shape
+        x = x + self.drop(self.c_proj(attn.transpose(1, 2).reshape(b, t, h)))
+        return x + self.drop(self.mlp_proj(F.gelu(self.c_fc(self.ln_2(x)))))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        q, k, v = self.qkv(x)
+        a = F.scaled_dot_product_attention(q, k, v, is_causal=True, dropout_p=self.dropout if self.training else 0.0)
+        return self.finish(x, a)
+
+
+@dataclass
+class PerceptionCache:
+    """One control tick's observation, encoded once and shared by every candidate action.
+
+    `prefix_embeds` [P, H]: the observation tokens entering the transformer (the feature-level cache);
+    `keys` / `values` [L, heads, P, d]: each layer's prefix keys and values (the full prefix cache);
+    `query_qkv0` [2, 3H]: layer 0's QKV of the two query tokens, which does not depend on the candidate.
+    """
+
+    prefix_embeds: torch.Tensor
+    keys: torch.Tensor
+    values: torch.Tensor
+    query_qkv0: torch.Tensor
+    weights_version: int
+    _lowp: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def device(self) -> torch.device:
+        return self.keys.device
+
+    def as_dtype(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Keys, values and layer-0 query QKV in `dtype` (low-precision copies are made once and kept)."""
+        if dtype == self.keys.dtype:
+            return self.keys, self.values, self.query_qkv0
+        if dtype not in self._lowp:
+            self._lowp[dtype] = (self.keys.to(dtype), self.values.to(dtype), self.query_qkv0.to(dtype))
+        return self._lowp[dtype]
+
+
+def _as_tensor(x: Any, name: str) -> torch.Tensor:
+    if isinstance(x, torch.Tensor):
+        return x.detach()
+    if isinstance(x, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(x))
+    if isinstance(x, (list, tuple)):
+        try:
+            return torch.as_tensor(np.asarray(x))
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{name} must be an array, got an irregular {type(x).__name__}") from exc
+    raise ValueError(f"{name} must be a numpy array or torch tensor, got {type(x).__name__}")
+
+
+def validate_actions(actions: Any, batch_shape: tuple[int, ...] | None = None, name: str = "actions") -> torch.Tensor:
+    """Check candidate actions: float [..., 7], finite, at least one. Returns a float32 tensor."""
+    a = _as_tensor(actions, name)
+    if a.dtype == torch.bool or not (a.is_floating_point() or a.dtype in (torch.int32, torch.int64)):
+        raise ValueError(f"{name} must be a float array, got dtype {a.dtype}")
+    a = a.float()
+    if batch_shape is None:
+        if a.ndim != 2 or a.shape[1] != 7:
+            raise ValueError(f"{name} must have shape [K, 7] (K candidates of [dx,dy,dz,drx,dry,drz,g]), "
+                             f"got {tuple(a.shape)}")
+    else:
+        if a.ndim != len(batch_shape) + 2 or tuple(a.shape[: len(batch_shape)]) != tuple(batch_shape) \
+                or a.shape[-1] != 7:
+            raise ValueError(f"{name} must have shape [B, K, 7] with B={batch_shape[0]}, got {tuple(a.shape)}")
+    if a.numel() == 0:
+        raise ValueError(f"{name} is empty: expected at least one candidate of shape [7]")
+    if not torch.isfinite(a).all():
+        bad = (~torch.isfinite(a)).nonzero()[0].tolist()
+        raise ValueError(f"{name} contains NaN or inf (first at index {bad}); candidates must be finite")
+    return a
+
+
+class RoverPrm(nn.Module):
+    """RoVer's process reward model R_phi(h, a) -> (reward r, unit direction u_hat in the 6-D pose subspace)."""
+
+    def __init__(self, config: PrmConfig | None = None, device: str | torch.device | None = None):
+        super().__init__()
+        cfg = config or PrmConfig.preset("small")
+        cfg.validate()
+        self.config = cfg
+        h = cfg.hidden_size
+        self.tokenizer = ByteTokenizer(cfg.text_max_len)
+        # perception
+        self.vision = VisionEncoder(cfg.image_size, cfg.patch_size, cfg.vision_width, cfg.vision_layers,
+                                    cfg.vision_heads)
+        self.resampler = PerceiverResampler(cfg.vision_width, cfg.resampler_depth, cfg.resampler_dim_head,
+                                            cfg.resampler_heads, cfg.resampler_latents)
+        self.camera_global = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
+        self.camera_latents = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
+        self.text = TextEncoder(cfg.text_max_len, cfg.text_width, cfg.text_layers, cfg.text_heads,
+                                cfg.text_embed_dim)
+        self.text_proj = nn.Linear(cfg.text_embed_dim, h)
+        self.state_embed = nn.Linear(cfg.state_dim, h)
+        # action channel: embedding, then the Action Amplifier H -> 2H -> H (GELU, LayerNorm)
+        self.action_embed = nn.Linear(cfg.action_dim, h)
+        self.amplifier = nn.Sequential(nn.Linear(h, 2 * h), nn.GELU(), nn.Linear(2 * h, h), nn.LayerNorm(h))
+        self.reward_query = nn.Parameter(torch.randn(h) * 0.02)
+        self.direction_query = nn.Parameter(torch.randn(h) * 0.02)
+        # backbone
+        self.wpe = nn.Embedding(cfg.max_positions, h)
+        self.embed_ln = nn.LayerNorm(h)
+        self.embed_drop = nn.Dropout(cfg.dropout)
+        self.blocks = nn.ModuleList(GptBlock(h, cfg.num_heads, cfg.ffn_mult, cfg.dropout)
+                                    for _ in range(cfg.num_layers))
+        self.ln_f = nn.LayerNorm(h)
+        self.reward_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, h // 4), nn.GELU(),
+                                         nn.Linear(h // 4, 1))
+        self.direction_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, cfg.dir_dim))
+        self.register_buffer("image_mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("image_std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
+        self.apply(self._init_weights)
+        if cfg.freeze_vision:
+            freeze_module(self.vision)
+        if cfg.freeze_text:
+            freeze_module(self.text)
+        self._lowp_weights: dict = {}
+        self.to(device if device is not None else default_device())
+
+    @staticmethod
+    def _init_weights(m: nn.Module) -> None:
+        if isinstance(m, nn.Linear):
+            nn.init.normal_(m.weight, std=0.02)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.Embedding):
+            nn.init.normal_(m.weight, std=0.02)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def device(self) -> torch.device:
+        return self.wpe.weight.device
+
+    def train(self, mode: bool = True) -> "RoverPrm":
+        super().train(mode)
+        # Frozen encoders stay in eval mode (no dropout / statistics drift) while the rest trains.
+        for module, frozen in ((self.vision, self.config.freeze_vision), (self.text, self.config.freeze_text)):
+            if frozen or not any(p.requires_grad for p in module.parameters()):
+                module.eval()
+        return self
+
+    def num_parameters(self, trainable_only: bool = False) -> int:
+        return sum(p.numel() for p in self.parameters() if p.requires_grad or not trainable_only)
+
+    def set_vision_encoder(self, encoder: nn.Module | str | Path, freeze: bool = True) -> None:
+        """Plug in a vision encoder: a module following `VisionEncoder`'s protocol
+        (`forward(images[B,3,S,S]) -> (global[B,D], patches[B,N,D])`, `width == config.vision_width`), or a
+        safetensors file with this model's ViT layout (e.g. converted local MAE weights)."""
+        if isinstance(encoder, nn.Module):
+            if getattr(encoder, "width", None) != self.config.vision_width:
+                raise ValueError(f"vision encoder must expose width == config.vision_width "
+                                 f"({self.config.vision_width}), got {getattr(encoder, 'width', None)}")
+            self.vision = encoder.to(self.device)
+            if freeze:
+                freeze_module(self.vision)
+        else:
+            load_encoder_weights(self.vision, encoder, freeze=freeze)
+        self.config.freeze_vision = freeze
+
+    def set_text_encoder(self, encoder: nn.Module | str | Path, freeze: bool = True) -> None:
+        """Plug in a text encoder: a module with `forward(ids[B,L], eos[B]) -> [B, config.text_embed_dim]` over
+        `ByteTokenizer` ids and `width == config.text_embed_dim`, or a safetensors file with this layout."""
+        if isinstance(encoder, nn.Module):
+            if getattr(encoder, "width", None) != self.config.text_embed_dim:
+                raise ValueError(f"text encoder must expose width == config.text_embed_dim "
+                                 f"({self.config.text_embed_dim}), got {getattr(encoder, 'width', None)}")
+            self.text = encoder.to(self.device)
+            if freeze:
+                freeze_module(self.text)
+        else:
+            load_encoder_weights(self.text, encoder, freeze=freeze)
+        self.config.freeze_text = freeze
+
+    # ------------------------------------------------------------ validation
+    def _check_obs(self, obs: Mapping[str, Any], batched: bool) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
+        """Validate an observation (or a batch) -> images [B, 2, 3, S, S] float, state [B, 8], instructions."""
+        if not isinstance(obs, Mapping):
+            raise ValueError(f"observation must be a dict with keys overhead, wrist, state, instruction; "
+                             f"got {type(obs).__name__}")
+        missing = [k for k in (*CAMERAS, "state", "instruction") if k not in obs]
+        if missing:
+            raise ValueError(f"observation is missing {missing}; expected keys overhead, wrist, state, instruction")
+        s = self.config.image_size
+        lead = "[B, " if batched else "["
+        images = []
+        batch = None
+        for cam in CAMERAS:
+            img = _as_tensor(obs[cam], cam)
+            expected = (s, s, 3)
+            shape_ok = img.ndim == (4 if batched else 3) and tuple(img.shape[-3:]) == expected
+            if not shape_ok:
+                raise ValueError(f"{cam} image must be uint8 {lead}{s}, {s}, 3] (RGB, config.image_size={s}), "
+                                 f"got shape {tuple(img.shape)}")
+            if img.dtype != torch.uint8:
+                raise ValueError(f"{cam} image must be uint8 {lead}{s}, {s}, 3], got dtype {img.dtype}")
+            if not batched:
+                img = img.unsqueeze(0)
+            if batch is None:
+                batch = img.shape[0]
+            elif img.shape[0] != batch:
+                raise ValueError(f"{cam} has batch size {img.shape[0]}, other inputs have {batch}")
+            images.append(img)
+        state = _as_tensor(obs["state"], "state")
+        if not batched:
+            state = state.unsqueeze(0) if state.ndim == 1 else state
+        if state.ndim != 2 or state.shape != (batch, self.config.state_dim):
+            raise ValueError(f"state must have shape {lead}8] (6-D pose + 2-D one-hot gripper), "
+                             f"got {tuple(_as_tensor(obs['state'], 'state').shape)}")
+        state = state.float()
+        if not torch.isfinite(state).all():
+            raise ValueError("state contains NaN or inf; expected a finite [x, y, z, roll, pitch, yaw, open, closed]")
+        instr = obs["instruction"]
+        instructions = [instr] if isinstance(instr, str) else list(instr)
+        if len(instructions) != batch or not all(isinstance(t, str) for t in instructions):
+            raise ValueError(f"instruction must be a str (or a list of {batch} str for a batch)")
+        dev = self.device
+        stacked = torch.stack(images, dim=1).to(dev, non_blocking=True)  # [B, 2, S, S, 3]
+        stacked = stacked.permute(0, 1, 4, 2, 3).float().div_(255.0)
+        stacked = (stacked - self.image_mean.unsqueeze(0)) / self.image_std.unsqueeze(0)
+        return stacked, state.to(dev), instructions
+
+    # -------------------------------------------------------------- encoders
+    def encode_observation(self, obs: Mapping[str, Any], batched: bool = True) -> torch.Tensor:
+        """Observation tokens entering the transformer, positions added: [B, P, H]."""
+        images, state, instructions = self._check_obs(obs, batched)
+        b = images.shape[0]
+        cams = len(CAMERAS)
+        flat = images.reshape(b * cams, *images.shape[2:])
+        with torch.set_grad_enabled(torch.is_grad_enabled() and any(p.requires_grad for p in self.vision.parameters())):
+            glob, patches = self.vision(flat)
+        latents = self.resampler(patches)
+        glob = glob.view(b, cams, -1)
+        latents = latents.view(b, cams, latents.shape[1], -1)
+        ids, eos = self.tokenizer(instructions)
+        with torch.set_grad_enabled(torch.is_grad_enabled() and any(p.requires_grad for p in self.text.parameters())):
+            text = self.text(ids.to(self.device), eos.to(self.device))
+        tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(state).unsqueeze(1)]
+        for i, cam in enumerate(CAMERAS):
+            tokens.append(self.camera_global[cam](glob[:, i]).unsqueeze(1))
+            tokens.append(self.camera_latents[cam](latents[:, i]))
+        x = torch.cat(tokens, dim=1)
+        p = x.shape[1]
+        return self.embed_drop(self.embed_ln(x + self.wpe.weight[:p]))
+
+    def action_encode(self, actions: torch.Tensor) -> torch.Tensor:
+        """Per-candidate action token (embedding + Action Amplifier): [..., 7] -> [..., H]."""
+        return self.amplifier(self.action_embed(actions))
+
+    def _suffix_embeds(self, action_tokens: torch.Tensor) -> torch.Tensor:
+        """[..., H] action tokens -> [..., 3, H] (action, reward query, direction query), positions added."""
+        p = self.config.prefix_len
+        queries = torch.stack([self.reward_query, self.direction_query]).expand(*action_tokens.shape[:-1], 2, -1)
+        x = torch.cat([action_tokens.unsqueeze(-2), queries], dim=-2)
+        return self.embed_drop(self.embed_ln(x + self.wpe.weight[p:p + 3]))
+
+    def _heads(self, h_reward: torch.Tensor, h_dir: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        reward = self.reward_head(h_reward).squeeze(-1)
+        direction = F.normalize(self.direction_head(h_dir).float(), dim=-1, eps=1e-12)
+        return reward.float(), direction
+
+    def _transformer(self, prefix: torch.Tensor, suffix: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Full causal transformer over [prefix; suffix] sequences: prefix [N, P, H], suffix [N, 3, H]."""
+        x = torch.cat([prefix, suffix], dim=1)
+        for block in self.blocks:
+            x = block(x)
+        x = self.ln_f(x[:, -2:])
+        return self._heads(x[:, 0], x[:, 1])
+
+    # --------------------------------------------------------------- forward
+    def forward(self, obs_batch: Mapping[str, Any], actions: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """Full uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6].
+
+        Every (observation, candidate) pair runs the whole sequence through the transformer.
+        """
+        prefix = self.encode_observation(obs_batch, batched=True)
+        b = prefix.shape[0]
+        a = validate_actions(actions, batch_shape=(b,)).to(self.device)
+        k = a.shape[1]
+        suffix = self._suffix_embeds(self.action_encode(a))  # [B, K, 3, H]
+        prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
+        reward, direction = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
+        return reward.view(b, k), direction.view(b, k, -1)
+
+    # ------------------------------------------------------- perception cache
+    def _weights_version(self) -> int:
+        return sum(p._version for p in self.parameters())
+
+    @torch.inference_mode()
+    def pre_encode(self, obs: Mapping[str, Any]) -> PerceptionCache:
+        """Encode one observation (unbatched dict) once per control tick; see `PerceptionCache`."""
+        was_training = self.training
+        self.eval()
+        try:
+            x = self.encode_observation(obs, batched=False)  # [1, P, H]
+            prefix = x[0].clone()
+            keys, values = [], []
+            for block in self.blocks:
+                q, k, v = block.qkv(x)
+                keys.append(k[0])
+                values.append(v[0])
+                x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
+            qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
+            b0 = self.blocks[0]
+            qkv0 = b0.c_attn(b0.ln_1(qs))
+        finally:
+            self.train(was_training)
+        return PerceptionCache(prefix, torch.stack(keys), torch.stack(values), qkv0, self._weights_version())
+
+    def _fast_weights(self, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
+        """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates)."""
+        version = self._weights_version()
+        key = (dtype, self.device)
+        hit = self._lowp_weights.get(key)
+        if hit is not None and hit[0] == version:
+            return hit[1]
+        layers = []
+        for blk in self.blocks:
+            layers.append(tuple(t.detach().to(dtype) for t in (
+                blk.ln_1.weight, blk.ln_1.bias, blk.c_attn.weight, blk.c_attn.bias, blk.c_proj.weight,
+                blk.c_proj.bias, blk.ln_2.weight, blk.ln_2.bias, blk.c_fc.weight, blk.c_fc.bias,
+                blk.mlp_proj.weight, blk.mlp_proj.bias)))
+        self._lowp_weights = {key: (version, layers)}
+        return layers
+
+    def _check_cache(self, cache: PerceptionCache) -> None:
+        if not isinstance(cache, PerceptionCache):
+            raise ValueError(f"score needs a PerceptionCache from pre_encode(obs), got {type(cache).__name__}")
+        if cache.weights_version != self._weights_version():
+            raise ValueError("this PerceptionCache was made before the weights changed; call pre_encode again")
+
+    @torch.inference_mode()
+    def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 512,
+              dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+        """Score K candidates against one cached observation: -> rewards [K], unit directions [K, 6].
+
+        Only the action token and the two query tokens run through the layers, all K at once (in chunks of
+        `chunk_size`). Eval semantics (no dropout). `dtype=torch.bfloat16` is the fast path on CPUs with
+        AVX-512-BF16 and on GPUs; fp32 matches `forward` to < 1e-5.
+        """
+        self._check_cache(cache)
+        a = validate_actions(actions).to(self.device)
+        if chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        weights = self._fast_weights(dtype)
+        keys, values, qkv0 = cache.as_dtype(dtype)
+        rewards, dirs = [], []
+        p = self.config.prefix_len
+        pos_a = self.wpe.weight[p]
+        for start in range(0, a.shape[0], chunk_size):
+            tok = self.amplifier(self.action_embed(a[start:start + chunk_size]))
+            tok = self.embed_ln(tok + pos_a).to(dtype)
+            hid = self._score_suffix(tok, weights, keys, values, qkv0)
+            hid = F.layer_norm(hid.float(), (hid.shape[-1],), self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
+            r, d = self._heads(hid[:, 0], hid[:, 1])
+            rewards.append(r)
+            dirs.append(d)
+        return torch.cat(rewards), torch.cat(dirs)
+
+    def _score_suffix(self, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,
+                      qkv0: torch.Tensor) -> torch.Tensor:
+        """The suffix through all layers against the cached prefix K/V. act [N, H] -> query hiddens [N, 2, H].
+
+        The prefix part of attention is one GEMM per layer against the cached keys [heads, P, d] and the 3x3
+        causal self part is separate; the two softmax parts are merged with a shared max. Exact dead work is
+        skipped: layer 0's query-token QKV comes from the cache, and the last layer only needs the action's K/V.
+        """
+        cfg = self.config
+        n, hsz = act.shape
+        nh = cfg.num_heads
+        hd = hsz // nh
+        scale = 1.0 / math.sqrt(hd)
+        eps = self.blocks[0].ln_1.eps
+        last = len(weights) - 1
+        x = None  # [N, 3, H] residual stream, once the queries depend on the candidate
+        for li, (l1w, l1b, wqkv, bqkv, wo, bo, l2w, l2b, wfc, bfc, wpr, bpr) in enumerate(weights):
+            if li == 0:
+                qkv_a = F.linear(F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv, bqkv)
+                qkv = torch.cat([qkv_a.unsqueeze(1), qkv0.unsqueeze(0).expand(n, 2, 3 * hsz)], dim=1)
+                x = torch.cat([act.unsqueeze(1), self._query_embeds(act.dtype).unsqueeze(0).expand(n, 2, hsz)], 1)
+            else:
+                qkv = F.linear(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
+            # [N, 3, 3, nh, hd] -> [3 (q,k,v), nh, N, 3 tokens, hd]
+            qkv = qkv.view(n, 3, 3, nh, hd).permute(2, 3, 0, 1, 4)
+            rows = slice(1, 3) if li == last else slice(0, 3)  # last layer: the action's output is unused
+            q = qkv[0][:, :, rows].contiguous()
+            k_s, v_s = qkv[1], qkv[2]
+            r = q.shape[2]
+            s_p = torch.bmm(q.view(nh, n * r, hd), keys[li].transpose(1, 2)).mul_(scale)  # [nh, N*r, P]
+            s_s = torch.matmul(q, k_s.transpose(-1, -2)).mul_(scale)  # [nh, N, r, 3]
+            s_s = s_s + self._causal_bias(r, s_s.dtype, s_s.device)
+            m = torch.maximum(s_p.amax(-1).view(nh, n, r), s_s.amax(-1))
+            e_p = s_p.view(nh, n, r, -1).sub_(m.unsqueeze(-1)).exp_()
+            e_s = (s_s - m.unsqueeze(-1)).exp_()
+            denom = e_p.sum(-1) + e_s.sum(-1)
+            o = torch.bmm(e_p.view(nh, n * r, -1), values[li]).view(nh, n, r, hd)
+            o = o.add_(torch.matmul(e_s, v_s)).div_(denom.unsqueeze(-1))
+            o = o.permute(1, 2, 0, 3).reshape(n, r, hsz)
+            x = x[:, rows] + F.linear(o, wo, bo)
+            hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps), wfc, bfc))
+            x = x + F.linear(hmid, wpr, bpr)
+        return x
+
+    def _query_embeds(self, dtype: torch.dtype) -> torch.Tensor:
+        """The two query tokens as they enter layer 0 (candidate-independent): [2, H]."""
+        p = self.config.prefix_len
+        q = torch.stack([self.reward_query, self.direction_query]) + self.wpe.weight[p + 1:p + 3]
+        return self.embed_ln(q).to(dtype)
+
+    _bias_cache: dict = {}
+
+    @classmethod
+    def _causal_bias(cls, rows: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+        """Additive mask for the suffix's self part: the last `rows` suffix tokens over all 3."""
+        key = (rows, dtype, str(device))
+        if key not in cls._bias_cache:
+            full = torch.full((3, 3), float("-inf")).triu(1)[3 - rows:]
+            cls._bias_cache[key] = full.to(dtype=dtype, device=device)
+        return cls._bias_cache[key]
+
+    @torch.inference_mode()
+    def score_feature_cache(self, cache: PerceptionCache, actions: Any,
+                            chunk_size: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+        """Baseline with encoder features cached only: the full sequence re-runs the transformer per candidate."""
+        self._check_cache(cache)
+        a = validate_actions(actions).to(self.device)
+        was_training = self.training
+        self.eval()
+        try:
+            rewards, dirs = [], []
+            for start in range(0, a.shape[0], chunk_size):
+                chunk = a[start:start + chunk_size]
+                suffix = self._suffix_embeds(self.action_encode(chunk))
+                prefix = cache.prefix_embeds.unsqueeze(0).expand(chunk.shape[0], -1, -1)
+                r, d = self._transformer(prefix, suffix)
+                rewards.append(r)
+                dirs.append(d)
+        finally:
+            self.train(was_training)
+        return torch.cat(rewards), torch.cat(dirs)
+
+    @torch.inference_mode()
+    def score_no_cache(self, obs: Mapping[str, Any], actions: Any,
+                       chunk_size: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
+        """The paper's baseline: perception re-encoded for every candidate (the full forward per candidate)."""
+        self._check_obs(obs, batched=False)
+        a = validate_actions(actions)
+        single = {c: _as_tensor(obs[c], c) for c in (*CAMERAS, "state")}
+        was_training = self.training
+        self.eval()
+        try:
+            rewards, dirs = [], []
+            for start in range(0, a.shape[0], chunk_size):
+                chunk = a[start:start + chunk_size]
+                n = chunk.shape[0]
+                batch = {k: v.unsqueeze(0).expand(n, *v.shape) for k, v in single.items()}
+                batch["instruction"] = [obs["instruction"]] * n
+                r, d = self.forward(batch, chunk.unsqueeze(1))
+                rewards.append(r[:, 0])
+                dirs.append(d[:, 0])
+        finally:
+            self.train(was_training)
+        return torch.cat(rewards), torch.cat(dirs)
+
+    # ------------------------------------------------------------- save/load
+    def save_pretrained(self, folder: str | Path) -> Path:
+        """Write `config.json` + `model.safetensors` into `folder` (atomically)."""
+        folder = Path(folder)
+        with atomic_folder(folder) as tmp:
+            self.config.save(tmp / CONFIG_NAME)
+            save_tensors(self.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoverPrm"})
+        return folder
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "RoverPrm":
+        """Load a checkpoint folder; mismatched config/weights or a corrupt file raise a clear error."""
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"PRM checkpoint folder not found: {folder} "
+                                    f"(expected a folder with {CONFIG_NAME} and {WEIGHTS_NAME})")
+        config = PrmConfig.load(folder / CONFIG_NAME)
+        state = load_tensors(folder / WEIGHTS_NAME)
+        model = cls(config, device="cpu")
+        check_state_dict(model.state_dict(), state, str(folder / WEIGHTS_NAME))
+        bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+        if bad:
+            raise CheckpointError(f"weights in {folder} contain NaN/inf (e.g. {bad[:3]})")
+        model.load_state_dict(state)
+        return model.to(device if device is not None else default_device())
