@@ -1,0 +1,206 @@
+"""RoVerSelector: Algorithm 1 of the RoVer paper as a Drake system, with the executed action held between ticks."""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from rover_drake.systems.common import (
+    Diagnostics,
+    PrmHandle,
+    Proposals,
+    check_control_period,
+    check_seed,
+    tick_index,
+    tick_rng,
+)
+from rover_drake.tts import ACTION_DIM, FALLBACK_HOLD, FALLBACK_NONE, TtsConfig, rover_select
+from rover_drake.tts.frames import local_to_world, state_rotation
+from rover_drake.tts.rover import hold_action
+
+STATE_DIM = 8
+FALLBACK_KEYS = ("best_finite", "first_finite_proposal", "hold", "nonfinite_proposals", "bad_directions")
+
+
+@dataclass
+class _Held:
+    """The selector's per-episode state: the action executed during the current tick, and any chunk in progress."""
+
+    tick: int = -1
+    action: np.ndarray = field(default_factory=lambda: hold_action(None))
+    chunk: np.ndarray | None = None  # [T, 7] in the policy's frame; step 0 already executed
+    chunk_start: int = -1
+    chunk_frame: str = "world"
+    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    counts: dict = field(default_factory=lambda: {k: 0 for k in FALLBACK_KEYS})
+
+
+@dataclass
+class _Selection:
+    action: np.ndarray
+    held: _Held
+
+
+class RoVerSelector(LeafSystem):
+    """Direction-guided test-time scaling over a base policy's proposals (RoVer, Algorithm 1).
+
+    Input ports: `proposals` (abstract `Proposals`, from PolicySystem), `prm` (abstract `PrmHandle`, from
+    PrmSystem; may stay unconnected when N = 1 and M = 0), `state` (vector 8, the arm state, for local-frame
+    conversion and the hold fallback).
+    Output ports: `action` (vector 7, world frame) and `diagnostics` (abstract `Diagnostics`).
+
+    Timing: at each control tick t_k the `action` output is computed from the inputs at t_k (so a controller that
+    samples it at t_k executes the selection made from the observation at t_k: no one-tick lag). A periodic
+    unrestricted update at t_k, which Drake runs before any discrete update and from the same pre-update Context,
+    stores the result (one computation, shared through a cache entry), and between ticks the output returns the
+    stored action: it is held. Only the selection pulls the policy and the PRM, so they run once per tick.
+
+    Candidates: local-frame proposals are rotated to the world frame first; chunked proposals are expanded and
+    scored by their first action, and the chosen chunk then executes step by step (its later steps converted with
+    the pose at their own tick), unless `reselect_every_step`. A NaN/inf proposal or score never reaches the robot:
+    such proposals are dropped, such scores ignored, and the fallbacks are counted in the diagnostics.
+    """
+
+    def __init__(
+        self,
+        config: TtsConfig | None = None,
+        control_period: float = 0.1,
+        seed: int = 0,
+        reselect_every_step: bool = False,
+    ) -> None:
+        super().__init__()
+        self._cfg = config if config is not None else TtsConfig()
+        if not isinstance(self._cfg, TtsConfig):
+            raise ValueError(f"config must be a TtsConfig, got {type(config).__name__}")
+        self._dt = check_control_period(control_period)
+        self._reselect = bool(reselect_every_step)
+        self._proposals = self.DeclareAbstractInputPort("proposals", AbstractValue.Make(Proposals(np.zeros((0, 1, 7)))))
+        self._prm = self.DeclareAbstractInputPort("prm", AbstractValue.Make(PrmHandle()))
+        self._state = self.DeclareVectorInputPort("state", STATE_DIM)
+        self._seed = self.DeclareNumericParameter(BasicVector([float(check_seed(seed))]))
+        self._held = self.DeclareAbstractState(AbstractValue.Make(_Held()))
+        self._selection = self.DeclareCacheEntry(
+            "selection", _value_producer(self._calc_selection),
+        )
+        self.DeclareVectorOutputPort("action", ACTION_DIM, self._calc_action)
+        self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(Diagnostics()),
+                                       self._calc_diagnostics)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
+
+    @property
+    def config(self) -> TtsConfig:
+        return self._cfg
+
+    def set_seed(self, context, seed: int) -> None:
+        context.get_mutable_numeric_parameter(self._seed).SetAtIndex(0, float(check_seed(seed)))
+
+    # ---- the selection, once per tick ----
+    def _current(self, context) -> _Held:
+        """The held state after this tick's selection (the stored one once the tick's update has run)."""
+        held = context.get_abstract_state(self._held).get_value()
+        if held.tick >= tick_index(context.get_time(), self._dt):
+            return held
+        return self._selection.Eval(context).held
+
+    def _calc_action(self, context, output) -> None:
+        output.SetFromVector(self._current(context).action)
+
+    def _calc_diagnostics(self, context, output) -> None:
+        output.set_value(self._current(context).diagnostics)
+
+    def _update(self, context, state) -> None:
+        held = self._current(context)
+        state.get_mutable_abstract_state(self._held).set_value(copy.deepcopy(held))
+
+    def _calc_selection(self, context, value) -> None:
+        t_start = time.perf_counter()
+        prev = context.get_abstract_state(self._held).get_value()
+        k = tick_index(context.get_time(), self._dt)
+        arm = np.asarray(self._state.Eval(context), dtype=np.float64)
+        counts = dict(prev.counts)
+        hold = hold_action(arm)
+
+        if (not self._reselect and prev.chunk is not None and 0 < k - prev.chunk_start < len(prev.chunk)):
+            step = prev.chunk[k - prev.chunk_start].copy()
+            if prev.chunk_frame == "local":
+                step = local_to_world(step, state_rotation(arm))
+            fallback = FALLBACK_NONE
+            if not np.all(np.isfinite(step)):
+                step, fallback = hold, FALLBACK_HOLD
+                counts["hold"] += 1
+            diag = Diagnostics(tick=k, source="chunk", candidates=step[None], chosen=0,
+                               chosen_parent=prev.diagnostics.chosen_parent, action=step, fallback=fallback,
+                               fallback_counts=dict(counts),
+                               timings_ms={"total": 1e3 * (time.perf_counter() - t_start)})
+            held = _Held(tick=k, action=step, chunk=prev.chunk, chunk_start=prev.chunk_start,
+                         chunk_frame=prev.chunk_frame, diagnostics=diag, counts=counts)
+            value.set_value(_Selection(step, held))
+            return
+
+        props: Proposals = self._proposals.Eval(context)
+        actions = np.asarray(props.actions, dtype=np.float64)
+        if actions.ndim != 3 or actions.shape[0] < 1 or actions.shape[2] != ACTION_DIM:
+            raise ValueError(f"RoVerSelector: proposals must have shape [N, T, {ACTION_DIM}] (N >= 1), "
+                             f"got {actions.shape}")
+        if props.frame not in ("world", "local"):
+            raise ValueError(f"RoVerSelector: proposals.frame must be 'world' or 'local', got {props.frame!r}")
+        first = actions[:, 0, :]
+        if props.frame == "local":
+            first = local_to_world(first, state_rotation(arm))
+
+        handle_box: dict = {}
+
+        def score(cands):
+            # The PRM input is pulled lazily: Best-of-1 without expansion never encodes.
+            if "h" not in handle_box:
+                if not self._prm.HasValue(context):
+                    raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or use "
+                                     "N = 1, M = 0 (the base policy alone)")
+                t = time.perf_counter()
+                handle_box["h"] = self._prm.Eval(context)
+                handle_box["eval_s"] = time.perf_counter() - t
+            return handle_box["h"].score(cands)
+
+        seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
+        res = rover_select(first, score, self._cfg, tick_rng(seed, k, 1), hold=hold)
+        action = np.asarray(res.action, dtype=np.float64)
+        if not np.all(np.isfinite(action)):  # unreachable by construction; the robot must never see it
+            action, res.fallback = hold, FALLBACK_HOLD
+        if res.fallback != FALLBACK_NONE:
+            counts[res.fallback] = counts.get(res.fallback, 0) + 1
+        counts["nonfinite_proposals"] += res.nonfinite_proposals
+        counts["bad_directions"] += res.bad_directions
+
+        chunk = None
+        if props.chunk_length > 1 and res.chosen_parent >= 0 and not self._reselect:
+            chunk = actions[res.chosen_parent].copy()
+            chunk[0] = action  # step 0 executes now (world frame); later steps stay in the policy's frame
+
+        h = handle_box.get("h")
+        timings = {
+            "render": 1e3 * (props.timings.get("render", 0.0) + (h.timings.get("render", 0.0) if h else 0.0)),
+            "policy": 1e3 * props.timings.get("policy", 0.0),
+            "pre_encode": 1e3 * (h.timings.get("pre_encode", 0.0) if h else 0.0),
+            "expand": 1e3 * res.timings.get("expand", 0.0),
+            "score": 1e3 * res.timings.get("score", 0.0),
+        }
+        diag = Diagnostics(tick=k, source="select", candidates=res.candidates, rewards=res.rewards,
+                           directions=res.directions, parents=res.parents, chosen=res.chosen,
+                           chosen_parent=res.chosen_parent, action=action, fallback=res.fallback,
+                           fallback_counts=dict(counts), timings_ms=timings)
+        timings["total"] = 1e3 * (time.perf_counter() - t_start)
+        held = _Held(tick=k, action=action, chunk=chunk, chunk_start=k, chunk_frame=props.frame, diagnostics=diag,
+                     counts=counts)
+        value.set_value(_Selection(action, held))
+
+
+def _value_producer(calc):
+    from pydrake.systems.framework import ValueProducer
+
+    model = AbstractValue.Make(_Selection(np.zeros(ACTION_DIM), _Held()))
+    return ValueProducer(allocate=model.Clone, calc=calc)

@@ -1,0 +1,185 @@
+"""RoVer systems in a closed loop around a fake station: timing, caching, determinism, NaN safety, chunks, frames."""
+
+import numpy as np
+import pytest
+from systems_doubles import OraclePrm, TargetPolicy, build, simulate
+
+from rover_drake.tts import local_to_world, rpy_to_matrix
+
+
+def _diag(sim, sel):
+    return sel.GetOutputPort("diagnostics").Eval(sel.GetMyContextFromRoot(sim.get_context()))
+
+
+@pytest.fixture(scope="module")
+def rover_run():
+    pol = TargetPolicy()
+    prm = OraclePrm(pol)
+    d, st, _, _, sel = build(pol, prm, N=8, M=24)
+    sim = simulate(d, 0.95)
+    return pol, prm, st, sel, sim
+
+
+def test_one_selection_per_tick_and_no_one_tick_lag(rover_run):
+    pol, prm, st, sel, sim = rover_run
+    ticks = [round(t, 6) for t, _ in st.log]
+    assert ticks == [round(0.1 * k, 6) for k in range(10)]
+    # The policy ran once per tick, at the tick's own time: the action executed from t_k came from obs(t_k).
+    assert [round(t, 6) for t, _, _ in pol.calls] == ticks
+
+
+def test_perception_cache_is_computed_once_per_tick(rover_run):
+    pol, prm, st, sel, sim = rover_run
+    assert prm.pre_encode_calls == 10
+    # Per tick: the directions at the N proposals, then all N + M candidates in one batched call.
+    assert prm.score_batches == [8, 32] * 10
+    assert st.render_calls == 2 * 10  # each camera rendered once per tick, shared by policy and PRM
+
+
+def test_selected_action_is_argmax_and_held_between_ticks(rover_run):
+    pol, prm, st, sel, sim = rover_run
+    diag = _diag(sim, sel)
+    assert diag.tick == 9 and diag.source == "select"
+    assert diag.candidates.shape == (32, 7) and diag.rewards.shape == (32,)
+    assert diag.chosen == int(np.argmax(diag.rewards))
+    assert np.array_equal(diag.action, diag.candidates[diag.chosen])
+    assert np.array_equal(st.log[-1][1], diag.action)
+    # Between ticks (t = 0.95) the output is the held action and asks the policy nothing.
+    ctx = sel.GetMyContextFromRoot(sim.get_context())
+    n_calls = len(pol.calls)
+    assert np.array_equal(sel.GetOutputPort("action").Eval(ctx), diag.action)
+    assert len(pol.calls) == n_calls
+    assert set(diag.timings_ms) >= {"render", "policy", "pre_encode", "expand", "score", "total"}
+
+
+def _action_errors(st, pol):
+    """Per tick: distance of the executed pose action to the expert's at that tick's observation."""
+    return [np.linalg.norm(a[:6] - expert[:6]) for (_, a), (_, _, expert) in zip(st.log, pol.calls)]
+
+
+def test_rover_beats_base_policy_in_closed_loop():
+    errs = {"base": [], "rover": []}
+    for seed in range(3):
+        for name, (N, M) in {"base": (1, 0), "rover": (8, 24)}.items():
+            pol = TargetPolicy(sigma=0.5)
+            d, st, _, _, _ = build(pol, OraclePrm(pol), N=N, M=M, seed=seed)
+            simulate(d, 0.55)
+            errs[name] += _action_errors(st, pol)
+    assert np.mean(errs["rover"]) < 0.6 * np.mean(errs["base"])
+
+
+def test_n1_m0_reproduces_the_base_policy_exactly_and_never_encodes():
+    pol = TargetPolicy()
+    prm = OraclePrm(pol)
+    d, st, _, _, _ = build(pol, prm, N=1, M=0, seed=3)
+    simulate(d, 0.55)
+    assert len(st.log) == len(pol.calls) == 6
+    for (_, executed), (_, props, _) in zip(st.log, pol.calls):
+        assert np.array_equal(executed, props[0])
+    assert prm.pre_encode_calls == 0  # Best-of-1 has nothing to score
+
+
+def test_n1_m0_without_prm_connected():
+    pol = TargetPolicy()
+    d, st, _, _, _ = build(pol, None, N=1, M=0)
+    simulate(d, 0.25)
+    assert [np.array_equal(a, p[0]) for (_, a), (_, p, _) in zip(st.log, pol.calls)] == [True] * 3
+
+
+def test_unconnected_prm_with_rover_is_a_clear_error():
+    pol = TargetPolicy()
+    d, *_ = build(pol, None, N=4, M=4)
+    with pytest.raises(Exception, match="prm` input is not connected"):
+        simulate(d, 0.05)
+
+
+def _run(seed, N=4, M=8, mode="dg"):
+    pol = TargetPolicy()
+    d, st, _, _, _ = build(pol, OraclePrm(pol), N=N, M=M, seed=seed, mode=mode)
+    simulate(d, 0.45)
+    return np.array([a for _, a in st.log])
+
+
+def test_determinism_with_seeds():
+    a, b, c = _run(7), _run(7), _run(8)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_nan_policy_and_nan_prm_never_reach_the_robot():
+    # Half the proposals NaN: dropped and counted; the rest still compete.
+    pol = TargetPolicy(nan_rows=4)
+    d, st, _, _, sel = build(pol, OraclePrm(pol), N=8, M=8)
+    sim = simulate(d, 0.35)
+    diag = _diag(sim, sel)
+    assert diag.fallback_counts["nonfinite_proposals"] == 4 * 4
+    assert np.all(diag.parents >= 4)
+    # Every proposal NaN: the robot holds its pose.
+    pol = TargetPolicy(nan_rows=8)
+    d, st, _, _, sel = build(pol, OraclePrm(pol), N=8, M=8)
+    sim = simulate(d, 0.35)
+    assert _diag(sim, sel).fallback_counts["hold"] == 4
+    assert all(np.array_equal(a[:6], np.zeros(6)) for _, a in st.log)
+    # A PRM that scores NaN: the first finite proposal executes, counted.
+    pol = TargetPolicy()
+    d, st, _, _, sel = build(pol, OraclePrm(pol, nan_scores=True), N=8, M=8)
+    sim = simulate(d, 0.35)
+    assert _diag(sim, sel).fallback_counts["first_finite_proposal"] == 4
+    for (_, a), (_, props, _) in zip(st.log, pol.calls):
+        assert np.array_equal(a[:6], props[0, :6])
+    # (FakeStation asserts on every tick that the action it reads is finite.)
+
+
+def test_wrong_shaped_proposals_give_a_clear_error():
+    pol = TargetPolicy(shape=(8, 6))
+    d, *_ = build(pol, OraclePrm(pol), N=8, M=8)
+    with pytest.raises(ValueError, match=r"expected \[8, 7\]"):
+        simulate(d, 0.05)
+
+
+def test_chunked_policy_executes_the_chosen_chunk():
+    pol = TargetPolicy(chunk_length=3)
+    prm = OraclePrm(pol)
+    d, st, _, _, sel = build(pol, prm, N=4, M=8)
+    sim = simulate(d, 0.55)
+    # The policy and PRM are queried at ticks 0 and 3 only; ticks 1, 2, 4, 5 execute the chosen chunk's steps.
+    assert [round(t, 6) for t, _, _ in pol.calls] == [0.0, 0.3]
+    assert prm.pre_encode_calls == 2
+    diag = _diag(sim, sel)
+    chunk = pol.calls[1][1][diag.chosen_parent]
+    assert diag.source == "chunk"
+    assert np.array_equal(st.log[4][1], chunk[1]) and np.array_equal(st.log[5][1], chunk[2])
+
+
+def test_chunked_policy_reselects_every_step_when_asked():
+    pol = TargetPolicy(chunk_length=3)
+    d, st, _, _, _ = build(pol, OraclePrm(pol), N=4, M=8, reselect_every_step=True)
+    simulate(d, 0.55)
+    assert len(pol.calls) == 6
+
+
+class LocalTargetPolicy(TargetPolicy):
+    """Emits end-effector-frame deltas; `calls` logs the world-frame actions they stand for."""
+
+    frame = "local"
+
+    def predict_action(self, obs, n, rng):
+        world = super().predict_action(obs, n, rng)
+        R = rpy_to_matrix(obs["state"][3:6])
+        return local_to_world(world, R.T)  # = world_to_local
+
+
+def test_local_frame_proposals_are_converted_to_world():
+    rpy = (0.4, -0.3, 1.2)
+    pol = LocalTargetPolicy()
+    d, st, _, _, _ = build(pol, None, N=1, M=0, rpy=rpy)
+    simulate(d, 0.25)
+    for (_, a), (_, world, _) in zip(st.log, pol.calls):
+        assert np.allclose(a, world[0], atol=1e-6)
+        assert not np.allclose(a[:3], local_to_world(world[0], rpy_to_matrix(rpy).T)[:3])  # it was rotated
+    # With RoVer the world-frame expansion still finds the world-frame expert.
+    pol = LocalTargetPolicy()
+    d, st, _, _, _ = build(pol, OraclePrm(pol), N=8, M=24, rpy=rpy)
+    simulate(d, 0.25)
+    base = [np.linalg.norm(p[:, :6] - e[:6], axis=1).min() for _, p, e in pol.calls]
+    assert np.mean(_action_errors(st, pol)) < np.mean(base)
