@@ -1,0 +1,152 @@
+"""The station's scenario: a dataclass loaded from YAML with Drake's typed YAML tools.
+
+In the style of RussTedrake/manipulation's `scenarios.py`: the plant config, the scene as model directives, the
+cameras as Drake `CameraConfig`s, and the robot's initial pose and controller settings. Unknown fields and
+malformed YAML raise ValueError naming the problem.
+"""
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.sensors import CameraConfig
+
+DEFAULT_SCENARIO_FILE = Path(__file__).with_name("default_scenario.yaml")
+
+# Discrete contact approximations under which Drake honours PD-controlled actuators (TAMSI silently ignores them).
+SUPPORTED_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
+
+ARMS = ("left", "right")
+ARM_DOF = 6
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(time_step=0.005, discrete_contact_approximation="lagged")
+
+
+@dataclasses.dataclass
+class Scenario:
+    """Everything `build_station` needs. (No `from __future__ import annotations` in this module: Drake's YAML
+    reader needs real types in the field annotations.) Defaults equal `default_scenario.yaml` except for the scene and cameras,
+    which the YAML file supplies (a bare `Scenario()` has no table and no cameras)."""
+
+    # The plant: a discrete time step and a SAP-family contact approximation.
+    plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=_default_plant_config)
+    # Seconds between control ticks; one action applies per tick.
+    control_period: float = 0.1
+    # The differential-IK integrator's Euler step (seconds).
+    ik_time_step: float = 0.01
+    # Scene models (table, room, task objects) as Drake model directives; the robot itself is always added.
+    directives: typing.List[ModelDirective] = dataclasses.field(default_factory=list)
+    # Cameras by name; each exports `{name}.rgb_image`. X_PB.base_frame is "world" or a scoped frame name such as
+    # "right::gripper".
+    cameras: typing.Dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
+    # Initial joint positions (rad) of the arms, j1..j6.
+    initial_right_q: typing.List[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    initial_left_q: typing.List[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    # Whether each gripper starts closed.
+    initial_right_gripper_closed: bool = False
+    initial_left_gripper_closed: bool = False
+    # Finger targets (m, per finger, from the gripper's centre plane to the pad): open and closed.
+    finger_open: float = 0.045
+    finger_closed: float = 0.0
+    # How far the end-effector target may lead the measured pose before it is re-anchored (m, rad).
+    max_lead_distance: float = 0.03
+    max_lead_angle: float = 0.3
+    # Gravity compensation of the arms, as a cobot's own controller does it (the plant disables their gravity).
+    arm_gravity_compensation: bool = True
+
+
+class _TagTolerantLoader(yaml.SafeLoader):
+    """Reads Drake's `!Tag` variant markers as plain nodes: used only to name unknown top-level fields."""
+
+
+def _construct_tagged(loader, suffix, node):
+    if isinstance(node, yaml.MappingNode):
+        return loader.construct_mapping(node, deep=True)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=True)
+    return loader.construct_scalar(node)
+
+
+_TagTolerantLoader.add_multi_constructor("!", _construct_tagged)
+
+
+def _check(scenario: Scenario) -> Scenario:
+    """Raises ValueError naming the field when a loaded scenario cannot build a station."""
+    cfg = scenario.plant_config
+    if not cfg.time_step > 0:
+        raise ValueError(f"plant_config.time_step must be > 0 (a discrete plant); got {cfg.time_step}")
+    if cfg.discrete_contact_approximation == "":
+        cfg.discrete_contact_approximation = "lagged"
+    if cfg.discrete_contact_approximation not in SUPPORTED_CONTACT_APPROXIMATIONS:
+        raise ValueError(
+            f"plant_config.discrete_contact_approximation is {cfg.discrete_contact_approximation!r}; expected one "
+            f"of {SUPPORTED_CONTACT_APPROXIMATIONS} (TAMSI ignores the arms' PD actuators)")
+    for name in ("control_period", "ik_time_step", "max_lead_distance", "max_lead_angle"):
+        value = getattr(scenario, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0; got {value!r}")
+    if scenario.ik_time_step > scenario.control_period:
+        raise ValueError(f"ik_time_step ({scenario.ik_time_step}) must not exceed control_period "
+                         f"({scenario.control_period})")
+    for side in ARMS:
+        q = getattr(scenario, f"initial_{side}_q")
+        if len(q) != ARM_DOF or not all(math.isfinite(float(v)) for v in q):
+            raise ValueError(f"initial_{side}_q must be {ARM_DOF} finite joint angles (rad); got {q!r}")
+    for key, cam in scenario.cameras.items():
+        if cam.name != key:
+            raise ValueError(f"cameras.{key}.name is {cam.name!r}; it must equal its key {key!r}")
+        if not (0 < cam.width <= 4096 and 0 < cam.height <= 4096):
+            raise ValueError(f"cameras.{key}: width and height must be in 1..4096; got {cam.width}x{cam.height}")
+    return scenario
+
+
+def load_scenario(filename: typing.Union[str, Path, None] = None, data: typing.Optional[str] = None,
+                  defaults: typing.Optional["Scenario"] = None) -> Scenario:
+    """Loads a Scenario from a YAML file or string; with neither, the packaged `default_scenario.yaml`.
+
+    Fields missing from the YAML keep the values of `defaults` (the packaged default scenario when `defaults` is
+    None and a file or string is given). Raises ValueError naming the bad field, or the YAML syntax error.
+    """
+    if filename is not None and data is not None:
+        raise ValueError("load_scenario takes a filename or a data string, not both")
+    if filename is None and data is None:
+        filename = DEFAULT_SCENARIO_FILE
+        base = Scenario()
+    else:
+        base = defaults if defaults is not None else load_scenario()
+    if filename is not None:
+        path = Path(filename)
+        if not path.is_file():
+            raise FileNotFoundError(f"scenario file not found: {path}")
+        text = path.read_text()
+        where = str(path)
+    else:
+        text = data
+        where = "<scenario string>"
+    try:
+        parsed = yaml.load(text, Loader=_TagTolerantLoader)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"malformed scenario YAML in {where}: {exc}") from exc
+    if parsed is not None and not isinstance(parsed, dict):
+        raise ValueError(f"scenario YAML in {where} must be a mapping of Scenario fields; got {type(parsed).__name__}")
+    if isinstance(parsed, dict):
+        known = {f.name for f in dataclasses.fields(Scenario)}
+        unknown = sorted(set(parsed) - known)
+        if unknown:
+            raise ValueError(f"unknown scenario field(s) {unknown} in {where}; known fields: {sorted(known)}")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=base)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"malformed scenario YAML in {where}: {exc}") from exc
+    except (RuntimeError, TypeError, KeyError, AttributeError, ValueError) as exc:
+        raise ValueError(f"invalid scenario YAML in {where}: {exc}") from exc
+    return _check(scenario)
