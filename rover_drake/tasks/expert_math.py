@@ -1,0 +1,87 @@
+"""Geometry the scripted experts share: servoing the tool-centre point toward a target, grasp yaws, funnels.
+
+Pure numpy, no Drake. The tool-centre point's orientation convention is the station's: roll-pitch-yaw (0, 0, 0)
+is the gripper pointing straight down with the fingers closing along world y, and a top-down gripper turned by
+`yaw` about world z is Rz(yaw). The experts only ever ask for such top-down orientations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rover_drake.station.action import MAX_ROTATION_STEP, MAX_TRANSLATION_STEP, rotation_to_vector
+
+# Fingertips reach this far below the tool-centre point (models/robot/make_arm_sdf.py: finger 0.065 m from
+# gripper +0.05, tcp at gripper +0.09).
+FINGERTIP_BELOW_TCP = 0.025
+
+
+def rpy_to_matrix(rpy) -> np.ndarray:
+    """Drake's RollPitchYaw convention: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def rot_z(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: float) -> float:
+    """a wrapped into (-pi, pi]."""
+    return float(math.pi - (math.pi - a) % (2 * math.pi))
+
+
+def grasp_yaw(object_yaw: float, symmetry: float, current_yaw: float) -> float:
+    """The top-down gripper yaw, in (-pi/2, pi/2], that closes the fingers along the object's x axis.
+
+    Fingers close along the gripper's y axis, so yaw = object_yaw - pi/2, modulo the object's yaw `symmetry`
+    (0 for a round object: any yaw) and modulo pi (the two fingers are alike). Among those, the one nearest
+    `current_yaw`, so the wrist turns as little as possible.
+    """
+    if symmetry <= 0:
+        return float(np.clip(wrap_angle(current_yaw), -math.pi / 2, math.pi / 2))
+    base = object_yaw - math.pi / 2
+    cands = np.array([wrap_angle(base + k * symmetry + m * math.pi) for k in range(-6, 7) for m in (0, 1)])
+    cands = cands[(cands > -math.pi / 2 - 1e-9) & (cands <= math.pi / 2 + 1e-9)]
+    return float(cands[np.argmin(np.abs([wrap_angle(c - current_yaw) for c in cands]))])
+
+
+def yaw_error(ee_rpy, target_yaw: float) -> float:
+    """The angle (rad) between the current tcp orientation and the top-down one at target_yaw."""
+    return float(np.linalg.norm(rotation_to_vector(rot_z(target_yaw) @ rpy_to_matrix(ee_rpy).T)))
+
+
+def servo_action(ee_pos, ee_rpy, target_pos, target_yaw: float, close: bool, gain: float = 1.0) -> np.ndarray:
+    """The 7-D action that moves the tcp toward (target_pos, top-down at target_yaw) at the allowed speed.
+
+    The translation and the rotation are each scaled as a vector (not clipped per component), so the tcp moves
+    in a straight line toward the target.
+    """
+    d = (np.asarray(target_pos, dtype=np.float64) - np.asarray(ee_pos, dtype=np.float64)) * gain
+    a_t = d / MAX_TRANSLATION_STEP
+    w = rotation_to_vector(rot_z(target_yaw) @ rpy_to_matrix(ee_rpy).T) * gain
+    a_r = w / MAX_ROTATION_STEP
+    for v in (a_t, a_r):
+        m = float(np.max(np.abs(v)))
+        if m > 1.0:
+            v /= m
+    return np.concatenate([a_t, a_r, [1.0 if close else -1.0]])
+
+
+def funnel_height(base_z: float, xy_error: float, yaw_err: float, top_z: float, tol: float = 0.004,
+                  slope: float = 2.0, yaw_slope: float = 0.3) -> float:
+    """The tcp height of a descent funnel: base_z when aligned, rising with the xy and yaw errors up to top_z.
+
+    A continuous function of the errors, so an expert that follows it needs no phase memory: it descends while
+    it is aligned and backs up when pushed off, without chattering between two modes.
+    """
+    rise = slope * max(0.0, xy_error - tol) + yaw_slope * max(0.0, yaw_err - 0.03)
+    return float(min(top_z, base_z + rise))
