@@ -72,6 +72,7 @@ class RoVerSelector(LeafSystem):
         control_period: float = 0.1,
         seed: int = 0,
         reselect_every_step: bool = False,
+        initial_gripper_closed: bool = False,
     ) -> None:
         super().__init__()
         self._cfg = config if config is not None else TtsConfig()
@@ -83,14 +84,24 @@ class RoVerSelector(LeafSystem):
         self._prm = self.DeclareAbstractInputPort("prm", AbstractValue.Make(PrmHandle()))
         self._state = self.DeclareVectorInputPort("state", STATE_DIM)
         self._seed = self.DeclareNumericParameter(BasicVector([float(check_seed(seed))]))
-        self._held = self.DeclareAbstractState(AbstractValue.Make(_Held()))
+        initial = hold_action(np.r_[np.zeros(6), 0.0, 1.0] if initial_gripper_closed else None)
+        self._held = self.DeclareAbstractState(AbstractValue.Make(_Held(action=initial)))
         self._selection = self.DeclareCacheEntry(
             "selection", _value_producer(self._calc_selection),
         )
         self.DeclareVectorOutputPort("action", ACTION_DIM, self._calc_action)
         self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(Diagnostics()),
                                        self._calc_diagnostics)
+        # The last executed gripper command as a one-hot [open, closed]: depends on the held state only, so it can
+        # feed the observation without an algebraic loop.
+        self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot,
+                                     prerequisites_of_calc={self.abstract_state_ticket(self._held_index())})
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
+
+    def _held_index(self):
+        from pydrake.systems.framework import AbstractStateIndex
+
+        return AbstractStateIndex(self._held)
 
     @property
     def config(self) -> TtsConfig:
@@ -109,6 +120,10 @@ class RoVerSelector(LeafSystem):
 
     def _calc_action(self, context, output) -> None:
         output.SetFromVector(self._current(context).action)
+
+    def _calc_onehot(self, context, output) -> None:
+        closed = context.get_abstract_state(self._held).get_value().action[-1] >= 0.0
+        output.SetFromVector([0.0, 1.0] if closed else [1.0, 0.0])
 
     def _calc_diagnostics(self, context, output) -> None:
         output.set_value(self._current(context).diagnostics)
@@ -187,7 +202,8 @@ class RoVerSelector(LeafSystem):
             "policy": 1e3 * props.timings.get("policy", 0.0),
             "pre_encode": 1e3 * (h.timings.get("pre_encode", 0.0) if h else 0.0),
             "expand": 1e3 * res.timings.get("expand", 0.0),
-            "score": 1e3 * res.timings.get("score", 0.0),
+            # The PRM input is pulled inside the first score call: keep its render/pre_encode out of "score".
+            "score": 1e3 * (res.timings.get("score", 0.0) - handle_box.get("eval_s", 0.0)),
         }
         diag = Diagnostics(tick=k, source="select", candidates=res.candidates, rewards=res.rewards,
                            directions=res.directions, parents=res.parents, chosen=res.chosen,
