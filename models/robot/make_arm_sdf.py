@@ -98,6 +98,34 @@ def revolute(name: str, parent: str, child: str, axis: str, lower: float, upper:
     </joint>"""
 
 
+def sphere_collision(name: str, r: float, pose: str, mu: float) -> str:
+    return f"""
+      <collision name="{name}">
+        <pose>{pose}</pose>
+        <geometry><sphere><radius>{r}</radius></sphere></geometry>
+        <drake:proximity_properties>
+          <drake:mu_dynamic>{mu}</drake:mu_dynamic>
+          <drake:mu_static>{mu}</drake:mu_static>
+          <drake:hunt_crossley_dissipation>3.0</drake:hunt_crossley_dissipation>
+        </drake:proximity_properties>
+      </collision>"""
+
+
+PAD_SPHERE_RADIUS = 0.005
+PAD_PROTRUSION = 0.001  # how far the pad spheres stand proud of the finger's inner face
+
+
+def pad_spheres(sign: int) -> str:
+    # Point contact between two boxes yields one contact point, about which a pinched block spins freely; a 2x3
+    # grid of small spheres on the inner face gives several points, so the grip resists torques like a real pad.
+    cx = sign * (PAD_SPHERE_RADIUS - PAD_PROTRUSION)
+    out = []
+    for i, y in enumerate((-0.01, 0.01)):
+        for j, z in enumerate((0.022, 0.040, 0.058)):
+            out.append(sphere_collision(f"pad_{i}{j}", PAD_SPHERE_RADIUS, f"{cx} 0 {z} 0 0 0".replace(" 0 ", f" {y} ", 1), 1.0))
+    return "".join(out)
+
+
 def finger(side: str, sign: int) -> str:
     # The finger's frame sits on the gripper's centre plane; q is the gap from that plane to the pad's inner face.
     t, w, h = 0.012, 0.03, 0.065
@@ -109,7 +137,7 @@ def finger(side: str, sign: int) -> str:
       <pose relative_to="gripper">0 0 0.05 0 0 0</pose>{inertial(m, h / 2, box_inertia(m, t, w, h), com_x=cx)}
       {box_visual("finger", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", DARK)}
       {box_visual("pad", pad, f"{sign * 0.0015} 0 {h - pad[2] / 2 - 0.002} 0 0 0", ORANGE)}
-      {box_collision("finger_collision", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", 1.0)}
+      {box_collision("finger_collision", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", 1.0)}{pad_spheres(sign)}
     </link>
     <joint name="{side}_finger_joint" type="prismatic">
       <parent>gripper</parent>

@@ -16,12 +16,13 @@ from rover_drake.station.station import (
     TABLE_SIZE_XY,
     TABLE_TOP_Z,
     build_station,
+    fix_action,
     get_plant,
     set_arm_positions,
 )
 
 __all__ = [
     "ACTION_DIM", "CONTROL_PERIOD", "MAX_ROTATION_STEP", "MAX_TRANSLATION_STEP", "POSE_DIM", "validate_action",
-    "Scenario", "load_scenario", "build_station", "get_plant", "set_arm_positions",
+    "Scenario", "load_scenario", "build_station", "fix_action", "get_plant", "set_arm_positions",
     "TABLE_TOP_Z", "TABLE_CENTER_XY", "TABLE_SIZE_XY", "RIGHT_WORKSPACE_X", "RIGHT_WORKSPACE_Y",
 ]

@@ -69,7 +69,7 @@ def build_arm_controller(name: str, arm_url: str, X_W_base: RigidTransform, q0, 
     builder = DiagramBuilder()
     target = builder.AddNamedSystem("ee_target", EndEffectorTarget(
         tcp_body_index, X_BT, X_WT0, control_period, max_lead_distance, max_lead_angle, finger_open, finger_closed,
-        initially_closed))
+        initially_closed, label=f"{name.removesuffix('_controller')} arm"))
     params = make_diff_ik_parameters(controller_plant, ik_time_step, q0)
     diff_ik = builder.AddNamedSystem("diff_ik", DifferentialInverseKinematicsIntegrator(
         controller_plant, tcp, ik_time_step, params))

@@ -43,8 +43,9 @@ class EndEffectorTarget(LeafSystem):
 
     def __init__(self, tcp_body_index, X_BT: RigidTransform, X_WT_initial: RigidTransform, control_period: float,
                  max_lead_distance: float, max_lead_angle: float, finger_open: float, finger_closed: float,
-                 initially_closed: bool = False):
+                 initially_closed: bool = False, label: str = "arm"):
         super().__init__()
+        self._label = label
         self._body_index = int(tcp_body_index)
         self._X_BT = RigidTransform(X_BT)
         self._period = float(control_period)
@@ -82,7 +83,7 @@ class EndEffectorTarget(LeafSystem):
         y[_TICKS] = np.floor(context.get_time() / self._period + 1e-6) + 1.0
         if not self._action.HasValue(context):
             return y  # unconnected: hold the pose and the gripper command
-        action = validate_action(self._action.Eval(context), name=f"{self.get_name()} action")
+        action = validate_action(self._action.Eval(context), name=f"{self._label} action")
         p, R = apply_action(x[_P], x[_R].reshape(3, 3), action)
         X_WB = self._poses.Eval(context)[self._body_index]
         X_WT = X_WB @ self._X_BT

@@ -113,7 +113,8 @@ def load_scenario(filename: typing.Union[str, Path, None] = None, data: typing.O
                   defaults: typing.Optional["Scenario"] = None) -> Scenario:
     """Loads a Scenario from a YAML file or string; with neither, the packaged `default_scenario.yaml`.
 
-    Fields missing from the YAML keep the values of `defaults` (the packaged default scenario when `defaults` is
+    Fields missing from the YAML keep the values of `defaults` (maps such as `cameras` merge key by key; lists such
+    as `directives` are replaced whole) (the packaged default scenario when `defaults` is
     None and a file or string is given). Raises ValueError naming the bad field, or the YAML syntax error.
     """
     if filename is not None and data is not None:

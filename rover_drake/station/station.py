@@ -16,6 +16,7 @@ from pydrake.multibody.tree import ScopedName
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
+from rover_drake.station.action import validate_action
 from rover_drake.station.arm_controller import ARM_JOINTS, FINGER_JOINTS, TCP_FRAME, build_arm_controller
 from rover_drake.station.arm_state import ArmStateReporter
 from rover_drake.station.parsing import make_parser, model_url
@@ -165,6 +166,15 @@ def build_station(scenario: Scenario | None = None, meshcat: Meshcat | None = No
 def get_plant(station: Diagram) -> MultibodyPlant:
     """The station's MultibodyPlant (named "plant")."""
     return station.GetSubsystemByName("plant")
+
+
+def fix_action(station: Diagram, station_context: Context, action, side: str = "right") -> np.ndarray:
+    """Validates `action` (ValueError on NaN/inf or a shape other than (7,)) and fixes it on `{side}.action`."""
+    if side not in ARMS:
+        raise ValueError(f"unknown arm {side!r}; expected one of {ARMS}")
+    value = validate_action(action, name=f"{side} arm action")
+    station.GetInputPort(f"{side}.action").FixValue(station_context, value)
+    return value
 
 
 def set_arm_positions(station: Diagram, station_context: Context, side: str, q, gripper_closed: bool | None = None):
