@@ -208,8 +208,10 @@ def run_loop_episode(
     seed: int = 0,
     max_steps: int | None = None,
     stop_on_success: bool = True,
+    stop_on_failure: bool = True,
     on_tick: Callable[[int, Any, Any], None] | None = None,
     simulator: Simulator | None = None,
+    realtime_rate: float = 0.0,
 ) -> EpisodeSummary:
     """Steps the loop one control tick at a time until success, failure or `max_steps` (default: the task's
     time limit), and returns the summary.
@@ -222,6 +224,7 @@ def run_loop_episode(
         max_steps = int(round(float(getattr(loop.task, "time_limit", 20.0)) / dt))
     if simulator is None:
         simulator = Simulator(loop.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
     loop.reset(context, seed)
     simulator.Initialize()
@@ -237,7 +240,7 @@ def run_loop_episode(
         if k > 0:
             success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
             failed = bool(loop.task.failed(loop.plant, plant_context, loop.scene))
-            if (success and stop_on_success) or failed:
+            if (success and stop_on_success) or (failed and stop_on_failure):
                 break
         diag = diag_port.Eval(context)  # the tick's selection (cached; the update reuses it)
         if diag.source == "select":
@@ -259,3 +262,45 @@ def run_loop_episode(
         tick_ms={k: v / max(n_select, 1) for k, v in sums.items()}, fallbacks=dict(diag.fallback_counts),
         rover=loop.rover, N=cfg.num_proposals, M=cfg.num_expansions, mode=cfg.mode,
     )
+
+
+def find_prm_checkpoint() -> "Path | None":
+    """The shipped PRM checkpoint folder (models/checkpoints/prm*/ with config.json + model.safetensors), if any.
+
+    `prm_small` wins when several exist, else the first by name.
+    """
+    from pathlib import Path
+
+    from rover_drake.paths import checkpoints_dir
+
+    try:
+        root = checkpoints_dir()
+    except FileNotFoundError:
+        return None
+    if not root.is_dir():
+        return None
+    found = sorted(p for p in root.glob("prm*") if (p / "config.json").is_file() and (p / "model.safetensors").is_file())
+    for p in found:
+        if p.name == "prm_small":
+            return Path(p)
+    return Path(found[0]) if found else None
+
+
+def default_prm(preset: str = "small", device: str | None = None, seed: int = 0) -> tuple[Any, str]:
+    """The PRM to use out of the box, and a sentence saying which one it is.
+
+    The shipped checkpoint when there is one; otherwise a freshly initialised (untrained) `preset` PRM, whose
+    scores carry no information: it exercises the loop and its timing, not RoVer's gains.
+    """
+    import torch
+
+    from rover_drake.prm.configuration_prm import PrmConfig
+    from rover_drake.prm.modeling_prm import RoverPrm
+
+    folder = find_prm_checkpoint()
+    if folder is not None:
+        return RoverPrm.from_pretrained(folder, device=device), f"trained PRM checkpoint {folder}"
+    torch.manual_seed(seed)
+    prm = RoverPrm(PrmConfig.preset(preset), device=device)
+    return prm, (f"an UNTRAINED '{preset}' PRM (no checkpoint under models/checkpoints/prm*/): its scores are "
+                 "random, so RoVer's choices here are uninformed")

@@ -25,9 +25,11 @@ CAMERAS = ("overhead", "wrist")
 
 
 def default_privileged(value: Any, scene: Any) -> dict:
-    """The privileged dict handed to scripted experts: whatever the `privileged` input carries, plus the scene."""
+    """The privileged dict handed to scripted experts: whatever the `privileged` input carries (a dict, e.g. from
+    PrivilegedObservation, which includes the scene), plus this system's own `scene` parameter when it is set."""
     out = dict(value) if isinstance(value, dict) else {"body_poses": value}
-    out["scene"] = scene
+    if scene is not None:
+        out["scene"] = scene
     return out
 
 

@@ -1,0 +1,43 @@
+"""RoVer in your own Drake diagram: a station, a base policy, a PRM, and the RoVerSelector between them."""
+
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from rover_drake.policies import ScriptedNoisyPolicy
+from rover_drake.prm.configuration_prm import PrmConfig
+from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.station import build_station, get_plant, load_scenario
+from rover_drake.systems import PolicySystem, PrivilegedObservation, PrmSystem, RoVerSelector
+from rover_drake.tasks import get_task
+from rover_drake.tts import TtsConfig
+
+task = get_task("pick_place")
+scene = task.sample_scene(seed=0, condition="seen")
+b = DiagramBuilder()
+station = b.AddSystem(build_station(task.add_to_scenario(load_scenario(), scene)))
+policy = b.AddSystem(PolicySystem(ScriptedNoisyPolicy(task, sigma=0.3), num_proposals=8))
+prm = b.AddSystem(PrmSystem(RoverPrm(PrmConfig.preset("small"))))  # or RoverPrm.from_pretrained(folder)
+selector = b.AddSystem(RoVerSelector(TtsConfig(num_proposals=8, num_expansions=24, mode="dg")))
+privileged = b.AddSystem(PrivilegedObservation(task, get_plant(station)))  # the scripted expert's extra inputs
+for sink in (policy, prm):
+    for cam in ("overhead", "wrist"):
+        b.Connect(station.GetOutputPort(f"{cam}.rgb_image"), sink.GetInputPort(cam))
+    b.Connect(station.GetOutputPort("right.state"), sink.GetInputPort("state"))
+b.Connect(station.GetOutputPort("plant_state"), privileged.GetInputPort("plant_state"))
+b.Connect(privileged.GetOutputPort("privileged"), policy.GetInputPort("privileged"))
+b.Connect(station.GetOutputPort("right.state"), selector.GetInputPort("state"))
+b.Connect(policy.GetOutputPort("proposals"), selector.GetInputPort("proposals"))
+b.Connect(prm.GetOutputPort("prm"), selector.GetInputPort("prm"))
+b.Connect(selector.GetOutputPort("action"), station.GetInputPort("right.action"))
+diagram = b.Build()
+
+simulator = Simulator(diagram)
+context = simulator.get_mutable_context()
+plant = get_plant(station)
+task.set_initial_state(plant, plant.GetMyMutableContextFromRoot(context), scene)
+privileged.set_scene(privileged.GetMyMutableContextFromRoot(context), scene)
+for system in (policy, prm):
+    system.set_instruction(system.GetMyMutableContextFromRoot(context), scene.instruction)
+simulator.AdvanceTo(2.0)
+diag = selector.GetOutputPort("diagnostics").Eval(selector.GetMyContextFromRoot(context))
+print(f"tick {diag.tick}: chose candidate {diag.chosen} of {len(diag.candidates)}, action {diag.action.round(3)}")
