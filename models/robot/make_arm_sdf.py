@@ -21,6 +21,7 @@ WHITE = "0.92 0.92 0.90 1"
 DARK = "0.18 0.19 0.21 1"
 BLUE = "0.10 0.35 0.80 1"
 ORANGE = "0.95 0.45 0.10 1"
+GREY = "0.45 0.47 0.50 1"
 
 FINGER_OPEN = 0.045  # per finger, metres from the gripper's centre plane to the pad's inner face
 FINGER_MIN = 0.001
@@ -135,7 +136,7 @@ def finger(side: str, sign: int) -> str:
     return f"""
     <link name="{side}_finger">
       <pose relative_to="gripper">0 0 0.05 0 0 0</pose>{inertial(m, h / 2, box_inertia(m, t, w, h), com_x=cx)}
-      {box_visual("finger", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", DARK)}
+      {box_visual("finger", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", GREY)}
       {box_visual("pad", pad, f"{sign * 0.0015} 0 {h - pad[2] / 2 - 0.002} 0 0 0", ORANGE)}
       {box_collision("finger_collision", (t, w, h), f"{cx} 0 {h / 2} 0 0 0", 1.0)}{pad_spheres(sign)}
     </link>

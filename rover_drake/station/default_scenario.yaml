@@ -26,12 +26,12 @@ cameras:
     name: overhead
     width: 128
     height: 128
-    focal: !FovDegrees {x: 60, y: 60}
+    focal: !FovDegrees {x: 56, y: 56}
     renderer_name: vtk
     X_PB:
       base_frame: world
-      translation: [1.1, -0.1, 1.65]
-      rotation: !Rpy {deg: [-142.0, 0.0, 90.0]}
+      translation: [1.3, -0.1, 1.85]
+      rotation: !Rpy {deg: [-137.4, 0.0, 88.8]}
   wrist:
     name: wrist
     width: 128

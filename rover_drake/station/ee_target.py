@@ -38,7 +38,8 @@ class EndEffectorTarget(LeafSystem):
 
     Inputs: `action` (7), `body_poses` (the plant's body poses). Outputs: `X_WE_desired` (RigidTransform),
     `finger_desired_state` (10: two finger position targets, then eight zero desired velocities for the arm's
-    joints and fingers), `gripper_onehot` (2: [1, 0] open, [0, 1] closed).
+    joints and fingers), `gripper_onehot` (2: [1, 0] open, [0, 1] closed; the last command applied, so it does not depend
+    on this tick's action).
     """
 
     def __init__(self, tcp_body_index, X_BT: RigidTransform, X_WT_initial: RigidTransform, control_period: float,
@@ -68,7 +69,10 @@ class EndEffectorTarget(LeafSystem):
         self.DeclareAbstractOutputPort("X_WE_desired", lambda: AbstractValue.Make(RigidTransform()),
                                        self._calc_pose, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("finger_desired_state", 10, self._calc_fingers, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot, prerequisites_of_calc=deps)
+        # The one-hot is the last command already applied ("closed = last command was close"), so an observation
+        # built from it has no direct feedthrough from this tick's action (no algebraic loop through a policy).
+        self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot,
+                                     prerequisites_of_calc={self.xd_ticket()})
 
     # -- the tick ---------------------------------------------------------------------------------------------
     def _tick_due(self, context, x) -> bool:
@@ -122,7 +126,8 @@ class EndEffectorTarget(LeafSystem):
         output.SetFromVector(value)
 
     def _calc_onehot(self, context, output: BasicVector):
-        output.SetFromVector(gripper_onehot(self._current(context)[_CLOSED] > 0.5))
+        stored = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector(gripper_onehot(stored[_CLOSED] > 0.5))
 
     # -- helpers for resets -----------------------------------------------------------------------------------
     def set_target(self, context, X_WT: RigidTransform, closed: bool | None = None) -> None:

@@ -8,7 +8,7 @@ cameras, then the exported ports, named `{instance}.{signal}`.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import MakeRenderEngineVtk, Meshcat, MeshcatVisualizer, RenderEngineVtkParams, SceneGraph
+from pydrake.geometry import LightParameter, MakeRenderEngineVtk, Meshcat, MeshcatVisualizer, RenderEngineVtkParams, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import AddWeld, AddModel, ModelDirective, ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
@@ -71,10 +71,18 @@ def _instance_indices(plant: MultibodyPlant, instance, joint_names):
     return q_idx, v_idx
 
 
+def render_engine_params() -> RenderEngineVtkParams:
+    """VTK with a soft camera headlight plus a key light from above the table, so shapes read in 3-D."""
+    return RenderEngineVtkParams(lights=[
+        LightParameter(type="directional", frame="camera", intensity=0.55, direction=[0.0, 0.0, 1.0]),
+        LightParameter(type="directional", frame="world", intensity=0.7, direction=[-0.3, 0.35, -1.0]),
+    ])
+
+
 def _add_camera(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph: SceneGraph, config: CameraConfig):
     renderer = config.renderer_name or "vtk"
     if not scene_graph.HasRenderer(renderer):
-        scene_graph.AddRenderer(renderer, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        scene_graph.AddRenderer(renderer, MakeRenderEngineVtk(render_engine_params()))
     config.renderer_name = renderer
     frame = resolve_frame(plant, config.X_PB.base_frame or "world")
     X_PB = frame.GetFixedPoseInBodyFrame() @ config.X_PB.GetDeterministicValue()

@@ -209,3 +209,11 @@ def test_wrong_size_action_raises(station):
     # Fixed on the port directly, Drake itself refuses a wrong size.
     with pytest.raises(RuntimeError, match="size=7"):
         station.GetInputPort("right.action").FixValue(context, np.zeros(6))
+
+
+def test_observations_do_not_feed_through_from_actions(station):
+    # A policy closes the loop right.state -> right.action; a feedthrough would make it an algebraic loop.
+    action = station.GetInputPort("right.action").get_index()
+    for name in ("right.state", "right.joint_state", "right.gripper_width", "overhead.rgb_image", "wrist.rgb_image",
+                 "body_poses", "plant_state"):
+        assert not station.HasDirectFeedthrough(action, station.GetOutputPort(name).get_index()), name
