@@ -217,3 +217,30 @@ def test_observations_do_not_feed_through_from_actions(station):
     for name in ("right.state", "right.joint_state", "right.gripper_width", "overhead.rgb_image", "wrist.rgb_image",
                  "body_poses", "plant_state"):
         assert not station.HasDirectFeedthrough(action, station.GetOutputPort(name).get_index()), name
+
+
+def test_out_of_reach_target_respects_limits_and_returns_at_once(station):
+    s = fresh(station)
+    plant = get_plant(station)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    s.run([1, 0, 0.3, 0, 0, 0, -1], 30)  # 60 cm forward: past the arm's reach
+    q = plant.GetPositions(plant.GetMyContextFromRoot(s.context))
+    assert np.all(q >= lower - 1e-3) and np.all(q <= upper + 1e-3)
+    far = s.state()
+    assert far[0] < 0.9  # stopped at the edge of the workspace
+    s.run([-1, 0, 0, 0, 0, 0, -1], 3)
+    s.run(ZERO, 5)
+    assert far[0] - s.state()[0] > 0.03  # no wound-up target to unwind first
+
+
+def test_left_arm_follows_its_own_action(station):
+    s = fresh(station)
+    left_port = station.GetInputPort("left.action")
+    before = station.GetOutputPort("left.joint_state").Eval(s.context)[:6].copy()
+    right_before = s.state()
+    left_port.FixValue(s.context, np.array([0, 1, 0, 0, 0, 0, 1.0]))
+    s.run(ZERO, 3)
+    after = station.GetOutputPort("left.joint_state").Eval(s.context)[:6]
+    assert np.linalg.norm(after - before) > 0.02
+    assert station.GetOutputPort("left.gripper_width").Eval(s.context)[0] < 0.01  # closed
+    assert np.linalg.norm(s.state()[:3] - right_before[:3]) < 1e-3  # the right arm did not move
