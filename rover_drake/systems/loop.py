@@ -255,7 +255,7 @@ def run_loop_episode(
         success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
         failed = bool(loop.task.failed(loop.plant, plant_context, loop.scene))
     wall = time.perf_counter() - wall0
-    diag = loop.selector.GetOutputPort("diagnostics").Eval(loop.selector.GetMyContextFromRoot(context))
+    diag = loop.selector.last_diagnostics(loop.selector.GetMyContextFromRoot(context))
     cfg = loop.config
     return EpisodeSummary(
         success=success, failed=failed, steps=steps, sim_s=float(context.get_time()), wall_s=wall,

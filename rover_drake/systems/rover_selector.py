@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from rover_drake.systems.common import (
     Diagnostics,
@@ -96,7 +96,11 @@ class RoVerSelector(LeafSystem):
         # feed the observation without an algebraic loop.
         self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot,
                                      prerequisites_of_calc={self.abstract_state_ticket(self._held_index())})
+        # The periodic event makes the simulator stop at every tick; the per-step event stores the tick's selection
+        # at the first simulator step that reaches the tick, whichever system's event brought it there (other
+        # systems' periods put their events a few ulps before k * dt), so it is computed once per tick.
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._update)
 
     def _held_index(self):
         from pydrake.systems.framework import AbstractStateIndex
@@ -121,6 +125,10 @@ class RoVerSelector(LeafSystem):
     def _calc_action(self, context, output) -> None:
         output.SetFromVector(self._current(context).action)
 
+    def last_diagnostics(self, context) -> Diagnostics:
+        """The diagnostics of the latest executed tick, read from the state (computes nothing)."""
+        return context.get_abstract_state(self._held).get_value().diagnostics
+
     def _calc_onehot(self, context, output) -> None:
         closed = context.get_abstract_state(self._held).get_value().action[-1] >= 0.0
         output.SetFromVector([0.0, 1.0] if closed else [1.0, 0.0])
@@ -128,9 +136,12 @@ class RoVerSelector(LeafSystem):
     def _calc_diagnostics(self, context, output) -> None:
         output.set_value(self._current(context).diagnostics)
 
-    def _update(self, context, state) -> None:
-        held = self._current(context)
-        state.get_mutable_abstract_state(self._held).set_value(copy.deepcopy(held))
+    def _update(self, context, state):
+        held = context.get_abstract_state(self._held).get_value()
+        if held.tick >= tick_index(context.get_time(), self._dt):
+            return EventStatus.DidNothing()
+        state.get_mutable_abstract_state(self._held).set_value(copy.deepcopy(self._selection.Eval(context).held))
+        return EventStatus.Succeeded()
 
     def _calc_selection(self, context, value) -> None:
         t_start = time.perf_counter()

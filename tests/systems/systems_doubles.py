@@ -17,13 +17,18 @@ class FakeStation(LeafSystem):
     Like the real station, the action read at tick t takes effect at t. `log` records (time, action) per tick.
     """
 
-    def __init__(self, dt=0.1, image_size=8, rpy=(0.0, 0.0, 0.0)):
+    def __init__(self, dt=0.1, image_size=8, rpy=(0.0, 0.0, 0.0), inner_period=None):
         super().__init__()
         self.log = []
+        self.inner_log = []
         self._act = self.DeclareVectorInputPort("right.action", 7)
         x0 = np.array([0.5, 0.0, 0.3, *rpy, 1.0, 0.0])
         self._x = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._step)
+        if inner_period is not None:
+            # Like the station's diff IK / plant: a faster event that reads the action and moves the state; its
+            # times k * inner_period land a few ulps away from the ticks' k * dt.
+            self.DeclarePeriodicDiscreteUpdateEvent(inner_period, 0.0, self._inner)
         self.DeclareStateOutputPort("right.state", self._x)
         self.render_calls = 0
         for name in ("overhead", "wrist"):
@@ -43,6 +48,13 @@ class FakeStation(LeafSystem):
 
     def _poses(self, context, output):
         output.set_value({"ee": context.get_discrete_state(self._x).get_value()[:3].copy()})
+
+    def _inner(self, context, discrete_state):
+        a = np.asarray(self._act.Eval(context), dtype=float)
+        self.inner_log.append((context.get_time(), a.copy()))
+        x = context.get_discrete_state(self._x).get_value().copy()
+        x[2] += 1e-5  # a drift, so the observation changes between inner steps
+        discrete_state.get_mutable_vector(self._x).SetFromVector(x)
 
     def _step(self, context, discrete_state):
         a = np.asarray(self._act.Eval(context), dtype=float)
@@ -110,10 +122,10 @@ class OraclePrm:
         return r, diff / np.maximum(n, 1e-12)[:, None]
 
 
-def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), **sel_kwargs):
+def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), inner_period=None, **sel_kwargs):
     """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector)."""
     b = DiagramBuilder()
-    st = b.AddNamedSystem("station", FakeStation(rpy=rpy))
+    st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
     pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed, privileged=False))
     sel = b.AddNamedSystem("selector", RoVerSelector(TtsConfig(num_proposals=N, num_expansions=M, mode=mode),
                                                       seed=seed, **sel_kwargs))

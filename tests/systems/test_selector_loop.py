@@ -36,6 +36,18 @@ def test_perception_cache_is_computed_once_per_tick(rover_run):
     assert st.render_calls == 2 * 10  # each camera rendered once per tick, shared by policy and PRM
 
 
+def test_once_per_tick_when_other_events_land_ulps_before_the_tick():
+    pol = TargetPolicy()
+    prm = OraclePrm(pol)
+    d, st, _, _, sel = build(pol, prm, N=4, M=8, inner_period=0.01)  # 30 * 0.01 < 3 * 0.1 in floating point
+    simulate(d, 0.95)
+    assert prm.pre_encode_calls == len(pol.calls) == len(st.log) == 10
+    # Every inner step inside tick k (from its first step at ~k * dt on) executed tick k's selection.
+    for t, a in st.inner_log:
+        k = int(np.floor(t / 0.1 + 1e-6))
+        assert np.array_equal(a, st.log[k][1]), t
+
+
 def test_selected_action_is_argmax_and_held_between_ticks(rover_run):
     pol, prm, st, sel, sim = rover_run
     diag = _diag(sim, sel)

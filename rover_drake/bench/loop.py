@@ -1,0 +1,92 @@
+"""`rover-drake bench loop`: the closed loop's tick breakdown and real-time factor, RoVer against the base policy.
+
+Setting: the pick-and-place scene, both 128x128 cameras, 10 Hz, the scripted noisy base policy, the small PRM
+(the shipped checkpoint when present; speed does not depend on the weights), N=8 proposals and M=24
+direction-guided expansions. The same run then drives the base policy alone (N=1, M=0, no PRM) over the same
+number of ticks, and reports the ratios. Both runs start with a short warm-up episode that is not timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import Any
+
+TIMING_KEYS = ("render", "policy", "pre_encode", "expand", "score", "total")
+
+
+def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
+               threads: int | None = 2, warmup_steps: int = 3) -> dict[str, Any]:
+    """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
+    import torch
+
+    from rover_drake.policies import ScriptedNoisyPolicy
+    from rover_drake.systems.loop import build_loop, default_prm, run_loop_episode
+    from rover_drake.tasks import get_task
+    from rover_drake.tts import TtsConfig
+
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    t = get_task(task)
+    scene = t.sample_scene(seed, "seen")
+    prm, prm_what = default_prm()
+    runs = {}
+    for name, rover in (("rover", True), ("base", False)):
+        loop = build_loop(t, scene, policy=ScriptedNoisyPolicy(t, sigma=0.3), prm=prm if rover else None,
+                          config=TtsConfig(num_proposals=N, num_expansions=M, mode=mode) if rover else None,
+                          rover=rover)
+        run_loop_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
+        s = run_loop_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
+        runs[name] = {"real_time_factor": s.real_time_factor, "wall_s": s.wall_s, "sim_s": s.sim_s,
+                      "steps": s.steps, "tick_ms": {k: s.tick_ms.get(k, 0.0) for k in TIMING_KEYS},
+                      "wall_ms_per_tick": 1e3 * s.wall_s / max(s.steps, 1), "N": s.N, "M": s.M}
+    rv, base = runs["rover"], runs["base"]
+    return {
+        "real_time_factor": rv["real_time_factor"],
+        "tick_ms": rv["tick_ms"],
+        "rover": rv,
+        "base": base,
+        "ratio": {
+            "wall_rover_over_base": rv["wall_s"] / base["wall_s"],
+            "real_time_factor_base_over_rover": base["real_time_factor"] / rv["real_time_factor"],
+            "tick_total_rover_over_base": rv["tick_ms"]["total"] / max(base["tick_ms"]["total"], 1e-9),
+        },
+        "target": {"real_time_factor_at_least": 1.0, "met": bool(rv["real_time_factor"] >= 1.0)},
+        "setting": {"task": task, "seed": seed, "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
+                    "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
+                    "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+                    "device": str(getattr(prm, "device", "cpu"))},
+    }
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", type=Path, default=None, help="write the report here (also printed)")
+    parser.add_argument("--task", default="pick_place")
+    parser.add_argument("--steps", type=int, default=50, help="control ticks per run (default 50 = 5 sim s)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--N", type=int, default=8)
+    parser.add_argument("--M", type=int, default=24)
+    parser.add_argument("--mode", choices=("dg", "random"), default="dg")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
+                        threads=args.threads)
+    text = json.dumps(report, indent=2)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    print(text)
+    rv = report["rover"]
+    print(f"RoVer N={rv['N']} M={rv['M']}: real-time factor {report['real_time_factor']:.2f}, tick "
+          f"{rv['tick_ms']['total']:.1f} ms; base alone {report['base']['real_time_factor']:.2f}x real time",
+          file=sys.stderr)
+    return 0
