@@ -7,7 +7,8 @@ the masses and the geometry agree.
 Kinematics (zero configuration: the arm points straight up from its mount):
   j1 yaw (z) -> j2 shoulder pitch (y) -> 0.40 m upper arm -> j3 elbow pitch (y) -> 0.20 m forearm -> j4 roll (z)
   -> 0.18 m -> j5 wrist pitch (y) -> 0.08 m -> j6 flange roll (z) -> gripper; a spherical wrist, KUKA style.
-The tool-centre point frame `tcp` sits between the finger pads, 0.20 m beyond the wrist centre. It is turned so that
+The eye-in-hand camera's housing sits on the palm's -y side (the station's default wrist camera is placed just in
+front of it, looking along the fingers). The tool-centre point frame `tcp` sits between the finger pads, 0.20 m beyond the wrist centre. It is turned so that
 the gripper pointing straight down, fingers closing along world y, reads as the identity (roll-pitch-yaw 0, 0, 0):
 the state's roll and pitch then stay far from the +-pi wrap in the usual top-down work.
 """
@@ -200,6 +201,8 @@ def arm_sdf() -> str:
       <pose relative_to="wrist3">0 0 0.03 0 0 0</pose>{inertial(0.6, 0.025, box_inertia(0.6, *palm))}
       {box_visual("palm", palm, "0 0 0.025 0 0 0", DARK)}
       {box_visual("stripe", (0.142, 0.052, 0.01), "0 0 0.01 0 0 0", BLUE)}
+      {box_visual("wrist_camera", (0.036, 0.022, 0.03), "0 -0.037 0.039 0 0 0", DARK)}
+      {cyl_visual("wrist_camera_lens", 0.007, 0.004, "0 -0.049 0.046 1.5708 0 0", BLUE)}
       {box_collision("palm_collision", palm, "0 0 0.025 0 0 0", 0.5)}
     </link>
     <frame name="tcp" attached_to="gripper">

@@ -6,11 +6,32 @@ import copy
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.schema import Rotation, Transform
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import CameraConfig
 
 from rover_drake.station.scenario import Scenario, load_scenario
 from rover_drake.station.station import build_station
+
+
+def look_at(eye, target) -> RotationMatrix:
+    """The camera orientation (Drake's: +z forward, +x right, +y down) at `eye` looking at `target`, world up +z."""
+    z = np.asarray(target, dtype=float) - np.asarray(eye, dtype=float)
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("look_at: the view direction must not be vertical")
+    x /= np.linalg.norm(x)
+    return RotationMatrix(np.column_stack([x, np.cross(z, x), z]))
+
+
+def side_view_camera(eye=(1.6, -1.3, 1.5), target=(0.3, 0.0, 0.95), fov_y: float = 50.0) -> CameraConfig:
+    """A world-fixed camera showing the whole robot and table from the front right (for documentation)."""
+    return CameraConfig(name="side", width=128, height=128, focal=CameraConfig.FovDegrees(y=fov_y),
+                        renderer_name="vtk",
+                        X_PB=Transform(base_frame="world", translation=np.asarray(eye, dtype=float),
+                                       rotation=Rotation(RollPitchYaw(look_at(eye, target)))))
 
 
 def _resized(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -44,10 +65,14 @@ def render_cameras(scenario: Scenario | None = None, width: int = 320, height: i
 
 
 def save_camera_pictures(out_dir: str | Path = "docs/images", scenario: Scenario | None = None, width: int = 320,
-                         height: int = 240, set_initial_state=None) -> list[Path]:
-    """Writes `{camera}.png` for each camera and `cameras.png` (side by side) into `out_dir`; returns the paths."""
+                         height: int = 240, set_initial_state=None, side_view: bool = True) -> list[Path]:
+    """Writes `{camera}.png` for each camera and `cameras.png` (side by side) into `out_dir`; returns the paths.
+
+    With `side_view`, also `robot.png`: the whole station from the front right (a camera the policies never see).
+    """
     import cv2  # only here: the station itself does not need OpenCV
 
+    scenario = copy.deepcopy(scenario if scenario is not None else load_scenario())
     images = render_cameras(scenario, width, height, set_initial_state=set_initial_state)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -63,4 +88,10 @@ def save_camera_pictures(out_dir: str | Path = "docs/images", scenario: Scenario
     path = out / "cameras.png"
     cv2.imwrite(str(path), cv2.cvtColor(np.hstack(row[:-1]), cv2.COLOR_RGB2BGR))
     paths.append(path)
+    if side_view:
+        scenario.cameras = {"side": side_view_camera()}
+        side = render_cameras(scenario, 2 * width, int(1.5 * height), set_initial_state=set_initial_state)["side"]
+        path = out / "robot.png"
+        cv2.imwrite(str(path), cv2.cvtColor(side, cv2.COLOR_RGB2BGR))
+        paths.append(path)
     return paths
