@@ -1,12 +1,12 @@
 # The default rover-drake station: the dual-arm robot (always added by build_station), a room, a table in front of
 # the robot, an overhead third-person camera and a wrist camera on the right gripper. Tasks append their objects to
-# `directives` (see rover_drake.tasks).
+# `directives` (see rover_drake.tasks); `scene_directives` holds the fixed scene.
 plant_config:
   time_step: 0.005
   discrete_contact_approximation: lagged
 control_period: 0.1
 ik_time_step: 0.01
-directives:
+scene_directives:
 - add_model:
     name: room
     file: package://rover_drake_models/scene/room.sdf
@@ -21,6 +21,7 @@ directives:
     child: table::table
     X_PC:
       translation: [0.6, 0.0, 0.75]
+directives: []
 cameras:
   overhead:
     name: overhead

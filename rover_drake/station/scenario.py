@@ -5,7 +5,9 @@ cameras as Drake `CameraConfig`s, and the robot's initial pose and controller se
 malformed YAML raise ValueError naming the problem.
 """
 
+import copy
 import dataclasses
+import functools
 import math
 import typing
 from pathlib import Path
@@ -30,10 +32,32 @@ def _default_plant_config() -> MultibodyPlantConfig:
 
 
 @dataclasses.dataclass
+class _PackagedObjects:
+    """The structured defaults, read from default_scenario.yaml so that file stays their one source."""
+
+    scene_directives: typing.List[ModelDirective] = dataclasses.field(default_factory=list)
+    cameras: typing.Dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
+
+
+@functools.lru_cache(maxsize=1)
+def _packaged_objects() -> _PackagedObjects:
+    return yaml_load_typed(schema=_PackagedObjects, filename=str(DEFAULT_SCENARIO_FILE),
+                           allow_yaml_with_no_schema=True)
+
+
+def _default_scene_directives() -> typing.List[ModelDirective]:
+    return copy.deepcopy(_packaged_objects().scene_directives)
+
+
+def _default_cameras() -> typing.Dict[str, CameraConfig]:
+    return copy.deepcopy(_packaged_objects().cameras)
+
+
+@dataclasses.dataclass
 class Scenario:
-    """Everything `build_station` needs. (No `from __future__ import annotations` in this module: Drake's YAML
-    reader needs real types in the field annotations.) Defaults equal `default_scenario.yaml` except for the scene and cameras,
-    which the YAML file supplies (a bare `Scenario()` has no table and no cameras)."""
+    """Everything `build_station` needs. A bare `Scenario()` equals `load_scenario()` (default_scenario.yaml).
+
+    (No `from __future__ import annotations` in this module: Drake's YAML reader needs real annotation types.)"""
 
     # The plant: a discrete time step and a SAP-family contact approximation.
     plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=_default_plant_config)
@@ -41,16 +65,20 @@ class Scenario:
     control_period: float = 0.1
     # The differential-IK integrator's Euler step (seconds).
     ik_time_step: float = 0.01
-    # Scene models (table, room, task objects) as Drake model directives; the robot itself is always added.
+    # The fixed scene (room, table) as Drake model directives; the robot itself is always added.
+    scene_directives: typing.List[ModelDirective] = dataclasses.field(default_factory=_default_scene_directives)
+    # Extra models, e.g. a task's objects (free bodies with default poses, or welded). A YAML list replaces the
+    # default one whole, so they live apart from the scene: overriding them keeps the table.
     directives: typing.List[ModelDirective] = dataclasses.field(default_factory=list)
     # Cameras by name; each exports `{name}.rgb_image`. X_PB.base_frame is "world" or a scoped frame name such as
-    # "right::gripper".
-    cameras: typing.Dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
+    # "right::gripper". In YAML, a camera's fields merge into the default camera of that name.
+    cameras: typing.Dict[str, CameraConfig] = dataclasses.field(default_factory=_default_cameras)
     # Initial joint positions (rad) of the arms, j1..j6.
+    # (Right: the gripper points down 20 cm over the table at (0.45, -0.2); left: parked up and aside.)
     initial_right_q: typing.List[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        default_factory=lambda: [0.11, 0.5489, 1.8948, 0.0013, 0.6981, 1.6793])
     initial_left_q: typing.List[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        default_factory=lambda: [0.5961, 0.04, 2.2481, 0.0011, 0.8536, 2.1657])
     # Whether each gripper starts closed.
     initial_right_gripper_closed: bool = False
     initial_left_gripper_closed: bool = False
@@ -113,17 +141,14 @@ def load_scenario(filename: typing.Union[str, Path, None] = None, data: typing.O
                   defaults: typing.Optional["Scenario"] = None) -> Scenario:
     """Loads a Scenario from a YAML file or string; with neither, the packaged `default_scenario.yaml`.
 
-    Fields missing from the YAML keep the values of `defaults` (maps such as `cameras` merge key by key; lists such
-    as `directives` are replaced whole) (the packaged default scenario when `defaults` is
-    None and a file or string is given). Raises ValueError naming the bad field, or the YAML syntax error.
+    Fields missing from the YAML keep the values of `defaults` (`Scenario()`, the packaged default, when None). Maps
+    such as `cameras` merge key by key; lists such as `directives` are replaced whole. Raises ValueError naming the bad field, or the YAML syntax error.
     """
     if filename is not None and data is not None:
         raise ValueError("load_scenario takes a filename or a data string, not both")
     if filename is None and data is None:
         filename = DEFAULT_SCENARIO_FILE
-        base = Scenario()
-    else:
-        base = defaults if defaults is not None else load_scenario()
+    base = defaults if defaults is not None else Scenario()
     if filename is not None:
         path = Path(filename)
         if not path.is_file():

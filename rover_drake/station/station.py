@@ -105,7 +105,8 @@ def build_station(scenario: Scenario | None = None, meshcat: Meshcat | None = No
     # The plant and the scene.
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     parser = make_parser(plant)
-    ProcessModelDirectives(ModelDirectives(directives=robot_directives() + list(scenario.directives)), plant, parser)
+    ProcessModelDirectives(ModelDirectives(
+        directives=robot_directives() + list(scenario.scene_directives) + list(scenario.directives)), plant, parser)
     arms = {side: plant.GetModelInstanceByName(side) for side in ARMS}
     if scenario.arm_gravity_compensation:
         for instance in arms.values():

@@ -19,7 +19,7 @@ def scenario_with_block():
       block:
         translation: [{BLOCK_XYZ[0]}, {BLOCK_XYZ[1]}, {BLOCK_XYZ[2]}]
 cameras:"""
-    text = DEFAULT_SCENARIO_FILE.read_text().replace("cameras:", block, 1)
+    text = DEFAULT_SCENARIO_FILE.read_text().replace("directives: []\ncameras:", "directives:\n" + block, 1)
     return load_scenario(data=text)
 
 

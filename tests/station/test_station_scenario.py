@@ -17,8 +17,9 @@ def test_default_scenario_loads():
     assert all(isinstance(c, CameraConfig) for c in s.cameras.values())
     assert max(c.width for c in s.cameras.values()) <= 128
     assert s.cameras["wrist"].X_PB.base_frame == "right::gripper"
-    names = [d.add_model.name for d in s.directives if d.add_model is not None]
-    assert "table" in names
+    names = [d.add_model.name for d in s.scene_directives if d.add_model is not None]
+    assert "table" in names and "room" in names
+    assert s.directives == []
     assert len(s.initial_right_q) == 6 and len(s.initial_left_q) == 6
 
 
@@ -34,7 +35,20 @@ def test_scenario_from_file_and_string(tmp_path):
     assert from_string.control_period == pytest.approx(0.05)
     assert set(from_string.cameras) == {"overhead", "wrist"}
     assert (from_string.cameras["overhead"].width, from_string.cameras["overhead"].height) == (64, 48)
-    assert len(from_string.directives) == len(load_scenario().directives)
+    assert len(from_string.scene_directives) == len(load_scenario().scene_directives)
+
+
+def test_bare_scenario_equals_the_packaged_default():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    assert yaml_dump_typed(Scenario()) == yaml_dump_typed(load_scenario())
+
+
+def test_overriding_directives_keeps_the_scene():
+    s = load_scenario(data="directives:\n- add_model:\n    name: extra\n"
+                           "    file: package://rover_drake_models/scene/table.sdf\n")
+    assert [d.add_model.name for d in s.directives] == ["extra"]
+    assert "table" in [d.add_model.name for d in s.scene_directives if d.add_model is not None]
 
 
 @pytest.mark.parametrize("text, words", [
