@@ -24,6 +24,10 @@ BLUE = "0.10 0.35 0.80 1"
 ORANGE = "0.95 0.45 0.10 1"
 GREY = "0.45 0.47 0.50 1"
 
+# Joint torque limits (N m). The arms are gravity-compensated, so these bound what the PD can add on top: they cap
+# the force with which a target pushed into the table presses on it, like a cobot's own force limit.
+EFFORT = (60.0, 60.0, 40.0, 15.0, 15.0, 10.0)
+
 FINGER_OPEN = 0.045  # per finger, metres from the gripper's centre plane to the pad's inner face
 FINGER_MIN = 0.001
 
@@ -210,12 +214,12 @@ def arm_sdf() -> str:
     </frame>""")
 
     joints = [
-        revolute("j1", "base", "shoulder", "0 0 1", -3.05, 3.05, 150, 3.14, 2000, 120),
-        revolute("j2", "shoulder", "upper_arm", "0 1 0", -2.3, 2.3, 150, 3.14, 3000, 150),
-        revolute("j3", "upper_arm", "forearm", "0 1 0", -2.7, 2.7, 150, 3.14, 1500, 80),
-        revolute("j4", "forearm", "wrist1", "0 0 1", -3.05, 3.05, 28, 3.9, 300, 12),
-        revolute("j5", "wrist1", "wrist2", "0 1 0", -2.4, 2.4, 28, 3.9, 300, 12),
-        revolute("j6", "wrist2", "wrist3", "0 0 1", -3.05, 3.05, 28, 3.9, 100, 4),
+        revolute("j1", "base", "shoulder", "0 0 1", -3.05, 3.05, EFFORT[0], 3.14, 2000, 120),
+        revolute("j2", "shoulder", "upper_arm", "0 1 0", -2.3, 2.3, EFFORT[1], 3.14, 3000, 150),
+        revolute("j3", "upper_arm", "forearm", "0 1 0", -2.7, 2.7, EFFORT[2], 3.14, 1500, 80),
+        revolute("j4", "forearm", "wrist1", "0 0 1", -3.05, 3.05, EFFORT[3], 3.9, 300, 12),
+        revolute("j5", "wrist1", "wrist2", "0 1 0", -2.4, 2.4, EFFORT[4], 3.9, 300, 12),
+        revolute("j6", "wrist2", "wrist3", "0 0 1", -3.05, 3.05, EFFORT[5], 3.9, 100, 4),
     ]
     weld = """
     <joint name="gripper_weld" type="fixed">
