@@ -31,6 +31,10 @@ COLORS = {
 DENSITY_BLOCK = 600.0  # kg/m^3, light wood
 DENSITY_PLASTIC = 1000.0  # kg/m^3, bowls and buttons
 MU = 1.0
+# Point contact: without dissipation Drake's "lagged" solver lets a resting light box creep into the table; this
+# stiffness and Hunt-Crossley dissipation keep a resting block within 0.5 mm of its rest pose.
+POINT_STIFFNESS = 1.0e4  # N/m
+DISSIPATION = 10.0  # s/m
 
 # Block shapes: (kind, dimensions). Box dims are full sizes (x, y, z); the cuboid's narrow side is x.
 BLOCK_SHAPES = {
@@ -103,6 +107,8 @@ def _proximity() -> str:
     return (
         "<drake:proximity_properties>"
         f"<drake:mu_dynamic>{MU}</drake:mu_dynamic><drake:mu_static>{MU}</drake:mu_static>"
+        f"<drake:point_contact_stiffness>{POINT_STIFFNESS:g}</drake:point_contact_stiffness>"
+        f"<drake:hunt_crossley_dissipation>{DISSIPATION:g}</drake:hunt_crossley_dissipation>"
         "</drake:proximity_properties>"
     )
 
@@ -126,6 +132,18 @@ def _shape_pair(name: str, pose, geom: str, rgb) -> str:
         f'<collision name="{name}">{p}{geom}{_proximity()}</collision>'
         f'<visual name="{name}_visual">{p}{geom}{_material(rgb)}</visual>'
     )
+
+
+def _feet(radius: float, z_bottom: float, n: int = 8, r: float = 0.002) -> str:
+    """Small collision spheres on the rim of a flat round bottom. A lone cylinder face on the table gets one
+    point contact, which lets it wobble on its rim for ever; the feet give the rim several contacts that damp it."""
+    out = []
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        pose = (((radius - r) * math.cos(a)), ((radius - r) * math.sin(a)), z_bottom + r, 0, 0, 0)
+        out.append(f'<collision name="foot_{k}"><pose>{_fmt(pose)}</pose><geometry><sphere><radius>{r:g}</radius>'
+                   f"</sphere></geometry>{_proximity()}</collision>")
+    return "".join(out)
 
 
 def _sdf(model: str, body: str) -> str:
@@ -154,6 +172,7 @@ def write_hex_mesh(path: Path, R: float, h: float) -> None:
 def block_sdf(shape: str, color: str) -> str:
     kind, dims = BLOCK_SHAPES[shape]
     rgb = COLORS[color]
+    feet = ""
     if kind == "box":
         m = DENSITY_BLOCK * dims[0] * dims[1] * dims[2]
         inertia, geom = _box_inertia(m, dims), _geom_box(dims)
@@ -161,13 +180,14 @@ def block_sdf(shape: str, color: str) -> str:
         r, h = dims
         m = DENSITY_BLOCK * math.pi * r * r * h
         inertia, geom = _cyl_inertia(m, r, h), _geom_cyl(r, h)
+        feet = _feet(r, -h / 2)
     else:
         R, h = dims
         m = DENSITY_BLOCK * 1.5 * math.sqrt(3) * R * R * h
         inertia = _hex_inertia(m, R, h)
         mesh = "<mesh><uri>hex_prism.obj</uri><drake:declare_convex/></mesh>"
         geom = f"<geometry>{mesh}</geometry>"
-    body = f'<link name="body">{_inertial(m, inertia)}{_shape_pair("shape", (0, 0, 0, 0, 0, 0), geom, rgb)}</link>'
+    body = f'<link name="body">{_inertial(m, inertia)}{_shape_pair("shape", (0, 0, 0, 0, 0, 0), geom, rgb)}{feet}</link>'
     return _sdf(f"{shape}_{color}", body)
 
 
@@ -204,7 +224,7 @@ def bowl_sdf(size: str, color: str) -> str:
             r, h = dims
             m = DENSITY_PLASTIC * math.pi * r * r * h
             parts.append((pose, m, _cyl_inertia(m, r, h)))
-            shapes.append(_shape_pair("bottom", pose, _geom_cyl(r, h), rgb))
+            shapes.append(_shape_pair("bottom", pose, _geom_cyl(r, h), rgb) + _feet(r, 0.0, n=12))
         else:
             m = DENSITY_PLASTIC * dims[0] * dims[1] * dims[2]
             parts.append((pose, m, _box_inertia(m, dims)))

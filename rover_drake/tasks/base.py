@@ -154,7 +154,7 @@ class Task:
                 continue
             body = plant.GetBodyByName(obj.body, inst)
             plant.SetFreeBodyPose(plant_context, body, obj.transform())
-            plant.SetFreeBodySpatialVelocity(body, _zero_velocity(), plant_context)
+            plant.SetFreeBodySpatialVelocity(plant_context, body, _zero_velocity())
 
     def object_states(self, plant, plant_context, scene: Scene) -> dict:
         """name -> {"position" [3], "rpy" [3], "velocity" [3] (linear, world)} of each object's body."""

@@ -39,19 +39,26 @@ def wrap_angle(a: float) -> float:
     return float(math.pi - (math.pi - a) % (2 * math.pi))
 
 
-def grasp_yaw(object_yaw: float, symmetry: float, current_yaw: float) -> float:
-    """The top-down gripper yaw, in (-pi/2, pi/2], that closes the fingers along the object's x axis.
+# The top-down yaws the experts use: the wrist's last joint (j6, limits +-3.05 rad) sits at about 1.7 rad at yaw 0
+# and turns opposite to the yaw, so yaws below about -1.3 rad (less the shoulder's turn) run it into its limit.
+# Any window pi long holds one of the two finger-symmetric yaws of every grasp.
+YAW_WINDOW = (-0.5, math.pi - 0.5)
+
+
+def grasp_yaw(object_yaw: float, symmetry: float, current_yaw: float, window=YAW_WINDOW) -> float:
+    """The top-down gripper yaw, in `window`, that closes the fingers along the object's x axis.
 
     Fingers close along the gripper's y axis, so yaw = object_yaw - pi/2, modulo the object's yaw `symmetry`
-    (0 for a round object: any yaw) and modulo pi (the two fingers are alike). Among those, the one nearest
-    `current_yaw`, so the wrist turns as little as possible.
+    (0 for a round object: any yaw) and modulo pi (the two fingers are alike). Among those in the window, the
+    one nearest `current_yaw`, so the wrist turns as little as possible.
     """
+    lo, hi = window
     if symmetry <= 0:
-        return float(np.clip(wrap_angle(current_yaw), -math.pi / 2, math.pi / 2))
+        return float(np.clip(current_yaw, lo, hi))
     base = object_yaw - math.pi / 2
-    cands = np.array([wrap_angle(base + k * symmetry + m * math.pi) for k in range(-6, 7) for m in (0, 1)])
-    cands = cands[(cands > -math.pi / 2 - 1e-9) & (cands <= math.pi / 2 + 1e-9)]
-    return float(cands[np.argmin(np.abs([wrap_angle(c - current_yaw) for c in cands]))])
+    cands = np.array([base + k * symmetry + m * math.pi for k in range(-8, 9) for m in range(-3, 4)])
+    cands = cands[(cands >= lo) & (cands < hi)]
+    return float(cands[np.argmin(np.abs(cands - current_yaw))])
 
 
 def yaw_error(ee_rpy, target_yaw: float) -> float:

@@ -14,7 +14,7 @@ Conditions (regions in `rover_drake/tasks/regions.py`, colours and shapes in `ca
 Block yaws are uniform in [-pi, pi).
 
 Success: the target block's centre is inside the target square, it rests on the table (its centre no higher than
-its largest half-extent + 1 cm above the top), it is still (speed < 5 cm/s) and the gripper no longer touches it.
+its largest half-extent + 5 mm above the top), it is still (speed < 5 cm/s) and the gripper no longer touches it.
 Failure: a block falls off or below the table.
 """
 
@@ -85,7 +85,7 @@ class PickPlace(Task):
         """Centre inside the square, and resting on the table (not held above it)."""
         half = catalog.TARGET_SIZE / 2
         d = np.asarray(block_xyz[:2]) - np.asarray(square_xyz[:2])
-        low = block_xyz[2] <= TABLE_TOP_Z + max(catalog.BLOCK_EXTENTS[shape]) / 2 + 0.01
+        low = block_xyz[2] <= TABLE_TOP_Z + max(catalog.BLOCK_EXTENTS[shape]) / 2 + 0.005
         return bool(np.all(np.abs(d) <= half) and low)
 
     def success(self, plant, plant_context, scene: Scene) -> bool:

@@ -1,0 +1,123 @@
+"""`rover-drake collect`: record scripted-expert demonstrations in the episode format (rover_drake/data/README.md).
+
+    rover-drake collect --task pick_place --condition seen --episodes 50 --out demos/pick_place_seen --seed 0
+
+Episode i runs scene seed S + i. Each finished episode is renamed into place whole, so an interrupted run leaves
+only complete episodes, and running the same command again resumes with the first index not yet done.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from rover_drake.data.writer import done_indices, open_dataset, write_episode, write_rejected
+
+
+@dataclass
+class CollectSummary:
+    out: Path
+    attempted: int = 0  # episodes run by this call
+    kept: int = 0  # episodes written by this call
+    skipped: int = 0  # indices already done by an earlier run
+    successes: int = 0
+    kept_indices: list = field(default_factory=list)
+
+
+def episode_meta(result, index: int, control_period: float) -> dict:
+    """The meta.json of one episode (see format.META_KEYS), from a recorded EpisodeResult."""
+    return {
+        "index": int(index),
+        "task": result.task,
+        "condition": result.condition,
+        "seed": int(result.seed),
+        "instruction": result.instruction,
+        "steps": int(result.num_steps),
+        "success": bool(result.success),
+        "failed": bool(result.failed),
+        "sim_time": float(result.sim_time),
+        "control_period": float(control_period),
+        "image_size": list(result.image_size) if result.image_size else None,
+        "scene": result.scene.to_dict(),
+    }
+
+
+def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
+            scenario=None, progress: bool = True) -> CollectSummary:
+    """Run the scripted expert on seeds seed .. seed + episodes - 1 and write the episodes into `out`.
+
+    Only successful episodes are kept unless `keep_failed`; a failed one leaves an `episode_i.rejected.json`
+    record (success false) so that a resumed run does not redo it. Raises ValueError if `out` holds a dataset
+    with another task, condition, seed or image size.
+    """
+    from rover_drake.station import load_scenario
+    from rover_drake.tasks import get_task
+    from rover_drake.tasks.episode import run_episode
+
+    t = get_task(task)
+    t.check_condition(condition)
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if scenario is None:
+        scenario = load_scenario()
+    for cam in ("overhead", "wrist"):
+        if cam not in scenario.cameras:
+            raise ValueError(f"the scenario has no {cam!r} camera; the episode format records both 'overhead' "
+                             "and 'wrist' images")
+    cam = scenario.cameras["overhead"]
+    image_size = [int(cam.height), int(cam.width)]
+    wrist = scenario.cameras["wrist"]
+    if [int(wrist.height), int(wrist.width)] != image_size:
+        raise ValueError(f"the overhead ({image_size}) and wrist ({[wrist.height, wrist.width]}) cameras must have "
+                         "the same image size")
+    root = open_dataset(out, {"task": task, "condition": condition, "seed": seed, "image_size": image_size})
+    done = done_indices(root)
+    summary = CollectSummary(out=root)
+    todo = [i for i in range(episodes) if i not in done]
+    summary.skipped = episodes - len(todo)
+    bar = tqdm(todo, desc=f"collect {task}/{condition}", unit="ep", disable=not progress)
+    for i in bar:
+        result = run_episode(t, condition, seed + i, scenario=scenario, render=True, record=True)
+        meta = episode_meta(result, i, scenario.control_period)
+        summary.attempted += 1
+        summary.successes += int(result.success)
+        if result.success or keep_failed:
+            write_episode(root, i, meta, result.steps)
+            summary.kept += 1
+            summary.kept_indices.append(i)
+        else:
+            write_rejected(root, i, meta)
+        bar.set_postfix(success=f"{summary.successes}/{summary.attempted}")
+    return summary
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from rover_drake.tasks import TASK_NAMES
+    from rover_drake.tasks.base import CONDITIONS
+
+    parser.add_argument("--task", required=True, choices=TASK_NAMES)
+    parser.add_argument("--condition", default="seen", choices=CONDITIONS)
+    parser.add_argument("--episodes", type=int, required=True, help="episodes to run (seeds S .. S+E-1)")
+    parser.add_argument("--out", required=True, help="output folder (created; a rerun resumes it)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed S: episode i uses seed S+i")
+    parser.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
+    parser.add_argument("--scenario", default=None, help="station scenario YAML (default: the packaged one)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = None
+    if args.scenario:
+        from rover_drake.station import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    s = collect(args.task, args.condition, args.episodes, args.out, seed=args.seed, keep_failed=args.keep_failed,
+                scenario=scenario, progress=not args.quiet)
+    print(f"{s.out}: ran {s.attempted} episodes ({s.successes} successful), kept {s.kept}, "
+          f"{s.skipped} already done")
+    return 0
