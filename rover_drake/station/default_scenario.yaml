@@ -27,12 +27,12 @@ cameras:
     name: overhead
     width: 128
     height: 128
-    focal: !FovDegrees {x: 56, y: 56}
+    focal: !FovDegrees {x: 55, y: 55}
     renderer_name: vtk
     X_PB:
       base_frame: world
-      translation: [1.3, -0.1, 1.85]
-      rotation: !Rpy {deg: [-137.4, 0.0, 88.8]}
+      translation: [1.0, -0.3, 1.75]
+      rotation: !Rpy {deg: [-147.8, 0.0, 75.5]}
   wrist:
     name: wrist
     width: 128

@@ -25,6 +25,7 @@ SUPPORTED_CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
 
 ARMS = ("left", "right")
 ARM_DOF = 6
+FINGER_TRAVEL = 0.05  # the finger joints' upper limit (models/robot/arm.sdf), m
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -129,6 +130,10 @@ def _check(scenario: Scenario) -> Scenario:
         q = getattr(scenario, f"initial_{side}_q")
         if len(q) != ARM_DOF or not all(math.isfinite(float(v)) for v in q):
             raise ValueError(f"initial_{side}_q must be {ARM_DOF} finite joint angles (rad); got {q!r}")
+    if not (0.0 <= scenario.finger_closed < scenario.finger_open <= FINGER_TRAVEL):
+        raise ValueError(f"finger targets must satisfy 0 <= finger_closed < finger_open <= {FINGER_TRAVEL} m "
+                         f"(per finger); got finger_closed={scenario.finger_closed}, "
+                         f"finger_open={scenario.finger_open}")
     for key, cam in scenario.cameras.items():
         if cam.name != key:
             raise ValueError(f"cameras.{key}.name is {cam.name!r}; it must equal its key {key!r}")

@@ -63,6 +63,8 @@ def test_overriding_directives_keeps_the_scene():
     ("initial_right_q: [0.0, 1.0]", ["initial_right_q"]),
     ("cameras:\n  top:\n    name: other", ["cameras.top"]),
     ("- 1\n- 2", ["mapping"]),
+    ("finger_open: 0.2", ["finger_open"]),
+    ("finger_closed: 0.05", ["finger_closed"]),
 ])
 def test_bad_yaml_names_the_problem(text, words):
     with pytest.raises(ValueError) as info:
