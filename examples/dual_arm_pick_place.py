@@ -35,12 +35,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--meshcat", action="store_true", help="live 3-D view in Meshcat (runs at real time)")
     p.add_argument("--video", type=Path, default=None, help="write an MP4 of both cameras side by side")
     p.add_argument("--html", type=Path, default=None, help="write a Meshcat replay as one HTML file")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads for the PRM (default 1)")
     return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     import numpy as np
+    import torch
+
+    torch.set_num_threads(args.threads)
 
     from rover_drake.policies import ScriptedNoisyPolicy
     from rover_drake.systems.loop import build_loop, default_prm, run_loop_episode

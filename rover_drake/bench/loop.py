@@ -21,7 +21,7 @@ TIMING_KEYS = ("render", "policy", "pre_encode", "expand", "score", "total")
 
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
-               threads: int | None = 2, warmup_steps: int = 3) -> dict[str, Any]:
+               threads: int | None = 1, warmup_steps: int = 3) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -74,7 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--N", type=int, default=8)
     parser.add_argument("--M", type=int, default=24)
     parser.add_argument("--mode", choices=("dg", "random"), default="dg")
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch CPU threads (default 1: the loop is sequential, and with 2 OpenMP threads on a "
+                             "busy 2-core machine the PRM slows down many times over)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,17 +7,15 @@ import shutil
 from pathlib import Path
 
 
-def loop_graphviz(task: str = "pick_place", seed: int = 0, max_depth: int = 1) -> str:
-    """The Graphviz source of the default RoVer loop for `task` (station drawn `max_depth` levels deep)."""
+def build_default_loop(task: str = "pick_place", seed: int = 0):
+    """The default RoVer loop for `task`, with a tiny untrained PRM (the structure does not depend on weights)."""
     from rover_drake.prm.configuration_prm import PrmConfig
     from rover_drake.prm.modeling_prm import RoverPrm
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 
     t = get_task(task)
-    # The structure does not depend on the weights: a tiny untrained PRM keeps this fast.
-    loop = build_loop(t, t.sample_scene(seed, "seen"), prm=RoverPrm(PrmConfig.preset("tiny")))
-    return loop.diagram.GetGraphvizString(max_depth=max_depth)
+    return build_loop(t, t.sample_scene(seed, "seen"), prm=RoverPrm(PrmConfig.preset("tiny")))
 
 
 def write_diagram(out_dir: str | Path, task: str = "pick_place", name: str = "rover_loop") -> list[Path]:
@@ -27,9 +25,10 @@ def write_diagram(out_dir: str | Path, task: str = "pick_place", name: str = "ro
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    diagram = build_default_loop(task).diagram
     written = []
     for suffix, depth in (("", 1), ("_full", 2)):
-        src = loop_graphviz(task, max_depth=depth)
+        src = diagram.GetGraphvizString(max_depth=depth)
         dot_path = out / f"{name}{suffix}.dot"
         dot_path.write_text(src)
         written.append(dot_path)

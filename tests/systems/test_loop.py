@@ -1,0 +1,107 @@
+"""The closed loop on the real station: structure, the per-tick cache with a real PRM, and the observation."""
+
+import numpy as np
+import pytest
+
+from rover_drake.policies import ScriptedNoisyPolicy
+from rover_drake.prm.configuration_prm import PrmConfig
+from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.systems.loop import build_loop, run_loop_episode
+from rover_drake.tasks import get_task
+from rover_drake.tts import TtsConfig
+
+
+class CountingPrm:
+    """A real (tiny, untrained) RoverPrm that counts its pre_encode and score calls."""
+
+    def __init__(self):
+        import torch
+
+        torch.manual_seed(0)
+        self.prm = RoverPrm(PrmConfig.preset("tiny", image_size=128, patch_size=16))
+        self.pre_encode_calls = 0
+        self.score_sizes = []
+
+    def pre_encode(self, obs):
+        self.pre_encode_calls += 1
+        return self.prm.pre_encode(obs)
+
+    def score(self, cache, actions):
+        self.score_sizes.append(len(actions))
+        return self.prm.score(cache, actions)
+
+
+@pytest.fixture(scope="module")
+def run():
+    task = get_task("pick_place")
+    scene = task.sample_scene(0, "seen")
+    prm = CountingPrm()
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, sigma=0.3), prm=prm,
+                      config=TtsConfig(num_proposals=4, num_expansions=8))
+    summary = run_loop_episode(loop, seed=1, max_steps=5, stop_on_success=False)
+    return loop, prm, summary
+
+
+def test_loop_has_the_expected_subsystems_and_connections(run):
+    loop, _, _ = run
+    names = {s.get_name() for s in loop.diagram.GetSystems()}
+    assert {"station", "policy", "prm", "rover_selector", "privileged"} <= names
+    conn = {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(), src.get_output_port(j).get_name())
+            for (dst, i), (src, j) in loop.diagram.connection_map().items()}
+    assert conn[("station", "right.action")] == ("rover_selector", "action")
+    assert conn[("rover_selector", "proposals")] == ("policy", "proposals")
+    assert conn[("rover_selector", "prm")] == ("prm", "prm")
+    for sink in ("policy", "prm"):
+        assert conn[(sink, "overhead")] == ("station", "overhead.rgb_image")
+        assert conn[(sink, "wrist")] == ("station", "wrist.rgb_image")
+    assert conn[("policy", "privileged")] == ("privileged", "privileged")
+
+
+def test_real_prm_encodes_once_per_tick_and_scores_in_one_batch(run):
+    loop, prm, summary = run
+    assert summary.steps == 5
+    assert prm.pre_encode_calls == 5
+    assert prm.score_sizes == [4, 12] * 5
+    assert set(summary.tick_ms) == {"render", "policy", "pre_encode", "expand", "score", "total"}
+    assert summary.tick_ms["pre_encode"] > 0 and summary.tick_ms["score"] > 0
+
+
+def test_base_loop_sees_the_same_observation_as_the_task_runner():
+    """The loop's observation (PolicySystem + PrivilegedObservation) equals the tasks' EpisodeRunner.observe()."""
+    from rover_drake.tasks.episode import EpisodeRunner
+
+    task = get_task("pick_place")
+    scene = task.sample_scene(3, "seen")
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, sigma=0.0), rover=False)
+    context = loop.create_context(seed=0)
+    props = loop.policy_system.GetOutputPort("proposals").Eval(loop.policy_system.GetMyContextFromRoot(context))
+    theirs = EpisodeRunner(task, scene).observe()
+    ours = props.obs
+    assert np.allclose(ours["state"], theirs["state"], atol=1e-6)
+    for cam in ("overhead", "wrist"):
+        # Same scene and poses; two separately built render engines may differ in a few edge pixels.
+        differ = np.any(ours[cam] != theirs[cam], axis=2)
+        assert ours[cam].shape == theirs[cam].shape == (128, 128, 3) and differ.mean() < 0.01
+    assert ours["instruction"] == theirs["instruction"] == scene.instruction
+    assert np.allclose(props.actions[0, 0], task.expert_action(scene, theirs))
+    action = loop.diagram.GetOutputPort("action").Eval(context)
+    assert np.allclose(action, task.expert_action(scene, theirs))
+
+
+def test_rover_needs_a_prm():
+    task = get_task("pick_place")
+    with pytest.raises(ValueError, match="needs a prm"):
+        build_loop(task, task.sample_scene(0, "seen"))
+
+
+def test_write_diagram(tmp_path):
+    import shutil
+
+    from rover_drake.systems.diagram_files import write_diagram
+
+    paths = write_diagram(tmp_path)
+    dot = (tmp_path / "rover_loop.dot").read_text()
+    assert "rover_selector" in dot and "policy" in dot and "prm" in dot
+    if shutil.which("dot"):
+        assert (tmp_path / "rover_loop.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+    assert len(paths) in (2, 4)
