@@ -8,7 +8,8 @@ Kinematics (zero configuration: the arm points straight up from its mount):
   j1 yaw (z) -> j2 shoulder pitch (y) -> 0.40 m upper arm -> j3 elbow pitch (y) -> 0.20 m forearm -> j4 roll (z)
   -> 0.18 m -> j5 wrist pitch (y) -> 0.08 m -> j6 flange roll (z) -> gripper; a spherical wrist, KUKA style.
 The eye-in-hand camera's housing sits on the palm's -y side (the station's default wrist camera is placed just in
-front of it, looking along the fingers). The tool-centre point frame `tcp` sits between the finger pads, 0.20 m beyond the wrist centre. It is turned so that
+front of it, looking along the fingers). The tool-centre point frame `tcp` sits between the finger pads, 0.20 m beyond
+the wrist centre. It is turned so that
 the gripper pointing straight down, fingers closing along world y, reads as the identity (roll-pitch-yaw 0, 0, 0):
 the state's roll and pitch then stay far from the +-pi wrap in the usual top-down work.
 """
@@ -97,7 +98,8 @@ def revolute(name: str, parent: str, child: str, axis: str, lower: float, upper:
       <child>{child}</child>
       <axis>
         <xyz>{axis}</xyz>
-        <limit><lower>{lower}</lower><upper>{upper}</upper><effort>{effort}</effort><velocity>{velocity}</velocity></limit>
+        <limit><lower>{lower}</lower><upper>{upper}</upper>
+          <effort>{effort}</effort><velocity>{velocity}</velocity></limit>
         <dynamics><damping>0.5</damping></dynamics>
       </axis>
       <drake:controller_gains p="{kp}" d="{kd}"/>
@@ -128,7 +130,7 @@ def pad_spheres(sign: int) -> str:
     out = []
     for i, y in enumerate((-0.01, 0.01)):
         for j, z in enumerate((0.022, 0.040, 0.058)):
-            out.append(sphere_collision(f"pad_{i}{j}", PAD_SPHERE_RADIUS, f"{cx} 0 {z} 0 0 0".replace(" 0 ", f" {y} ", 1), 1.0))
+            out.append(sphere_collision(f"pad_{i}{j}", PAD_SPHERE_RADIUS, f"{cx} {y} {z} 0 0 0", 1.0))
     return "".join(out)
 
 
@@ -150,7 +152,8 @@ def finger(side: str, sign: int) -> str:
       <child>{side}_finger</child>
       <axis>
         <xyz>{sign} 0 0</xyz>
-        <limit><lower>{FINGER_MIN}</lower><upper>{FINGER_OPEN + 0.005}</upper><effort>40</effort><velocity>0.2</velocity></limit>
+        <limit><lower>{FINGER_MIN}</lower><upper>{FINGER_OPEN + 0.005}</upper>
+          <effort>40</effort><velocity>0.2</velocity></limit>
         <dynamics><damping>2.0</damping></dynamics>
       </axis>
       <drake:controller_gains p="1000" d="100"/>

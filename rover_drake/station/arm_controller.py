@@ -58,7 +58,8 @@ def build_arm_controller(name: str, arm_url: str, X_W_base: RigidTransform, q0, 
                          initially_closed: bool) -> Diagram:
     """One arm's controller Diagram.
 
-    Inputs: `action` (7), `body_poses` (the station plant's), `robot_state` (12: the arm's measured q, v). Outputs: `desired_state` (16: the arm instance's PD
+    Inputs: `action` (7), `body_poses` (the station plant's), `robot_state` (12: the arm's measured q, v).
+    Outputs: `desired_state` (16: the arm instance's PD
     targets [q j1..j6, q fingers, v = 0]), `gripper_onehot` (2). Subsystems: `ee_target` (EndEffectorTarget),
     `diff_ik` (DifferentialInverseKinematicsIntegrator).
     """

@@ -38,8 +38,8 @@ class EndEffectorTarget(LeafSystem):
 
     Inputs: `action` (7), `body_poses` (the plant's body poses). Outputs: `X_WE_desired` (RigidTransform),
     `finger_desired_state` (10: two finger position targets, then eight zero desired velocities for the arm's
-    joints and fingers), `gripper_onehot` (2: [1, 0] open, [0, 1] closed; the last command applied, so it does not depend
-    on this tick's action).
+    joints and fingers), `gripper_onehot` (2: [1, 0] open, [0, 1] closed; the last command applied, so it does not
+    depend on this tick's action).
     """
 
     def __init__(self, tcp_body_index, X_BT: RigidTransform, X_WT_initial: RigidTransform, control_period: float,

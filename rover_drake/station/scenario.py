@@ -147,7 +147,8 @@ def load_scenario(filename: typing.Union[str, Path, None] = None, data: typing.O
     """Loads a Scenario from a YAML file or string; with neither, the packaged `default_scenario.yaml`.
 
     Fields missing from the YAML keep the values of `defaults` (`Scenario()`, the packaged default, when None). Maps
-    such as `cameras` merge key by key; lists such as `directives` are replaced whole. Raises ValueError naming the bad field, or the YAML syntax error.
+    such as `cameras` merge key by key; lists such as `directives` are replaced whole. Raises ValueError naming the
+    bad field, or the YAML syntax error.
     """
     if filename is not None and data is not None:
         raise ValueError("load_scenario takes a filename or a data string, not both")

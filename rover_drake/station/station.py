@@ -8,7 +8,14 @@ cameras, then the exported ports, named `{instance}.{signal}`.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import LightParameter, MakeRenderEngineVtk, Meshcat, MeshcatVisualizer, RenderEngineVtkParams, SceneGraph
+from pydrake.geometry import (
+    LightParameter,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import AddWeld, AddModel, ModelDirective, ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
