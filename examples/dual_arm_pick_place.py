@@ -30,6 +30,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--mode", choices=("dg", "random"), default="dg", help="direction-guided or Gaussian expansion")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
     p.add_argument("--sigma", type=float, default=0.1, help="expansion magnitude scale (sigma_base)")
+    p.add_argument("--refine", type=int, default=0, help="extra refinement rounds around the current best")
     p.add_argument("--policy-sigma", type=float, default=0.3, help="pose noise of the scripted base policy")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: task time limit)")
     p.add_argument("--meshcat", action="store_true", help="live 3-D view in Meshcat (runs at real time)")
@@ -61,7 +62,7 @@ def main(argv=None) -> int:
         prm, what = default_prm()
         print(f"PRM: {what}", file=sys.stderr)
         config = TtsConfig(num_proposals=args.N, num_expansions=args.M, mode=args.mode,
-                           alpha=math.radians(args.alpha), sigma=args.sigma)
+                           alpha=math.radians(args.alpha), sigma=args.sigma, refine_rounds=args.refine)
 
     meshcat = None
     if args.meshcat or args.html:

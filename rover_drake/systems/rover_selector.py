@@ -184,10 +184,10 @@ class RoVerSelector(LeafSystem):
         def score(cands):
             # The PRM input is pulled lazily: Best-of-1 without expansion never encodes.
             if "h" not in handle_box:
+                t = time.perf_counter()  # HasValue already evaluates a connected port: time both
                 if not self._prm.HasValue(context):
                     raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or use "
                                      "N = 1, M = 0 (the base policy alone)")
-                t = time.perf_counter()
                 handle_box["h"] = self._prm.Eval(context)
                 handle_box["eval_s"] = time.perf_counter() - t
             return handle_box["h"].score(cands)
