@@ -1,0 +1,39 @@
+"""The shipped examples run end to end (a few ticks) and print what they promise."""
+
+import json
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+@pytest.fixture()
+def example_module():
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        import dual_arm_pick_place
+
+        yield dual_arm_pick_place
+    finally:
+        sys.path.remove(str(EXAMPLES))
+
+
+def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_module, tmp_path, capsys):
+    video = tmp_path / "run.mp4"
+    assert example_module.main(["--max-steps", "3", "--N", "2", "--M", "4", "--video", str(video)]) == 0
+    out = capsys.readouterr()
+    lines = [line for line in out.out.splitlines() if line.strip()]
+    assert len(lines) == 1
+    summary = json.loads(lines[0])
+    assert {"success", "steps", "wall_s", "sim_s", "tick_ms"} <= set(summary)
+    assert summary["steps"] == 3 and summary["N"] == 2 and summary["M"] == 4
+    assert "PRM:" in out.err  # says which PRM it used (trained checkpoint or untrained)
+    assert video.stat().st_size > 1000
+
+
+def test_custom_diagram_example_runs(capsys):
+    runpy.run_path(str(EXAMPLES / "custom_diagram.py"), run_name="__main__")
+    assert "chose candidate" in capsys.readouterr().out
