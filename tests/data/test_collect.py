@@ -1,0 +1,97 @@
+"""`rover-drake collect` in the real station: atomic episodes, resume after an interruption, the reader."""
+
+import json
+
+import numpy as np
+import pytest
+
+import rover_drake.data.collect as collect_mod
+from rover_drake.data.collect import collect
+from rover_drake.data.format import TMP_PREFIX
+from rover_drake.data.reader import EpisodeDataset
+
+TASK, COND = "push_button", "seen"  # the shortest expert episodes (about 10 ticks)
+
+
+def test_collect_interrupt_resume_and_read(tmp_path, monkeypatch):
+    out = tmp_path / "demos"
+    real_write = collect_mod.write_episode
+    calls = []
+
+    def write_then_die(root, index, meta, arrays):
+        calls.append(index)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # killed while writing the second episode
+        return real_write(root, index, meta, arrays)
+
+    monkeypatch.setattr(collect_mod, "write_episode", write_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        collect(TASK, COND, 3, out, seed=10, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["dataset.json", "episode_000000"]
+    first = (out / "episode_000000" / "steps.npz").stat().st_mtime_ns
+    # What a hard kill leaves behind: a temp folder holding a partial episode.
+    (out / f"{TMP_PREFIX}000001_4242").mkdir()
+    (out / f"{TMP_PREFIX}000001_4242" / "steps.npz").write_bytes(b"partial")
+
+    monkeypatch.setattr(collect_mod, "write_episode", real_write)
+    summary = collect(TASK, COND, 3, out, seed=10, progress=False)
+    assert (summary.skipped, summary.attempted, summary.kept) == (1, 2, 2)
+    assert sorted(p.name for p in out.iterdir()) == ["dataset.json", "episode_000000", "episode_000001",
+                                                     "episode_000002"]
+    assert (out / "episode_000000" / "steps.npz").stat().st_mtime_ns == first  # finished work is kept as is
+    again = collect(TASK, COND, 3, out, seed=10, progress=False)
+    assert (again.skipped, again.attempted) == (3, 0)
+
+    ds = EpisodeDataset(out)
+    assert len(ds) == 3
+    for i, ep in enumerate(ds):
+        m = ep.meta
+        assert (m["task"], m["condition"], m["seed"], m["success"]) == (TASK, COND, 10 + i, True)
+        assert m["image_size"] == [128, 128] and m["instruction"] == m["scene"]["instruction"]
+        a = ep.arrays()
+        T = m["steps"]
+        assert a["overhead"].shape == (T, 128, 128, 3) and a["wrist"].shape == (T, 128, 128, 3)
+        assert a["overhead"].std() > 5 and a["wrist"].std() > 5  # real pictures, not blanks
+        assert np.all(np.abs(a["action"]) <= 1) and np.all(a["action"][:, 6] == 1.0)  # the expert presses closed
+        np.testing.assert_allclose(a["time"], np.arange(T) * 0.1, atol=1e-9)
+    samples = list(ds.iter_steps())
+    assert len(samples) == ds.num_steps
+    assert {"overhead", "wrist", "state", "instruction", "time", "action", "episode", "step"} <= set(samples[0])
+
+    # The same seed reproduces the recorded episode exactly.
+    from rover_drake.tasks.episode import run_episode
+
+    replay = run_episode(TASK, COND, 11, record=True)
+    np.testing.assert_array_equal(replay.steps["state"], ds[1].arrays()["state"])
+    np.testing.assert_array_equal(replay.steps["wrist"], ds[1].arrays()["wrist"])
+
+    with pytest.raises(ValueError, match="holds a different dataset.*seed: folder has 10, this run 11"):
+        collect(TASK, COND, 3, out, seed=11, progress=False)
+
+
+def test_failed_expert_episodes_are_recorded_not_kept(tmp_path, monkeypatch):
+    from rover_drake.tasks.episode import run_episode as real_run
+
+    # A two-tick limit: the expert cannot finish, so the episode fails.
+    monkeypatch.setattr("rover_drake.tasks.episode.run_episode",
+                        lambda *a, **k: real_run(*a, **{**k, "max_steps": 2}))
+    s = collect(TASK, COND, 1, tmp_path / "a", seed=0, progress=False)
+    assert (s.kept, s.successes) == (0, 0)
+    rec = json.loads((tmp_path / "a" / "episode_000000.rejected.json").read_text())
+    assert rec["success"] is False and rec["steps"] == 2
+    assert len(EpisodeDataset(tmp_path / "a")) == 0
+    s = collect(TASK, COND, 1, tmp_path / "b", seed=0, keep_failed=True, progress=False)
+    assert s.kept == 1 and EpisodeDataset(tmp_path / "b")[0].meta["success"] is False
+    assert len(EpisodeDataset(tmp_path / "b", only_successful=True)) == 0
+
+
+def test_cli_parses_and_checks_names(tmp_path, capsys):
+    from rover_drake.cli import main
+
+    assert main(["collect", "--task", TASK, "--episodes", "1", "--out", str(tmp_path / "c"), "--quiet"]) == 0
+    assert "kept 1" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["collect", "--task", "pick", "--episodes", "1", "--out", str(tmp_path / "d")])
+    assert main(["collect", "--task", "push_button", "--condition", "unseen_object", "--episodes", "1",
+                 "--out", str(tmp_path / "e")]) == 2
+    assert "no condition 'unseen_object'" in capsys.readouterr().err
