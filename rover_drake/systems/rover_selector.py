@@ -39,6 +39,23 @@ class _Held:
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
     counts: dict = field(default_factory=lambda: {k: 0 for k in FALLBACK_KEYS})
 
+    def __deepcopy__(self, memo):
+        # Drake clones abstract state at every simulator step; the arrays inside are frozen (read-only) when
+        # stored, so sharing them is safe and keeps a step's clone cheap.
+        return _Held(self.tick, self.action, self.chunk, self.chunk_start, self.chunk_frame, self.diagnostics,
+                     dict(self.counts))
+
+
+def _freeze(held: _Held) -> _Held:
+    """Makes every array a stored _Held refers to read-only (see _Held.__deepcopy__)."""
+    arrays = [held.action, held.chunk]
+    d = held.diagnostics
+    arrays += [d.candidates, d.rewards, d.directions, d.parents, d.action]
+    for a in arrays:
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return held
+
 
 @dataclass
 class _Selection:
@@ -140,7 +157,7 @@ class RoVerSelector(LeafSystem):
         held = context.get_abstract_state(self._held).get_value()
         if held.tick >= tick_index(context.get_time(), self._dt):
             return EventStatus.DidNothing()
-        state.get_mutable_abstract_state(self._held).set_value(copy.deepcopy(self._selection.Eval(context).held))
+        state.get_mutable_abstract_state(self._held).set_value(_freeze(copy.deepcopy(self._selection.Eval(context).held)))
         return EventStatus.Succeeded()
 
     def _calc_selection(self, context, value) -> None:
