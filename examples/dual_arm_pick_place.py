@@ -94,6 +94,8 @@ def main(argv=None) -> int:
     out = {"task": args.task, "condition": args.condition, "seed": args.seed, "instruction": scene.instruction,
            **summary.as_dict()}
     print(json.dumps(out))
+    if args.meshcat and sys.stdin.isatty():
+        input("Meshcat stays up until you press Enter ...")
     return 0
 
 

@@ -200,7 +200,7 @@ class EpisodeSummary:
                 "sim_s": round(self.sim_s, 4), "wall_s": round(self.wall_s, 4),
                 "real_time_factor": round(self.real_time_factor, 4),
                 "tick_ms": {k: round(v, 3) for k, v in self.tick_ms.items()}, "fallbacks": dict(self.fallbacks),
-                "rover": self.rover, "N": self.N, "M": self.M, "mode": self.mode}
+                "rover": self.rover, "N": self.N, "M": self.M, "mode": self.mode if self.rover else "none"}
 
 
 def run_loop_episode(
