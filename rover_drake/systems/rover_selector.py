@@ -69,13 +69,16 @@ class RoVerSelector(LeafSystem):
     Input ports: `proposals` (abstract `Proposals`, from PolicySystem), `prm` (abstract `PrmHandle`, from
     PrmSystem; may stay unconnected when N = 1 and M = 0), `state` (vector 8, the arm state, for local-frame
     conversion and the hold fallback).
-    Output ports: `action` (vector 7, world frame) and `diagnostics` (abstract `Diagnostics`).
+    Output ports: `action` (vector 7, world frame), `diagnostics` (abstract `Diagnostics`) and `gripper_onehot`
+    (2, the last executed gripper command; no feedthrough, for observers that must not depend on this tick).
 
     Timing: at each control tick t_k the `action` output is computed from the inputs at t_k (so a controller that
-    samples it at t_k executes the selection made from the observation at t_k: no one-tick lag). A periodic
-    unrestricted update at t_k, which Drake runs before any discrete update and from the same pre-update Context,
-    stores the result (one computation, shared through a cache entry), and between ticks the output returns the
-    stored action: it is held. Only the selection pulls the policy and the PRM, so they run once per tick.
+    samples it at t_k executes the selection made from the observation at t_k: no one-tick lag). An unrestricted
+    update at the first simulator step of the tick (per-step, plus a periodic event so that the simulator stops at
+    every t_k), which Drake runs before any discrete update and from the same pre-update Context, stores the result
+    (one computation, shared through a cache entry); from then until the next tick the output returns the stored
+    action: it is held. Only the selection pulls the policy and the PRM, so they run once per tick. The tick index
+    is floor(t / dt + 1e-6), so events that other systems' periods put a few ulps before k * dt count as tick k.
 
     Candidates: local-frame proposals are rotated to the world frame first; chunked proposals are expanded and
     scored by their first action, and the chosen chunk then executes step by step (its later steps converted with
