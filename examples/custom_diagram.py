@@ -8,6 +8,7 @@ from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.modeling_prm import RoverPrm
 from rover_drake.station import build_station, get_plant, load_scenario
 from rover_drake.systems import PolicySystem, PrivilegedObservation, PrmSystem, RoVerSelector
+from rover_drake.systems.loop import connect_observation
 from rover_drake.tasks import get_task
 from rover_drake.tts import TtsConfig
 
@@ -18,17 +19,16 @@ station = b.AddSystem(build_station(task.add_to_scenario(load_scenario(), scene)
 policy = b.AddSystem(PolicySystem(ScriptedNoisyPolicy(task, sigma=0.3), num_proposals=8))
 prm = b.AddSystem(PrmSystem(RoverPrm(PrmConfig.preset("small"))))  # or RoverPrm.from_pretrained(folder)
 selector = b.AddSystem(RoVerSelector(TtsConfig(num_proposals=8, num_expansions=24, mode="dg")))
-privileged = b.AddSystem(PrivilegedObservation(task, get_plant(station)))  # the scripted expert's extra inputs
-for sink in (policy, prm):
-    for cam in ("overhead", "wrist"):
-        b.Connect(station.GetOutputPort(f"{cam}.rgb_image"), sink.GetInputPort(cam))
-    b.Connect(station.GetOutputPort("right.state"), sink.GetInputPort("state"))
-b.Connect(station.GetOutputPort("plant_state"), privileged.GetInputPort("plant_state"))
-b.Connect(privileged.GetOutputPort("privileged"), policy.GetInputPort("privileged"))
+connect_observation(b, station, policy)  # cameras + right.state
+connect_observation(b, station, prm)
 b.Connect(station.GetOutputPort("right.state"), selector.GetInputPort("state"))
 b.Connect(policy.GetOutputPort("proposals"), selector.GetInputPort("proposals"))
 b.Connect(prm.GetOutputPort("prm"), selector.GetInputPort("prm"))
 b.Connect(selector.GetOutputPort("action"), station.GetInputPort("right.action"))
+# The scripted expert also reads object poses (a learned policy would not need this):
+privileged = b.AddSystem(PrivilegedObservation(task, get_plant(station)))
+b.Connect(station.GetOutputPort("plant_state"), privileged.GetInputPort("plant_state"))
+b.Connect(privileged.GetOutputPort("privileged"), policy.GetInputPort("privileged"))
 diagram = b.Build()
 
 simulator = Simulator(diagram)

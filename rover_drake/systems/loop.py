@@ -134,11 +134,8 @@ def build_loop(
     if rover:
         prm_sys = builder.AddNamedSystem("prm", PrmSystem(prm, control_period=dt))
     for sink in (pol, prm_sys):
-        if sink is None:
-            continue
-        for cam in CAMERAS:
-            builder.Connect(station.GetOutputPort(f"{cam}.rgb_image"), sink.GetInputPort(cam))
-        builder.Connect(state_port, sink.GetInputPort("state"))
+        if sink is not None:
+            connect_observation(builder, station, sink, state_port)
     builder.Connect(state_port, sel.GetInputPort("state"))
     builder.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
     if prm_sys is not None:
@@ -153,6 +150,15 @@ def build_loop(
     return RoverLoop(diagram=diagram, station=station, plant=plant, policy_system=pol, selector=sel,
                      prm_system=prm_sys, privileged_system=priv, task=task, scene=scene, config=config,
                      control_period=dt)
+
+
+def connect_observation(builder: DiagramBuilder, station, sink, state_port=None) -> None:
+    """Connects the station's cameras (`overhead`, `wrist`) and arm state to the same-named inputs of `sink`
+    (a PolicySystem or PrmSystem); `state_port` overrides the station's `right.state`."""
+    for cam in CAMERAS:
+        builder.Connect(station.GetOutputPort(f"{cam}.rgb_image"), sink.GetInputPort(cam))
+    builder.Connect(state_port if state_port is not None else station.GetOutputPort("right.state"),
+                    sink.GetInputPort("state"))
 
 
 def _observed_state_port(builder, station, plant, selector):
