@@ -81,7 +81,8 @@ def main(argv=None) -> int:
     if args.html:
         meshcat.StartRecording(frames_per_second=1.0 / loop.control_period * 3)
     summary = run_loop_episode(loop, seed=args.seed, max_steps=args.max_steps,
-                               on_tick=record if args.video else None, realtime_rate=1.0 if args.meshcat else 0.0)
+                               on_tick=record if args.video else None, realtime_rate=1.0 if args.meshcat else 0.0,
+                               progress=sys.stderr.isatty())
     if args.html:
         meshcat.StopRecording()
         meshcat.PublishRecording()

@@ -218,12 +218,14 @@ def run_loop_episode(
     on_tick: Callable[[int, Any, Any], None] | None = None,
     simulator: Simulator | None = None,
     realtime_rate: float = 0.0,
+    progress: bool = False,
 ) -> EpisodeSummary:
     """Steps the loop one control tick at a time until success, failure or `max_steps` (default: the task's
     time limit), and returns the summary.
 
     `on_tick(k, loop, context)` is called at each tick time before the tick's action runs (the selection is
     computed there once and reused by the update; e.g. record the cameras from `loop.diagram` outputs).
+    `progress` shows a tqdm bar over the ticks on stderr.
     """
     dt = loop.control_period
     if max_steps is None:
@@ -240,8 +242,15 @@ def run_loop_episode(
     n_select = 0
     success = failed = False
     steps = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_steps, desc="episode", unit="tick", leave=False)
     wall0 = time.perf_counter()
     for k in range(max_steps):
+        if bar is not None and k > 0:
+            bar.update(1)
         simulator.AdvanceTo(k * dt)  # stops at tick k before its events: the pre-update Context
         if k > 0:
             success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
@@ -261,6 +270,8 @@ def run_loop_episode(
         success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
         failed = bool(loop.task.failed(loop.plant, plant_context, loop.scene))
     wall = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
     diag = loop.selector.last_diagnostics(loop.selector.GetMyContextFromRoot(context))
     cfg = loop.config
     return EpisodeSummary(
