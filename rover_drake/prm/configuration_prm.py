@@ -50,7 +50,7 @@ class PrmConfig:
     dir_dim: int = POSE_DIM
     # --- anchor-centered sampling (paper Sec. 3.2) ---
     sigma_base: float = 0.1
-    k_adapt: float = 1.0
+    k_adapt: float = 0.5  # with k=0.5 about 60% of "better" samples are closer than the anchor, all "worse" farther
     sigma_min: float = 0.01
     num_better: int = 2
     num_worse: int = 2
@@ -64,6 +64,7 @@ class PrmConfig:
     epochs: int = 20
     warmup_steps: int = 100
     seed: int = 0
+    train_share_prefix: bool = True  # run each observation's prefix once per batch (exact; see RoverPrm.forward)
     preset_name: str = "small"
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -141,9 +142,9 @@ class PrmConfig:
             "small": dict(),
             "tiny": dict(
                 hidden_size=64, num_layers=2, num_heads=4, dropout=0.0, image_size=32, patch_size=8,
-                vision_width=32, vision_layers=1, vision_heads=2, resampler_depth=1, resampler_dim_head=16,
-                resampler_heads=2, text_max_len=24, text_width=32, text_layers=1, text_heads=2,
-                text_embed_dim=32, batch_size=32, lr=1e-3, warmup_steps=20,
+                vision_width=32, vision_layers=1, vision_heads=2, resampler_latents=2, resampler_depth=1,
+                resampler_dim_head=16, resampler_heads=2, text_max_len=24, text_width=32, text_layers=1,
+                text_heads=2, text_embed_dim=32, batch_size=32, lr=3e-3, warmup_steps=20,
             ),
         }
         if name not in presets:

@@ -169,7 +169,10 @@ class RoverPrm(nn.Module):
         self.direction_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, cfg.dir_dim))
         self.register_buffer("image_mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("image_std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
-        self.apply(self._init_weights)
+        # GPT-2 init (std 0.02) inside the backbone; the small input/output MLPs keep PyTorch's fan-in init, whose
+        # larger scale keeps reward gradients alive at the start (a 0.02-init 3-layer head starts ~constant).
+        self.blocks.apply(self._init_weights)
+        nn.init.normal_(self.wpe.weight, std=0.02)
         if cfg.freeze_vision:
             freeze_module(self.vision)
         if cfg.freeze_text:
@@ -327,19 +330,46 @@ class RoverPrm(nn.Module):
         return self._heads(x[:, 0], x[:, 1])
 
     # --------------------------------------------------------------- forward
-    def forward(self, obs_batch: Mapping[str, Any], actions: Any) -> tuple[torch.Tensor, torch.Tensor]:
-        """Full uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6].
+    def forward(self, obs_batch: Mapping[str, Any], actions: Any,
+                share_prefix: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6].
 
-        Every (observation, candidate) pair runs the whole sequence through the transformer.
+        Default: every (observation, candidate) pair runs its whole sequence through the transformer.
+        `share_prefix=True` runs each observation's prefix once and its K suffixes against it (the same function,
+        differentiable, ~(P + 3K) / (25K) of the cost; dropout masks in the prefix are then shared by the K).
         """
         prefix = self.encode_observation(obs_batch, batched=True)
         b = prefix.shape[0]
         a = validate_actions(actions, batch_shape=(b,)).to(self.device)
         k = a.shape[1]
         suffix = self._suffix_embeds(self.action_encode(a))  # [B, K, 3, H]
-        prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
-        reward, direction = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
+        if share_prefix:
+            reward, direction = self._transformer_shared(prefix, suffix.reshape(b * k, 3, -1), k)
+        else:
+            prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
+            reward, direction = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
         return reward.view(b, k), direction.view(b, k, -1)
+
+    def _transformer_shared(self, prefix: torch.Tensor, suffix: torch.Tensor,
+                            k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """prefix [B, P, H] once, suffix [B*K, 3, H] attending to its observation's prefix keys/values."""
+        p = prefix.shape[1]
+        mask = torch.ones(3, p + 3, dtype=torch.bool, device=prefix.device)
+        mask[:, p:] = torch.ones(3, 3, dtype=torch.bool, device=prefix.device).tril()
+        xp, xs = prefix, suffix
+        for i, block in enumerate(self.blocks):
+            qp, kp, vp = block.qkv(xp)
+            qs, ks, vs = block.qkv(xs)
+            kp_k = kp.repeat_interleave(k, dim=0)
+            vp_k = vp.repeat_interleave(k, dim=0)
+            drop = block.dropout if self.training else 0.0
+            att_s = F.scaled_dot_product_attention(qs, torch.cat([kp_k, ks], 2), torch.cat([vp_k, vs], 2),
+                                                   attn_mask=mask, dropout_p=drop)
+            xs = block.finish(xs, att_s)
+            if i < len(self.blocks) - 1:  # the last layer's prefix output feeds nothing
+                xp = block.finish(xp, F.scaled_dot_product_attention(qp, kp, vp, is_causal=True, dropout_p=drop))
+        xs = self.ln_f(xs[:, -2:])
+        return self._heads(xs[:, 0], xs[:, 1])
 
     # ------------------------------------------------------- perception cache
     def _weights_version(self) -> int:

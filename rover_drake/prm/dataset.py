@@ -1,0 +1,143 @@
+"""Per-tick training samples for the PRM: (observation, expert action), from demonstrations or synthetic.
+
+`PrmSteps` keeps the subsampled ticks in memory as arrays (images stay uint8). Demonstrations come from
+`rover_drake.data.EpisodeDataset` (the `collect` output, docs/interfaces.md); `synthetic_steps` builds a problem
+whose answer is known (the expert action is a fixed function of the state, drawn into the images too), for tests
+and for `train-prm --synthetic`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class PrmSteps:
+    """Ticks in observation form: images [N, S, S, 3] uint8, state [N, 8], expert action [N, 7]."""
+
+    overhead: np.ndarray
+    wrist: np.ndarray
+    state: np.ndarray
+    action: np.ndarray
+    instruction_ids: np.ndarray  # [N] index into `instructions`
+    instructions: list[str]
+    episode: np.ndarray  # [N] episode index (for splitting by episode)
+
+    def __post_init__(self) -> None:
+        n = len(self.state)
+        for name in ("overhead", "wrist", "action", "instruction_ids", "episode"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"PrmSteps.{name} has {len(getattr(self, name))} rows, state has {n}")
+        if n and (self.overhead.dtype != np.uint8 or self.overhead.ndim != 4 or self.overhead.shape[-1] != 3):
+            raise ValueError(f"overhead images must be uint8 [N, S, S, 3], got {self.overhead.dtype} "
+                             f"{self.overhead.shape}")
+        if self.state.ndim != 2 or self.state.shape[1:] != (8,) or self.action.shape[1:] != (7,):
+            raise ValueError(f"state must be [N, 8] and action [N, 7], got {self.state.shape}, {self.action.shape}")
+        if not (np.isfinite(self.state).all() and np.isfinite(self.action).all()):
+            raise ValueError("training data contains NaN/inf states or actions")
+
+    def __len__(self) -> int:
+        return len(self.state)
+
+    @property
+    def image_size(self) -> int:
+        return int(self.overhead.shape[1])
+
+    def batch(self, idx: np.ndarray) -> tuple[dict, np.ndarray]:
+        """Observation batch (the batched form of docs/interfaces.md) and expert actions [B, 7]."""
+        obs = {
+            "overhead": self.overhead[idx],
+            "wrist": self.wrist[idx],
+            "state": self.state[idx].astype(np.float32),
+            "instruction": [self.instructions[i] for i in self.instruction_ids[idx]],
+        }
+        return obs, self.action[idx].astype(np.float32)
+
+    def subset(self, idx: np.ndarray) -> "PrmSteps":
+        return PrmSteps(self.overhead[idx], self.wrist[idx], self.state[idx], self.action[idx],
+                        self.instruction_ids[idx], self.instructions, self.episode[idx])
+
+    def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["PrmSteps", "PrmSteps"]:
+        """Hold out whole episodes for validation (at least one when there are two or more)."""
+        if not 0.0 < val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in (0, 1), got {val_fraction}")
+        eps = np.unique(self.episode)
+        if len(eps) < 2:
+            raise ValueError(f"need at least 2 episodes to split train/validation, found {len(eps)}")
+        rng = np.random.default_rng(seed)
+        n_val = min(max(1, int(round(val_fraction * len(eps)))), len(eps) - 1)
+        val_eps = rng.choice(eps, size=n_val, replace=False)
+        is_val = np.isin(self.episode, val_eps)
+        return self.subset(np.flatnonzero(~is_val)), self.subset(np.flatnonzero(is_val))
+
+
+def load_demonstrations(root: str | Path, subsample: float = 0.2, seed: int = 0, image_size: int | None = None,
+                        only_successful: bool = True) -> PrmSteps:
+    """Read `collect`'s episode folders and keep a random `subsample` fraction of the ticks (the paper: 20%)."""
+    from rover_drake.data.reader import EpisodeDataset
+
+    if not 0.0 < subsample <= 1.0:
+        raise ValueError(f"subsample must be in (0, 1], got {subsample}")
+    ds = EpisodeDataset(root, only_successful=only_successful)
+    if len(ds) == 0:
+        raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in {root}")
+    rng = np.random.default_rng(seed)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep")}
+    instructions: list[str] = []
+    for ep in ds:
+        arrays = ep.arrays()
+        t = len(ep)
+        keep = np.flatnonzero(rng.random(t) < subsample)
+        if len(keep) == 0:
+            keep = rng.integers(0, t, size=1)
+        if image_size is not None and tuple(arrays["overhead"].shape[1:3]) != (image_size, image_size):
+            raise ValueError(f"episode {ep.path} has {arrays['overhead'].shape[1:3]} images but the PRM config "
+                             f"expects image_size={image_size}; record with that size or change the config")
+        if ep.instruction not in instructions:
+            instructions.append(ep.instruction)
+        for key in ("overhead", "wrist", "state", "action"):
+            parts[key].append(arrays[key][keep])
+        parts["ins"].append(np.full(len(keep), instructions.index(ep.instruction)))
+        parts["ep"].append(np.full(len(keep), ep.index))
+    return PrmSteps(*(np.concatenate(parts[k]) for k in ("overhead", "wrist", "state", "action", "ins")),
+                    instructions, np.concatenate(parts["ep"]))
+
+
+SYNTHETIC_INSTRUCTIONS = ("move to the red target", "reach the goal", "approach the marker")
+
+
+def synthetic_expert(state: np.ndarray, seed: int = 1234) -> np.ndarray:
+    """The known answer: a_e^pose = 0.5 tanh(A s + c) (A, c fixed by `seed`), gripper closes when x > 0."""
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal((6, 8)) / np.sqrt(8.0)
+    c = 0.3 * rng.standard_normal(6)
+    pose = 0.5 * np.tanh(state @ a.T + c)
+    grip = np.where(state[:, :1] > 0, 1.0, -1.0)
+    return np.concatenate([pose, grip], axis=1).astype(np.float32)
+
+
+def synthetic_steps(n: int, image_size: int = 128, seed: int = 0, episode_length: int = 20) -> PrmSteps:
+    """A problem with a known answer: random states, images that draw the end effector (overhead: a square at
+    (x, y); wrist: brightness from z), and the expert action `synthetic_expert(state)`."""
+    if n < 1:
+        raise ValueError(f"synthetic dataset needs n >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    pose = rng.uniform(-1.0, 1.0, size=(n, 6))
+    closed = rng.random(n) < 0.5
+    state = np.concatenate([pose, np.stack([~closed, closed], 1).astype(float)], axis=1).astype(np.float32)
+    s = image_size
+    overhead = np.full((n, s, s, 3), 40, dtype=np.uint8)
+    half = max(1, s // 16)
+    cx = ((pose[:, 0] + 1) / 2 * (s - 1)).astype(int)
+    cy = ((pose[:, 1] + 1) / 2 * (s - 1)).astype(int)
+    for i in range(n):
+        overhead[i, max(cy[i] - half, 0):cy[i] + half + 1, max(cx[i] - half, 0):cx[i] + half + 1] = (220, 40, 40)
+    level = ((pose[:, 2] + 1) / 2 * 200 + 20).astype(np.uint8)
+    wrist = np.broadcast_to(level[:, None, None, None], (n, s, s, 3)).copy()
+    wrist[:, :, :, 1] = 255 - wrist[:, :, :, 1]
+    ins = rng.integers(0, len(SYNTHETIC_INSTRUCTIONS), size=n)
+    return PrmSteps(overhead, wrist, state, synthetic_expert(state), ins, list(SYNTHETIC_INSTRUCTIONS),
+                    np.arange(n) // episode_length)

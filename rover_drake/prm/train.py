@@ -1,0 +1,311 @@
+"""Training the RoVer PRM with anchor-centered tuples (`rover-drake train-prm`).
+
+    rover-drake train-prm --data demos/pick_place --subsample 0.2 --out runs/prm
+    rover-drake train-prm --synthetic --preset tiny --epochs 5 --out runs/prm_synth
+    rover-drake train-prm ... --resume        # continue an interrupted run from its last epoch checkpoint
+
+The run folder holds `last/` (config.json, model.safetensors, optimizer state, trainer_state.json: written after
+every epoch, atomically), `final/` (the finished model), `metrics.jsonl` (one line per epoch) and `curves.png`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .checkpoint import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, save_optimizer)
+from .configuration_prm import PrmConfig
+from .dataset import PrmSteps, load_demonstrations, synthetic_steps
+from .losses import total_loss
+from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
+from .modeling_prm import RoverPrm
+from .sampling import direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
+
+LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
+
+
+@dataclass
+class TrainResult:
+    model: RoverPrm
+    history: list[dict[str, Any]] = field(default_factory=list)
+    out_dir: Path | None = None
+
+
+def lr_at(step: int, total: int, config: PrmConfig) -> float:
+    """Linear warmup, then cosine decay to 10% of the peak."""
+    if step < config.warmup_steps:
+        return config.lr * (step + 1) / config.warmup_steps
+    progress = min(1.0, (step - config.warmup_steps) / max(1, total - config.warmup_steps))
+    return config.lr * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
+    return sample_anchor_tuples(expert, config.sigma_base, config.k_adapt, config.sigma_min, config.num_better,
+                                config.num_worse, generator=gen)
+
+
+def train_step(model: RoverPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
+               config: PrmConfig, gen: torch.Generator) -> dict[str, float]:
+    """One optimisation step on a batch of observations: sample tuples, full forward, loss, clip, AdamW."""
+    tup = _tuples(config, expert, gen)
+    rewards, directions = model(obs, tup.actions, share_prefix=config.train_share_prefix)
+    dist = rmse_to_expert(expert, tup.actions)
+    losses = total_loss(rewards, directions, dist, direction_targets(expert, tup.actions),
+                        config.lambda_dir, config.lambda_rew)
+    optimizer.zero_grad(set_to_none=True)
+    losses["loss"].backward()
+    grad_norm = torch.nn.utils.clip_grad_norm_([p for p in model.parameters() if p.requires_grad], config.grad_clip)
+    optimizer.step()
+    out = {k: float(v.detach()) for k, v in losses.items()}
+    out["grad_norm"] = float(grad_norm)
+    return out
+
+
+@torch.no_grad()
+def evaluate(model: RoverPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345, batch_size: int = 64,
+             sweep: int = 16) -> dict[str, float]:
+    """Validation on fixed anchor tuples: pairwise accuracy, cosine alignment, angle error (deg), and the
+    Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick)."""
+    was_training = model.training
+    model.eval()
+    gen = torch.Generator(device=model.device).manual_seed(seed)
+    acc_n = acc_sum = 0.0
+    cos_parts, ang_parts, mono_parts, weights = [], [], [], []
+    try:
+        for start in range(0, len(data), batch_size):
+            idx = np.arange(start, min(start + batch_size, len(data)))
+            obs, expert = data.batch(idx)
+            expert = torch.from_numpy(expert).to(model.device)
+            tup = _tuples(config, expert, gen)
+            sweep_actions = sample_distance_sweep(expert, sweep, max_radius=5 * config.sigma_base, generator=gen)
+            actions = torch.cat([tup.actions, sweep_actions], dim=1)
+            rewards, directions = model(obs, actions, share_prefix=True)
+            k = tup.actions.shape[1]
+            dist = rmse_to_expert(expert, actions)
+            u_gt = direction_targets(expert, actions)
+            pairs = len(idx) * k * (k - 1) / 2
+            acc_sum += pairwise_accuracy(rewards[:, :k], dist[:, :k]) * pairs
+            acc_n += pairs
+            cos_parts.append(cosine_alignment(directions[:, :k], u_gt[:, :k]))
+            ang_parts.append(angle_error_deg(directions[:, :k], u_gt[:, :k]))
+            mono_parts.append(monotonicity(rewards[:, k:], dist[:, k:]))
+            weights.append(len(idx))
+    finally:
+        model.train(was_training)
+    w = np.asarray(weights, dtype=float)
+    return {
+        "val_pairwise_acc": acc_sum / max(acc_n, 1.0),
+        "val_cosine": float(np.average(cos_parts, weights=w)),
+        "val_angle_deg": float(np.average(ang_parts, weights=w)),
+        "val_spearman": float(np.average(mono_parts, weights=w)),
+    }
+
+
+def save_training_checkpoint(folder: Path, model: RoverPrm, optimizer: torch.optim.Optimizer,
+                             state: dict[str, Any]) -> None:
+    """`folder` = config.json + model.safetensors + optimizer state + trainer_state.json, written atomically."""
+    from .checkpoint import atomic_folder, save_tensors, WEIGHTS_NAME, CONFIG_NAME
+
+    with atomic_folder(folder) as tmp:
+        model.config.save(tmp / CONFIG_NAME)
+        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoverPrm"})
+        save_optimizer(optimizer, tmp)
+        (tmp / TRAINER_STATE_NAME).write_text(json.dumps(state, indent=1))
+
+
+def make_optimizer(model: RoverPrm, config: PrmConfig) -> torch.optim.AdamW:
+    # No weight decay on biases, norms, embeddings and the query tokens (GPT-2 practice).
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        if not p.requires_grad:
+            continue
+        (decay if p.ndim >= 2 and "wpe" not in name and "embedding" not in name else no_decay).append(p)
+    return torch.optim.AdamW([{"params": decay, "weight_decay": config.weight_decay},
+                              {"params": no_decay, "weight_decay": 0.0}], lr=config.lr, betas=(0.9, 0.95),
+                             fused=model.device.type in ("cpu", "cuda"))
+
+
+def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_dir: str | Path | None = None,
+              resume: bool = False, device: str | torch.device | None = None, progress: bool = True,
+              max_steps_per_epoch: int | None = None) -> TrainResult:
+    """Train a PRM; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
+
+    `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised).
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(out_dir) if out_dir is not None else None
+    if len(train_data) == 0 or len(val_data) == 0:
+        raise ValueError(f"need training and validation ticks, got {len(train_data)} and {len(val_data)}")
+    if train_data.image_size != config.image_size:
+        raise ValueError(f"data images are {train_data.image_size}px but config.image_size={config.image_size}")
+    start_epoch, step, history = 0, 0, []
+    if resume:
+        if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():
+            raise FileNotFoundError(f"nothing to resume: {out}/{LAST}/{TRAINER_STATE_NAME} does not exist")
+        saved = PrmConfig.load(out / LAST / "config.json")
+        saved.epochs = max(saved.epochs, config.epochs)
+        config = saved
+        model = RoverPrm.from_pretrained(out / LAST, device=device)
+        model.config.epochs = config.epochs
+        optimizer = make_optimizer(model, config)
+        load_optimizer(optimizer, out / LAST)
+        try:
+            state = json.loads((out / LAST / TRAINER_STATE_NAME).read_text())
+            start_epoch, step = int(state["epoch"]), int(state["step"])
+        except (json.JSONDecodeError, KeyError, ValueError) as exc:
+            raise CheckpointError(f"{out / LAST / TRAINER_STATE_NAME} is corrupt: {exc}") from exc
+        history = _read_log(out / LOG_NAME)[:start_epoch]
+    else:
+        torch.manual_seed(config.seed)
+        model = RoverPrm(config, device=device)
+        optimizer = make_optimizer(model, config)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / LOG_NAME).write_text("")
+    n = len(train_data)
+    bs = min(config.batch_size, n)
+    steps_per_epoch = n // bs if max_steps_per_epoch is None else min(n // bs, max_steps_per_epoch)
+    total = steps_per_epoch * config.epochs
+    for epoch in range(start_epoch, config.epochs):
+        # Per-epoch seeds make a resumed run draw exactly what the uninterrupted one would have.
+        torch.manual_seed(config.seed * 100003 + epoch)
+        gen = torch.Generator(device=model.device).manual_seed(config.seed * 100003 + epoch)
+        order = np.random.default_rng([config.seed, epoch]).permutation(n)
+        model.train()
+        t0 = time.time()
+        sums: dict[str, float] = {}
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
+                   leave=False)
+        for i in bar:
+            for g in optimizer.param_groups:
+                g["lr"] = lr_at(step, total, config)
+            obs, expert = train_data.batch(order[i * bs:(i + 1) * bs])
+            stats = train_step(model, optimizer, obs, torch.from_numpy(expert).to(model.device), config, gen)
+            if not math.isfinite(stats["loss"]):
+                raise FloatingPointError(f"training loss became {stats['loss']} at step {step}; lower the lr")
+            for k, v in stats.items():
+                sums[k] = sums.get(k, 0.0) + v
+            step += 1
+            bar.set_postfix(loss=f"{stats['loss']:.3f}")
+        bar.close()
+        row = {"epoch": epoch + 1, "step": step, "lr": optimizer.param_groups[0]["lr"],
+               **{f"train_{k}": v / max(steps_per_epoch, 1) for k, v in sums.items()},
+               **evaluate(model, val_data, config), "epoch_s": time.time() - t0}
+        history.append(row)
+        if progress:
+            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
+        if out is not None:
+            with open(out / LOG_NAME, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            save_training_checkpoint(out / LAST, model, optimizer, {"epoch": epoch + 1, "step": step})
+            plot_curves(history, out / PLOT_NAME)
+    if out is not None:
+        model.save_pretrained(out / FINAL)
+    model.eval()
+    return TrainResult(model, history, out)
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        if line.strip():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut by an interruption: keep the whole ones
+    return rows
+
+
+def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
+    """Training loss and the four validation metrics against epoch (matplotlib, Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [r["epoch"] for r in history]
+    panels = [("loss", ["train_loss", "train_loss_rew", "train_loss_dir"]),
+              ("pairwise acc / cosine / spearman", ["val_pairwise_acc", "val_cosine", "val_spearman"]),
+              ("angle error (deg)", ["val_angle_deg"])]
+    fig, axes = plt.subplots(1, len(panels), figsize=(13, 3.6))
+    for ax, (title, keys) in zip(axes, panels):
+        for key in keys:
+            ax.plot(epochs, [r.get(key, float("nan")) for r in history], marker="o", ms=3, label=key)
+        ax.set_title(title)
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+# ----------------------------------------------------------------------------- CLI
+def _parse_override(text: str) -> tuple[str, Any]:
+    if "=" not in text:
+        raise ValueError(f"--set expects key=value (a PrmConfig field), got {text!r}")
+    key, value = text.split("=", 1)
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", type=Path, help="folder of demonstrations written by `rover-drake collect`")
+    src.add_argument("--synthetic", action="store_true", help="a synthetic problem with a known answer")
+    parser.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, metrics.jsonl, curves.png)")
+    parser.add_argument("--preset", default="small", help="PrmConfig preset: paper, small, tiny (default small)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a PrmConfig field, e.g. --set k_adapt=0.3 (repeatable)")
+    parser.add_argument("--epochs", type=int, help="number of epochs (default: the preset's)")
+    parser.add_argument("--batch-size", type=int)
+    parser.add_argument("--lr", type=float)
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--subsample", type=float, default=0.2, help="fraction of demonstration ticks (paper: 0.2)")
+    parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
+    parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
+    parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+
+
+def config_from_args(args: argparse.Namespace) -> PrmConfig:
+    overrides = dict(_parse_override(s) for s in args.set)
+    for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("lr", "lr"), ("seed", "seed")):
+        if getattr(args, flag) is not None:
+            overrides[key] = getattr(args, flag)
+    return PrmConfig.preset(args.preset, **overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = config_from_args(args)
+    if args.synthetic:
+        data = synthetic_steps(args.synthetic_size, image_size=config.image_size, seed=config.seed)
+    else:
+        data = load_demonstrations(args.data, subsample=args.subsample, seed=config.seed,
+                                   image_size=config.image_size)
+    train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
+    print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
+    result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device)
+    last = result.history[-1] if result.history else {}
+    print(f"train-prm: done; model in {args.out / FINAL}; final "
+          + ", ".join(f"{k}={last[k]:.3f}" for k in ("val_pairwise_acc", "val_cosine", "val_spearman") if k in last))
+    return 0
