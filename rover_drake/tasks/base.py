@@ -16,13 +16,13 @@ from pydrake.common.schema import Rotation, Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
 
+from rover_drake.station.station import TABLE_CENTER_XY, TABLE_SIZE_XY, TABLE_TOP_Z
+
 CONDITIONS = ("seen", "unseen_object", "unseen_position")
 
-# The station's default table (rover_drake/station/default_scenario.yaml, models/scene/table.sdf): top surface
-# centred at (0.6, 0, 0.75), 0.70 m deep along x and 1.20 m wide along y.
-TABLE_TOP_Z = 0.75
-TABLE_X = (0.25, 0.95)
-TABLE_Y = (-0.60, 0.60)
+# The station's default table (rover_drake/station/default_scenario.yaml): the task regions are laid out on it.
+TABLE_X = (TABLE_CENTER_XY[0] - TABLE_SIZE_XY[0] / 2, TABLE_CENTER_XY[0] + TABLE_SIZE_XY[0] / 2)
+TABLE_Y = (TABLE_CENTER_XY[1] - TABLE_SIZE_XY[1] / 2, TABLE_CENTER_XY[1] + TABLE_SIZE_XY[1] / 2)
 # An object whose origin drops this far below the table top, or leaves the table's footprint, has failed.
 FALL_MARGIN = 0.03
 

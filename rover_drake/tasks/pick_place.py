@@ -10,7 +10,7 @@ Conditions (regions in `rover_drake/tasks/regions.py`, colours and shapes in `ca
 - unseen_object: as seen, but both blocks are cylinders or hexagonal prisms in orange, purple or cyan (never a
   seen shape or colour). The squares keep the seen colours.
 - unseen_position: seen blocks and colours, every object's centre in UNSEEN_POSITION_REGION, a ring 2 cm outside
-  the seen rectangle (x 0.30..0.64, y -0.50..-0.02 minus x 0.36..0.56, y -0.42..-0.10).
+  the seen rectangle (x 0.32..0.64, y -0.50..-0.02 minus x 0.36..0.56, y -0.42..-0.10).
 Block yaws are uniform in [-pi, pi).
 
 Success: the target block's centre is inside the target square, it rests on the table (its centre no higher than

@@ -86,7 +86,7 @@ def sample_separated(
 SEEN_REGION = region(((0.38, 0.54), (-0.40, -0.12)))
 UNSEEN_POSITION_REGION = region(
     ((0.56, 0.64), (-0.50, -0.02)),  # far band (away from the robot)
-    ((0.30, 0.36), (-0.50, -0.02)),  # near band (close to the robot)
+    ((0.32, 0.36), (-0.50, -0.02)),  # near band (close to the robot; the large bowl must stay on the table)
     ((0.36, 0.56), (-0.50, -0.42)),  # right band
     ((0.36, 0.56), (-0.10, -0.02)),  # left band (toward the middle of the table)
 )

@@ -7,13 +7,13 @@ from pydrake.math import RigidTransform
 from rover_drake.tasks import get_task, task_conditions
 from rover_drake.tasks.episode import EpisodeRunner, run_episode
 
-# One seed per task-condition keeps this file short; rover_drake.tasks.measure_experts measures 50.
-EXPERT_SEEDS = {c: 1 for c in task_conditions()}
+# Two seeds per task-condition keep this file short; `python -m rover_drake.tasks.measure_experts` measures 50.
+CASES = [(n, c, s) for n, c in task_conditions() for s in (1, 2)]
 
 
-@pytest.mark.parametrize("name,condition", task_conditions())
-def test_expert_succeeds(name, condition):
-    result = run_episode(name, condition, EXPERT_SEEDS[(name, condition)], render=False)
+@pytest.mark.parametrize("name,condition,seed", CASES)
+def test_expert_succeeds(name, condition, seed):
+    result = run_episode(name, condition, seed, render=False)
     assert result.success and not result.failed, (result.num_steps, result.scene.instruction)
     assert result.num_steps < get_task(name).time_limit / 0.1
 

@@ -149,3 +149,14 @@ def test_servo_action_is_bounded_and_points_at_the_target():
     assert a[0] == pytest.approx(1.0) and a[2] == pytest.approx(-1.0) and a[5] > 0
     near = servo_action([0.4, -0.2, 0.9], [0, 0, 0], [0.401, -0.2, 0.9], 0.0, close=False)
     assert near[0] == pytest.approx(0.05) and near[6] == -1.0
+
+
+def test_objects_start_wholly_on_the_table():
+    from rover_drake.tasks.base import TABLE_X, TABLE_Y
+
+    for name, cond in task_conditions():
+        for seed in SEEDS:
+            for o in get_task(name).sample_scene(seed, cond).objects:
+                r = 0.065  # the largest footprint radius (the large bowl's 6.3 cm)
+                assert TABLE_X[0] + r < o.position[0] < TABLE_X[1] - r, (name, cond, seed, o.name)
+                assert TABLE_Y[0] + r < o.position[1] < TABLE_Y[1] - r, (name, cond, seed, o.name)
