@@ -95,3 +95,33 @@ def test_cli_parses_and_checks_names(tmp_path, capsys):
     assert main(["collect", "--task", "push_button", "--condition", "unseen_object", "--episodes", "1",
                  "--out", str(tmp_path / "e")]) == 2
     assert "no condition 'unseen_object'" in capsys.readouterr().err
+
+
+def test_a_killed_collect_leaves_whole_episodes_and_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "rover_drake.cli", "collect", "--task", TASK, "--episodes", "50", "--out", str(out),
+           "--seed", "3", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while not (out / "episode_000000").exists():
+            assert proc.poll() is None and time.time() < deadline, "collect died or never wrote an episode"
+            time.sleep(0.05)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # no cleanup handlers run: a hard kill mid-run
+        proc.wait()
+    ds = EpisodeDataset(out)  # every folder it can see is a whole episode
+    n = len(ds)
+    assert n >= 1 and n < 50
+    for ep in ds:
+        assert ep.arrays()["state"].shape == (ep.meta["steps"], 8)
+    summary = collect(TASK, COND, n + 1, out, seed=3, progress=False)
+    assert (summary.skipped, summary.attempted) == (n, 1)
+    assert [e.index for e in EpisodeDataset(out)] == list(range(n + 1))
+    assert not any(p.name.startswith(TMP_PREFIX) for p in out.iterdir())
