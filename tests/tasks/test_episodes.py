@@ -98,3 +98,23 @@ def test_a_callable_policy_drives_the_episode():
 
     r = run_episode("push_button", "seen", 0, policy=hold, render=False, max_steps=3)
     assert r.num_steps == 3 and not r.success and seen == pytest.approx([0.0, 0.1, 0.2])
+
+
+def test_button_is_spring_loaded():
+    from pydrake.multibody.tree import ForceElementIndex, PrismaticSpring
+
+    task = get_task("push_button")
+    scene = task.sample_scene(0, "seen")
+    runner = EpisodeRunner(task, scene)
+    plant = runner.plant
+    springs = [plant.get_force_element(ForceElementIndex(i)) for i in range(plant.num_force_elements())]
+    springs = [s for s in springs if isinstance(s, PrismaticSpring)]
+    assert len(springs) == 2 and all(s.stiffness() > 0 for s in springs)  # made by Drake's SDFormat parser
+    name = scene.target["object"]
+    joint = plant.GetJointByName("button_joint", plant.GetModelInstanceByName(name))
+    joint.set_translation(runner.plant_context, -0.011)
+    assert runner.success()
+    for _ in range(3):
+        runner.step(np.zeros(7))
+    assert joint.get_translation(runner.plant_context) > -0.002  # sprang back out
+    assert not runner.success()
