@@ -187,7 +187,8 @@ def block_sdf(shape: str, color: str) -> str:
         inertia = _hex_inertia(m, R, h)
         mesh = "<mesh><uri>hex_prism.obj</uri><drake:declare_convex/></mesh>"
         geom = f"<geometry>{mesh}</geometry>"
-    body = f'<link name="body">{_inertial(m, inertia)}{_shape_pair("shape", (0, 0, 0, 0, 0, 0), geom, rgb)}{feet}</link>'
+    shape_xml = _shape_pair("shape", (0, 0, 0, 0, 0, 0), geom, rgb)
+    body = f'<link name="body">{_inertial(m, inertia)}{shape_xml}{feet}</link>'
     return _sdf(f"{shape}_{color}", body)
 
 

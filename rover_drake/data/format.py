@@ -4,7 +4,7 @@
       dataset.json              task, condition, base seed, image size: a rerun must match it
       episode_000000/           one folder per kept episode i (seed = base seed + i)
         meta.json               task, condition, seed, instruction, steps, success, image size, scene
-        steps.npz               overhead [T,H,W,3] u8, wrist [T,H,W,3] u8, state [T,8] f32, action [T,7] f32, time [T] f64
+        steps.npz               overhead, wrist [T,H,W,3] u8; state [T,8] f32; action [T,7] f32; time [T] f64
       episode_000001.rejected.json   meta of an attempted episode that was not kept (expert failed)
 
 An episode is written to a hidden temporary folder and renamed into place, so a reader never sees half of one.

@@ -25,7 +25,8 @@ class Rect:
         return (self.x[1] - self.x[0]) * (self.y[1] - self.y[0])
 
     def contains(self, xy, margin: float = 0.0) -> bool:
-        return bool(self.x[0] - margin <= xy[0] <= self.x[1] + margin and self.y[0] - margin <= xy[1] <= self.y[1] + margin)
+        in_x = self.x[0] - margin <= xy[0] <= self.x[1] + margin
+        return bool(in_x and self.y[0] - margin <= xy[1] <= self.y[1] + margin)
 
     def overlaps(self, other: "Rect") -> bool:
         return self.x[0] < other.x[1] and other.x[0] < self.x[1] and self.y[0] < other.y[1] and other.y[0] < self.y[1]

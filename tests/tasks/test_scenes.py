@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rover_drake.paths import models_dir
-from rover_drake.tasks import CONDITIONS, TASK_NAMES, get_task, task_conditions
+from rover_drake.tasks import get_task, task_conditions
 from rover_drake.tasks import catalog
 from rover_drake.tasks.expert_math import YAW_WINDOW, grasp_yaw, servo_action
 from rover_drake.tasks.regions import SEEN_REGION, UNSEEN_POSITION_REGION, Rect, region, sample_separated
