@@ -282,10 +282,13 @@ def run_loop_episode(
 
 
 def find_prm_checkpoint() -> "Path | None":
-    """The shipped PRM checkpoint folder (models/checkpoints/prm*/ with config.json + model.safetensors), if any.
+    """The shipped PRM checkpoint folder under models/checkpoints/, if any.
 
-    `prm_small` wins when several exist, else the first by name.
+    A checkpoint is a folder with config.json + model.safetensors whose config is a PrmConfig (it has the
+    `dir_dim` and `resampler_latents` fields). Among several, names containing "prm" come first, then "small",
+    then by name.
     """
+    import json
     from pathlib import Path
 
     from rover_drake.paths import checkpoints_dir
@@ -296,11 +299,19 @@ def find_prm_checkpoint() -> "Path | None":
         return None
     if not root.is_dir():
         return None
-    found = sorted(p for p in root.glob("prm*") if (p / "config.json").is_file() and (p / "model.safetensors").is_file())
-    for p in found:
-        if p.name == "prm_small":
-            return Path(p)
-    return Path(found[0]) if found else None
+    found = []
+    for folder in sorted(p for p in root.rglob("config.json")):
+        folder = folder.parent
+        if not (folder / "model.safetensors").is_file():
+            continue
+        try:
+            cfg = json.loads((folder / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(cfg, dict) and {"dir_dim", "resampler_latents"} <= set(cfg):
+            found.append(Path(folder))
+    found.sort(key=lambda p: ("prm" not in p.name.lower(), "small" not in p.name.lower(), p.name))
+    return found[0] if found else None
 
 
 def default_prm(preset: str = "small", device: str | None = None, seed: int = 0) -> tuple[Any, str]:
@@ -319,5 +330,5 @@ def default_prm(preset: str = "small", device: str | None = None, seed: int = 0)
         return RoverPrm.from_pretrained(folder, device=device), f"trained PRM checkpoint {folder}"
     torch.manual_seed(seed)
     prm = RoverPrm(PrmConfig.preset(preset), device=device)
-    return prm, (f"an UNTRAINED '{preset}' PRM (no checkpoint under models/checkpoints/prm*/): its scores are "
+    return prm, (f"an UNTRAINED '{preset}' PRM (no PRM checkpoint under models/checkpoints/): its scores are "
                  "random, so RoVer's choices here are uninformed")

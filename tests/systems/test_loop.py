@@ -105,3 +105,20 @@ def test_write_diagram(tmp_path):
     if shutil.which("dot"):
         assert (tmp_path / "rover_loop.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
     assert len(paths) in (2, 4)
+
+
+def test_default_prm_uses_a_shipped_checkpoint_when_there_is_one(tmp_path, monkeypatch):
+    from rover_drake.paths import models_dir
+    from rover_drake.systems.loop import default_prm, find_prm_checkpoint
+
+    (tmp_path / "package.xml").write_text((models_dir() / "package.xml").read_text())
+    monkeypatch.setenv("ROVER_DRAKE_MODELS", str(tmp_path))
+    assert find_prm_checkpoint() is None
+    assert "UNTRAINED" in default_prm(preset="tiny")[1]
+    RoverPrm(PrmConfig.preset("tiny")).save_pretrained(tmp_path / "checkpoints" / "my_prm")
+    (tmp_path / "checkpoints" / "not_a_prm").mkdir()
+    (tmp_path / "checkpoints" / "not_a_prm" / "config.json").write_text('{"kind": "policy"}')
+    (tmp_path / "checkpoints" / "not_a_prm" / "model.safetensors").write_bytes(b"")
+    assert find_prm_checkpoint() == tmp_path / "checkpoints" / "my_prm"
+    prm, what = default_prm()
+    assert "trained PRM checkpoint" in what and prm.config.preset_name == "tiny"
