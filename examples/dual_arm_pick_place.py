@@ -6,7 +6,7 @@
     python examples/dual_arm_pick_place.py --video run.mp4 --html replay.html
 
 The base policy is the task's scripted expert with Gaussian pose noise (ScriptedNoisyPolicy); the PRM is the
-shipped checkpoint under models/checkpoints/prm*/ when there is one, else an untrained small PRM (said so on
+shipped PRM checkpoint under models/checkpoints/ when there is one, else an untrained small PRM (said so on
 stderr). One JSON line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ...
 """
 
