@@ -149,6 +149,10 @@ class PrmConfig:
         }
         if name not in presets:
             raise ValueError(f"unknown PRM preset {name!r}; known presets: {sorted(presets)}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown PrmConfig fields {unknown}; known fields: {sorted(known)}")
         values = dict(presets[name], preset_name=name)
         values.update(overrides)
         return cls(**values)

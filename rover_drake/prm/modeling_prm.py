@@ -273,8 +273,8 @@ class RoverPrm(nn.Module):
         if not torch.isfinite(state).all():
             raise ValueError("state contains NaN or inf; expected a finite [x, y, z, roll, pitch, yaw, open, closed]")
         instr = obs["instruction"]
-        instructions = [instr] if isinstance(instr, str) else list(instr)
-        if len(instructions) != batch or not all(isinstance(t, str) for t in instructions):
+        instructions = [instr] if isinstance(instr, str) else list(instr) if isinstance(instr, (list, tuple)) else None
+        if instructions is None or len(instructions) != batch or not all(isinstance(t, str) for t in instructions):
             raise ValueError(f"instruction must be a str (or a list of {batch} str for a batch)")
         dev = self.device
         stacked = torch.stack(images, dim=1).to(dev, non_blocking=True)  # [B, 2, S, S, 3]

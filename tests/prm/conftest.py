@@ -1,0 +1,17 @@
+import pytest
+import torch
+
+from prm_helpers import sharpen
+from rover_drake.prm.configuration_prm import PrmConfig
+from rover_drake.prm.modeling_prm import RoverPrm
+
+
+@pytest.fixture(scope="module")
+def tiny_config() -> PrmConfig:
+    return PrmConfig.preset("tiny", resampler_latents=9, num_layers=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tiny_config) -> RoverPrm:
+    torch.manual_seed(0)
+    return sharpen(RoverPrm(tiny_config, device="cpu")).eval()

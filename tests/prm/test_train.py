@@ -1,0 +1,127 @@
+"""PRM training on a problem with a known answer, checkpoints, resume, and the train-prm CLI."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from prm_helpers import make_obs
+from rover_drake.prm.checkpoint import CheckpointError
+from rover_drake.prm.configuration_prm import PrmConfig
+from rover_drake.prm.dataset import load_demonstrations, synthetic_steps
+from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm.train import train_prm
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A short run on the synthetic problem (expert action = a fixed function of the state)."""
+    torch.set_num_threads(2)
+    # k_adapt=1 spreads better/worse samples at the anchor-expert distance (still clipped to sigma_base).
+    cfg = PrmConfig.preset("tiny", epochs=10, k_adapt=1.0)
+    data = synthetic_steps(2000, image_size=cfg.image_size, seed=0)
+    train, val = data.split_by_episode(0.1, seed=0)
+    out = tmp_path_factory.mktemp("prm_run")
+    return train_prm(cfg, train, val, out_dir=out, progress=False), val
+
+
+def test_training_learns_the_known_answer(trained):
+    result, _ = trained
+    first, last = result.history[0], result.history[-1]
+    assert last["val_pairwise_acc"] >= 0.9, result.history
+    assert last["val_cosine"] >= 0.8, result.history
+    assert last["val_spearman"] > first["val_spearman"]
+    assert last["val_angle_deg"] < first["val_angle_deg"]
+    assert last["train_loss"] < first["train_loss"]
+
+
+def test_run_folder_and_checkpoint_round_trip(trained):
+    result, val = trained
+    out = result.out_dir
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == list(range(1, 11))
+    assert (out / "curves.png").stat().st_size > 1000
+    for name in ("config.json", "model.safetensors", "optimizer.safetensors", "optimizer.json",
+                 "trainer_state.json"):
+        assert (out / "last" / name).is_file()
+    loaded = RoverPrm.from_pretrained(out / "final", device="cpu").eval()
+    obs, expert = val.batch(np.arange(1))
+    obs1 = {k: v[0] for k, v in obs.items()}
+    acts = np.random.default_rng(0).uniform(-0.5, 0.5, (16, 7)).astype(np.float32)
+    r0, d0 = result.model.score(result.model.pre_encode(obs1), acts)
+    r1, d1 = loaded.score(loaded.pre_encode(obs1), acts)
+    assert torch.equal(r0, r1) and torch.equal(d0, d1)
+    # the trained model prefers the expert over perturbed copies of it, and points toward it
+    probe = np.repeat(expert, 9, axis=0)
+    probe[1:, :6] += np.random.default_rng(1).normal(0, 0.15, (8, 6))
+    r, d = loaded.score(loaded.pre_encode(obs1), probe)
+    assert int(r.argmax()) == 0
+
+
+def test_bad_checkpoints_give_clear_errors(trained, tmp_path):
+    result, _ = trained
+    src = result.out_dir / "final"
+    with pytest.raises(FileNotFoundError, match="checkpoint folder not found"):
+        RoverPrm.from_pretrained(tmp_path / "nope")
+    # weights for another architecture
+    bad_cfg = tmp_path / "mismatch"
+    bad_cfg.mkdir()
+    (bad_cfg / "model.safetensors").write_bytes((src / "model.safetensors").read_bytes())
+    PrmConfig.preset("tiny", hidden_size=96).save(bad_cfg / "config.json")
+    with pytest.raises(CheckpointError, match="do not match config.json"):
+        RoverPrm.from_pretrained(bad_cfg)
+    # a truncated weights file
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "config.json").write_text((src / "config.json").read_text())
+    (corrupt / "model.safetensors").write_bytes((src / "model.safetensors").read_bytes()[:5000])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        RoverPrm.from_pretrained(corrupt)
+    # a garbled config
+    (corrupt / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        RoverPrm.from_pretrained(corrupt)
+
+
+def test_resume_continues_exactly(tmp_path):
+    cfg = PrmConfig.preset("tiny", epochs=2, batch_size=16)
+    data = synthetic_steps(160, image_size=cfg.image_size, seed=1, episode_length=16)
+    train, val = data.split_by_episode(0.2, seed=0)
+    full = train_prm(cfg, train, val, out_dir=tmp_path / "full", progress=False, max_steps_per_epoch=3)
+    # an "interrupted" run: stopped after epoch 1, then resumed to 2 epochs
+    train_prm(PrmConfig.preset("tiny", epochs=1, batch_size=16), train, val, out_dir=tmp_path / "cut",
+              progress=False, max_steps_per_epoch=3)
+    resumed = train_prm(cfg, train, val, out_dir=tmp_path / "cut", resume=True, progress=False,
+                        max_steps_per_epoch=3)
+    assert [r["epoch"] for r in resumed.history] == [1, 2]
+    a, b = full.model.state_dict(), resumed.model.state_dict()
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+        train_prm(cfg, train, val, out_dir=tmp_path / "empty", resume=True, progress=False)
+
+
+def test_demonstrations_and_cli(tmp_path):
+    from rover_drake.cli import main
+    from rover_drake.data.writer import open_dataset, write_episode
+
+    root = open_dataset(tmp_path / "demos", {"task": "pick_place", "condition": "seen", "seed": 0,
+                                             "image_size": [32, 32]})
+    steps = synthetic_steps(60, image_size=32, seed=2, episode_length=20)
+    for ep in range(3):
+        sl = slice(20 * ep, 20 * ep + 20)
+        meta = {"task": "pick_place", "condition": "seen", "seed": ep, "instruction": "pick up the block",
+                "steps": 20, "success": True, "image_size": [32, 32]}
+        arrays = {"overhead": steps.overhead[sl], "wrist": steps.wrist[sl], "state": steps.state[sl],
+                  "action": steps.action[sl], "time": np.arange(20) * 0.1}
+        write_episode(root, ep, meta, arrays)
+    demos = load_demonstrations(root, subsample=0.5, seed=0, image_size=32)
+    assert 10 < len(demos) < 50 and set(demos.episode) == {0, 1, 2}
+    assert demos.instructions == ["pick up the block"]
+    with pytest.raises(ValueError, match="image_size=64"):
+        load_demonstrations(root, image_size=64)
+    out = tmp_path / "run"
+    rc = main(["train-prm", "--data", str(root), "--subsample", "1.0", "--preset", "tiny", "--epochs", "1",
+               "--val-fraction", "0.34", "--out", str(out), "--set", "batch_size=8"])
+    assert rc == 0 and (out / "final" / "model.safetensors").is_file()
+    assert main(["train-prm", "--synthetic", "--preset", "tiny", "--out", str(out), "--set", "hidden_sise=3"]) == 2
