@@ -122,3 +122,20 @@ def test_default_prm_uses_a_shipped_checkpoint_when_there_is_one(tmp_path, monke
     assert find_prm_checkpoint() == tmp_path / "checkpoints" / "my_prm"
     prm, what = default_prm()
     assert "trained PRM checkpoint" in what and prm.config.preset_name == "tiny"
+
+
+def test_arm_observation_matches_the_station_state(run):
+    """ArmObservation (used when a station's right.state has action feedthrough) reports the same 8-D state."""
+    from rover_drake.station.arm_controller import TCP_FRAME
+    from rover_drake.systems import ArmObservation
+
+    loop, _, _ = run
+    context = loop.create_context(seed=0)
+    station_context = loop.station.GetMyContextFromRoot(context)
+    tcp = loop.plant.GetFrameByName(TCP_FRAME, loop.plant.GetModelInstanceByName("right"))
+    obs = ArmObservation(tcp.body().index(), tcp.GetFixedPoseInBodyFrame())
+    obs_context = obs.CreateDefaultContext()
+    obs.GetInputPort("body_poses").FixValue(obs_context, loop.station.GetOutputPort("body_poses").Eval(station_context))
+    state = loop.station.GetOutputPort("right.state").Eval(station_context)
+    obs.GetInputPort("gripper_onehot").FixValue(obs_context, state[6:8])
+    assert np.allclose(obs.GetOutputPort("state").Eval(obs_context), state, atol=1e-12)
