@@ -195,3 +195,20 @@ def test_local_frame_proposals_are_converted_to_world():
     simulate(d, 0.25)
     base = [np.linalg.norm(p[:, :6] - e[:6], axis=1).min() for _, p, e in pol.calls]
     assert np.mean(_action_errors(st, pol)) < np.mean(base)
+
+
+def test_systems_reject_bad_arguments_clearly():
+    from rover_drake.systems import PolicySystem, PrmSystem, RoVerSelector
+
+    with pytest.raises(ValueError, match="not a base policy"):
+        PolicySystem(object())
+    with pytest.raises(ValueError, match="num_proposals"):
+        PolicySystem(TargetPolicy(), num_proposals=0)
+    with pytest.raises(ValueError, match="not a PRM"):
+        PrmSystem(object())
+    with pytest.raises(ValueError, match="TtsConfig"):
+        RoVerSelector(config={"N": 8})
+    with pytest.raises(ValueError, match="control_period"):
+        RoVerSelector(control_period=0.0)
+    with pytest.raises(ValueError, match="seed"):
+        RoVerSelector(seed=-1)
