@@ -99,9 +99,10 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
     say(f"bench prm: preset {preset}, {threads} threads, fp32 matmul peak {peak:.0f} GFLOP/s")
 
     def cached(k: int, dt: torch.dtype) -> Callable[[], Any]:
-        return lambda: model.score(model.pre_encode(obs), all_actions[:k], chunk_size=chunk_size, dtype=dt)
+        return lambda: model.score(model.pre_encode(obs, dtype=dt), all_actions[:k], chunk_size=chunk_size, dtype=dt)
 
     enc_s = _best_time(lambda: model.pre_encode(obs), repeats)
+    enc_fast_s = _best_time(lambda: model.pre_encode(obs, dtype=fast), repeats)
     per_cand_no_cache = None
     per_cand_feature = None
     rows = []
@@ -141,18 +142,18 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
         say("  " + ", ".join(f"{key}={val:.4g}" if isinstance(val, float) else f"{key}={val}"
                              for key, val in row.items()))
     # useful FLOP/s of the cached scoring alone (pre_encode excluded) at the largest K
-    cache = model.pre_encode(obs)
+    cache = model.pre_encode(obs, dtype=fast)
     score_s = _best_time(lambda: model.score(cache, all_actions, chunk_size=chunk_size, dtype=fast), repeats)
     achieved = cached_flops_per_candidate(cfg) * kmax / score_s / 1e9
     # agreement of the fast path with fp32 (scores of random-init weights; ranking is what selection uses)
-    r32, _ = model.score(cache, all_actions[:1000], dtype=torch.float32)
+    r32, _ = model.score(model.pre_encode(obs), all_actions[:1000], dtype=torch.float32)
     rf, _ = model.score(cache, all_actions[:1000], dtype=fast)
     report = {
         "preset": preset, "threads": threads, "device": str(model.device), "dtype": dtype,
         "matmul_peak_gflops": peak, "matmul_peak_bf16_gflops": peak_bf16, "achieved_gflops": achieved,
         "achieved_fraction_of_peak": achieved / (peak_bf16 if peak_bf16 else peak),
         "cached_mflop_per_candidate": cached_flops_per_candidate(cfg) / 1e6,
-        "pre_encode_s": enc_s, "score_only_s_at_max_k": score_s, "chunk_size": chunk_size,
+        "pre_encode_fp32_s": enc_s, "pre_encode_s": enc_fast_s, "score_only_s_at_max_k": score_s, "chunk_size": chunk_size,
         "parameters_total": model.num_parameters(), "parameters_trainable": model.num_parameters(True),
         "no_cache_measured_up_to": no_cache_max, "feature_cache_measured_up_to": feature_cache_max,
         "fast_vs_fp32_reward_corr": float(torch.corrcoef(torch.stack([r32, rf]))[0, 1]),

@@ -178,6 +178,7 @@ class RoverPrm(nn.Module):
         if cfg.freeze_text:
             freeze_module(self.text)
         self._lowp_weights: dict = {}
+        self._text_cache: dict = {}
         self.to(device if device is not None else default_device())
 
     @staticmethod
@@ -294,9 +295,7 @@ class RoverPrm(nn.Module):
         latents = self.resampler(patches)
         glob = glob.view(b, cams, -1)
         latents = latents.view(b, cams, latents.shape[1], -1)
-        ids, eos = self.tokenizer(instructions)
-        with torch.set_grad_enabled(torch.is_grad_enabled() and any(p.requires_grad for p in self.text.parameters())):
-            text = self.text(ids.to(self.device), eos.to(self.device))
+        text = self._encode_text(instructions)
         tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(state).unsqueeze(1)]
         for i, cam in enumerate(CAMERAS):
             tokens.append(self.camera_global[cam](glob[:, i]).unsqueeze(1))
@@ -304,6 +303,30 @@ class RoverPrm(nn.Module):
         x = torch.cat(tokens, dim=1)
         p = x.shape[1]
         return self.embed_drop(self.embed_ln(x + self.wpe.weight[:p]))
+
+    def _encode_text(self, instructions: list[str]) -> torch.Tensor:
+        """Text features [B, text_embed_dim]. At inference the instruction of an episode repeats every tick, so
+        its feature is kept per (instruction, weights version, autocast dtype): exact, as the encoder is
+        deterministic in eval mode."""
+        grad = torch.is_grad_enabled() and any(p.requires_grad for p in self.text.parameters())
+        use_cache = not grad and not self.text.training and len(instructions) == 1
+        key = None
+        if use_cache:
+            lowp = torch.get_autocast_dtype(self.device.type) if torch.is_autocast_enabled(self.device.type) else None
+            key = (instructions[0], self._weights_version(), lowp)
+            hit = self._text_cache.get(key)
+            if hit is not None:
+                return hit
+        ids, eos = self.tokenizer(instructions)
+        # Causal text encoder: the EOS feature ignores the padding after it, so run only up to the last EOS.
+        ids = ids[:, : int(eos.max()) + 1]
+        with torch.set_grad_enabled(grad):
+            text = self.text(ids.to(self.device), eos.to(self.device))
+        if use_cache:
+            if len(self._text_cache) >= 64:
+                self._text_cache.clear()
+            self._text_cache[key] = text
+        return text
 
     def action_encode(self, actions: torch.Tensor) -> torch.Tensor:
         """Per-candidate action token (embedding + Action Amplifier): [..., 7] -> [..., H]."""
@@ -376,25 +399,32 @@ class RoverPrm(nn.Module):
         return sum(p._version for p in self.parameters())
 
     @torch.inference_mode()
-    def pre_encode(self, obs: Mapping[str, Any]) -> PerceptionCache:
-        """Encode one observation (unbatched dict) once per control tick; see `PerceptionCache`."""
+    def pre_encode(self, obs: Mapping[str, Any], dtype: torch.dtype = torch.float32) -> PerceptionCache:
+        """Encode one observation (unbatched dict) once per control tick; see `PerceptionCache`.
+
+        `dtype=torch.bfloat16` runs the encoders and the prefix under bf16 autocast (the fast path, paired with
+        `score(..., dtype=torch.bfloat16)`); the default fp32 is exact."""
+        if dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(f"pre_encode dtype must be torch.float32 or torch.bfloat16, got {dtype}")
         was_training = self.training
         self.eval()
         try:
-            x = self.encode_observation(obs, batched=False)  # [1, P, H]
-            prefix = x[0].clone()
-            keys, values = [], []
-            for block in self.blocks:
-                q, k, v = block.qkv(x)
-                keys.append(k[0])
-                values.append(v[0])
-                x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
-            qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
-            b0 = self.blocks[0]
-            qkv0 = b0.c_attn(b0.ln_1(qs))
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
+                x = self.encode_observation(obs, batched=False)  # [1, P, H]
+                prefix = x[0].clone()
+                keys, values = [], []
+                for block in self.blocks:
+                    q, k, v = block.qkv(x)
+                    keys.append(k[0])
+                    values.append(v[0])
+                    x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
+                qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
+                b0 = self.blocks[0]
+                qkv0 = b0.c_attn(b0.ln_1(qs))
         finally:
             self.train(was_training)
-        return PerceptionCache(prefix, torch.stack(keys), torch.stack(values), qkv0, self._weights_version())
+        return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
+                               self._weights_version())
 
     def _fast_weights(self, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
         """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates)."""
@@ -405,10 +435,12 @@ class RoverPrm(nn.Module):
             return hit[1]
         layers = []
         for blk in self.blocks:
-            layers.append(tuple(t.detach().to(dtype) for t in (
-                blk.ln_1.weight, blk.ln_1.bias, blk.c_attn.weight, blk.c_attn.bias, blk.c_proj.weight,
-                blk.c_proj.bias, blk.ln_2.weight, blk.ln_2.bias, blk.c_fc.weight, blk.c_fc.bias,
-                blk.mlp_proj.weight, blk.mlp_proj.bias)))
+            # Matmul weights in `dtype`; LayerNorm parameters stay fp32 (the residual stream is fp32).
+            mats = [t.detach().to(dtype) for t in (blk.c_attn.weight, blk.c_attn.bias, blk.c_proj.weight,
+                                                   blk.c_proj.bias, blk.c_fc.weight, blk.c_fc.bias,
+                                                   blk.mlp_proj.weight, blk.mlp_proj.bias)]
+            norms = [t.detach() for t in (blk.ln_1.weight, blk.ln_1.bias, blk.ln_2.weight, blk.ln_2.bias)]
+            layers.append((norms[0], norms[1], mats[0], mats[1], mats[2], mats[3], norms[2], norms[3], *mats[4:]))
         self._lowp_weights = {key: (version, layers)}
         return layers
 
@@ -432,15 +464,18 @@ class RoverPrm(nn.Module):
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         weights = self._fast_weights(dtype)
+        if dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(f"score dtype must be torch.float32 or torch.bfloat16, got {dtype}")
+        # bf16: matmuls and attention in bf16, the residual stream and LayerNorms in fp32
         keys, values, qkv0 = cache.as_dtype(dtype)
         rewards, dirs = [], []
         p = self.config.prefix_len
         pos_a = self.wpe.weight[p]
         for start in range(0, a.shape[0], chunk_size):
             tok = self.amplifier(self.action_embed(a[start:start + chunk_size]))
-            tok = self.embed_ln(tok + pos_a).to(dtype)
+            tok = self.embed_ln(tok + pos_a)
             hid = self._score_suffix(tok, weights, keys, values, qkv0)
-            hid = F.layer_norm(hid.float(), (hid.shape[-1],), self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
+            hid = F.layer_norm(hid, (hid.shape[-1],), self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
             r, d = self._heads(hid[:, 0], hid[:, 1])
             rewards.append(r)
             dirs.append(d)
@@ -461,14 +496,21 @@ class RoverPrm(nn.Module):
         scale = 1.0 / math.sqrt(hd)
         eps = self.blocks[0].ln_1.eps
         last = len(weights) - 1
+
+        def lin(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+            return F.linear(inp.to(w.dtype), w, b).float()  # fp32 residual stream, matmul in w's dtype
+
+        def lin_lowp(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+            return F.linear(inp.to(w.dtype), w, b)
+
         x = None  # [N, 3, H] residual stream, once the queries depend on the candidate
         for li, (l1w, l1b, wqkv, bqkv, wo, bo, l2w, l2b, wfc, bfc, wpr, bpr) in enumerate(weights):
             if li == 0:
-                qkv_a = F.linear(F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv, bqkv)
+                qkv_a = lin_lowp(F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv, bqkv)
                 qkv = torch.cat([qkv_a.unsqueeze(1), qkv0.unsqueeze(0).expand(n, 2, 3 * hsz)], dim=1)
                 x = torch.cat([act.unsqueeze(1), self._query_embeds(act.dtype).unsqueeze(0).expand(n, 2, hsz)], 1)
             else:
-                qkv = F.linear(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
+                qkv = lin_lowp(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
             # [N, 3, 3, nh, hd] -> [3 (q,k,v), nh, N, 3 tokens, hd]
             qkv = qkv.view(n, 3, 3, nh, hd).permute(2, 3, 0, 1, 4)
             rows = slice(1, 3) if li == last else slice(0, 3)  # last layer: the action's output is unused
@@ -476,18 +518,22 @@ class RoverPrm(nn.Module):
             k_s, v_s = qkv[1], qkv[2]
             r = q.shape[2]
             s_p = torch.bmm(q.view(nh, n * r, hd), keys[li].transpose(1, 2)).mul_(scale)  # [nh, N*r, P]
-            s_s = torch.matmul(q, k_s.transpose(-1, -2)).mul_(scale)  # [nh, N, r, 3]
+            s_s = (q.unsqueeze(3) * k_s.unsqueeze(2)).sum(-1).mul_(scale)  # [nh, N, r, 3]: no tiny GEMMs
             s_s = s_s + self._causal_bias(r, s_s.dtype, s_s.device)
+            # the two softmax parts share one max; the cached K/V are never copied per candidate
             m = torch.maximum(s_p.amax(-1).view(nh, n, r), s_s.amax(-1))
             e_p = s_p.view(nh, n, r, -1).sub_(m.unsqueeze(-1)).exp_()
             e_s = (s_s - m.unsqueeze(-1)).exp_()
             denom = e_p.sum(-1) + e_s.sum(-1)
             o = torch.bmm(e_p.view(nh, n * r, -1), values[li]).view(nh, n, r, hd)
-            o = o.add_(torch.matmul(e_s, v_s)).div_(denom.unsqueeze(-1))
+            for j in range(3):  # 3 suffix keys: multiply-adds beat N x heads tiny GEMMs
+                o.add_(e_s[..., j:j + 1] * v_s[:, :, j:j + 1])
+            o.div_(denom.unsqueeze(-1))
             o = o.permute(1, 2, 0, 3).reshape(n, r, hsz)
-            x = x[:, rows] + F.linear(o, wo, bo)
-            hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps), wfc, bfc))
-            x = x + F.linear(hmid, wpr, bpr)
+            x = x[:, rows] + lin(o, wo, bo)
+            # bf16 path: the 4H-wide GELU activations stay in bf16 between the two MLP matmuls
+            hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps).to(wfc.dtype), wfc, bfc))
+            x = x + F.linear(hmid, wpr, bpr).float()
         return x
 
     def _query_embeds(self, dtype: torch.dtype) -> torch.Tensor:
