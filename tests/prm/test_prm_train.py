@@ -18,10 +18,13 @@ from rover_drake.prm.train import train_prm
 def trained(tmp_path_factory):
     """A short run on the synthetic problem (expert action = a fixed function of the state)."""
     torch.set_num_threads(2)
-    # k_adapt=1 spreads better/worse samples at the anchor-expert distance (still clipped to sigma_base).
-    cfg = PrmConfig.preset("tiny", epochs=10, k_adapt=1.0)
-    data = synthetic_steps(2000, image_size=cfg.image_size, seed=0)
+    # k_adapt=1 spreads better/worse samples at the anchor-expert distance (still clipped to sigma_base);
+    # one resampler latent per camera keeps the sequence short, so ~700 steps fit in ~40 s on 2 cores.
+    cfg = PrmConfig.preset("tiny", epochs=5, k_adapt=1.0, batch_size=64, lr=4e-3, resampler_latents=1,
+                           lambda_rew=2.0)
+    data = synthetic_steps(10000, image_size=cfg.image_size, seed=0)
     train, val = data.split_by_episode(0.1, seed=0)
+    val = val.subset(np.arange(200))
     out = tmp_path_factory.mktemp("prm_run")
     return train_prm(cfg, train, val, out_dir=out, progress=False), val
 
@@ -40,7 +43,7 @@ def test_run_folder_and_checkpoint_round_trip(trained):
     result, val = trained
     out = result.out_dir
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["epoch"] for r in rows] == list(range(1, 11))
+    assert [r["epoch"] for r in rows] == list(range(1, 6))
     assert (out / "curves.png").stat().st_size > 1000
     for name in ("config.json", "model.safetensors", "optimizer.safetensors", "optimizer.json",
                  "trainer_state.json"):
