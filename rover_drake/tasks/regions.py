@@ -59,7 +59,7 @@ def sample_separated(
     regions: list[Region],
     radii: list[float],
     fixed: list[tuple[np.ndarray, float]] = (),
-    max_tries: int = 1000,
+    max_tries: int = 100_000,
 ) -> list[np.ndarray]:
     """One xy point per region such that discs of the given radii do not overlap each other or `fixed` discs.
 

@@ -160,3 +160,14 @@ def test_objects_start_wholly_on_the_table():
                 r = 0.065  # the largest footprint radius (the large bowl's 6.3 cm)
                 assert TABLE_X[0] + r < o.position[0] < TABLE_X[1] - r, (name, cond, seed, o.name)
                 assert TABLE_Y[0] + r < o.position[1] < TABLE_Y[1] - r, (name, cond, seed, o.name)
+
+
+def test_every_seed_gets_a_layout():
+    # Seeds 53 (seen) and 138 (unseen_object) of pick_place once ran out of rejection-sampling tries.
+    from rover_drake.tasks import get_task
+
+    for name in ("pick_place", "push_button", "stack_bowls"):
+        task = get_task(name)
+        for condition in task.conditions:
+            for seed in range(200):
+                task.sample_scene(seed, condition)
