@@ -37,7 +37,7 @@ class PolicySystem(LeafSystem):
     """Queries a base policy for N proposals from the tick's observation.
 
     Input ports: `overhead`, `wrist` (ImageRgba8U), `state` (vector 8) and, when `privileged=True`, `privileged`
-    (any abstract value, e.g. the station's `body_poses`; scripted experts only).
+    (any abstract value; scripted experts only: PrivilegedObservation's dict of object states and the scene).
     Output port: `proposals` (abstract `Proposals`, actions [N, T, 7] in the policy's frame).
     Parameters (in the Context, so one diagram serves many episodes): `instruction` (str), `scene` (the task scene,
     for scripted policies) and the seed. The policy's randomness comes from a generator seeded with
