@@ -12,6 +12,7 @@ suffix, this is exactly the full forward (`forward`), which re-runs everything p
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -179,6 +180,7 @@ class RoverPrm(nn.Module):
             freeze_module(self.text)
         self._lowp_weights: dict = {}
         self._text_cache: dict = {}
+        self._twin_cache: dict = {}
         self.to(device if device is not None else default_device())
 
     @staticmethod
@@ -281,7 +283,8 @@ class RoverPrm(nn.Module):
         stacked = torch.stack(images, dim=1).to(dev, non_blocking=True)  # [B, 2, S, S, 3]
         stacked = stacked.permute(0, 1, 4, 2, 3).float().div_(255.0)
         stacked = (stacked - self.image_mean.unsqueeze(0)) / self.image_std.unsqueeze(0)
-        return stacked, state.to(dev), instructions
+        dt = self.wpe.weight.dtype  # fp32, or bf16 for the fast-path twin
+        return stacked.to(dt), state.to(dev, dt), instructions
 
     # -------------------------------------------------------------- encoders
     def encode_observation(self, obs: Mapping[str, Any], batched: bool = True) -> torch.Tensor:
@@ -406,25 +409,42 @@ class RoverPrm(nn.Module):
         `score(..., dtype=torch.bfloat16)`); the default fp32 is exact."""
         if dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"pre_encode dtype must be torch.float32 or torch.bfloat16, got {dtype}")
+        src = self if dtype == torch.float32 else self._lowp_twin(dtype)
         was_training = self.training
         self.eval()
         try:
-            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
-                x = self.encode_observation(obs, batched=False)  # [1, P, H]
-                prefix = x[0].clone()
-                keys, values = [], []
-                for block in self.blocks:
-                    q, k, v = block.qkv(x)
-                    keys.append(k[0])
-                    values.append(v[0])
-                    x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
-                qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
-                b0 = self.blocks[0]
-                qkv0 = b0.c_attn(b0.ln_1(qs))
+            x = src.encode_observation(obs, batched=False)  # [1, P, H]
+            prefix = x[0].clone()
+            keys, values = [], []
+            for block in src.blocks:
+                q, k, v = block.qkv(x)
+                keys.append(k[0])
+                values.append(v[0])
+                x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
+            qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
+            b0 = self.blocks[0]
+            qkv0 = b0.c_attn(b0.ln_1(qs))
         finally:
             self.train(was_training)
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
                                self._weights_version())
+
+    def _lowp_twin(self, dtype: torch.dtype) -> "RoverPrm":
+        """A copy of the model in `dtype` for the fast pre_encode (made once per weights version): casting the
+        fp32 encoders on every tick would cost as much as running them."""
+        version = self._weights_version()
+        hit = self._twin_cache.get(dtype)
+        if hit is not None and hit[0] == version:
+            return hit[1]
+        saved = (self._lowp_weights, self._text_cache, self._twin_cache)
+        self._lowp_weights, self._text_cache, self._twin_cache = {}, {}, {}
+        try:
+            with torch.inference_mode(False), torch.no_grad():  # normal tensors, so versions are tracked
+                twin = copy.deepcopy(self).to(dtype).eval().requires_grad_(False)
+        finally:
+            self._lowp_weights, self._text_cache, self._twin_cache = saved
+        self._twin_cache = {dtype: (version, twin)}
+        return twin
 
     def _fast_weights(self, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
         """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates)."""
