@@ -483,9 +483,9 @@ class RoverPrm(nn.Module):
         a = validate_actions(actions).to(self.device)
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-        weights = self._fast_weights(dtype)
         if dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"score dtype must be torch.float32 or torch.bfloat16, got {dtype}")
+        weights = self._fast_weights(dtype)
         # bf16: matmuls and attention in bf16, the residual stream and LayerNorms in fp32
         keys, values, qkv0 = cache.as_dtype(dtype)
         rewards, dirs = [], []
@@ -499,7 +499,11 @@ class RoverPrm(nn.Module):
             r, d = self._heads(hid[:, 0], hid[:, 1])
             rewards.append(r)
             dirs.append(d)
-        return torch.cat(rewards), torch.cat(dirs)
+        rewards, dirs = torch.cat(rewards), torch.cat(dirs)
+        if not (torch.isfinite(rewards).all() and torch.isfinite(dirs).all()):
+            # a NaN score would make the selector's argmax arbitrary: never let it reach the robot
+            raise FloatingPointError("PRM produced NaN/inf scores; the weights or the cached observation are bad")
+        return rewards, dirs
 
     def _score_suffix(self, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,
                       qkv0: torch.Tensor) -> torch.Tensor:
