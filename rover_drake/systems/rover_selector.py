@@ -24,7 +24,10 @@ from rover_drake.tts.frames import local_to_world, state_rotation
 from rover_drake.tts.rover import hold_action
 
 STATE_DIM = 8
-FALLBACK_KEYS = ("best_finite", "first_finite_proposal", "hold", "nonfinite_proposals", "bad_directions")
+# Cumulative counts per episode: fallbacks that picked the action, NaN/inf proposals dropped, unusable PRM
+# directions (Gaussian expansion instead), and score calls the PRM refused with FloatingPointError (non-finite).
+FALLBACK_KEYS = ("best_finite", "first_finite_proposal", "hold", "nonfinite_proposals", "bad_directions",
+                 "prm_refused")
 
 
 @dataclass
@@ -210,7 +213,13 @@ class RoVerSelector(LeafSystem):
                                      "N = 1, M = 0 (the base policy alone)")
                 handle_box["h"] = self._prm.Eval(context)
                 handle_box["eval_s"] = time.perf_counter() - t
-            return handle_box["h"].score(cands)
+            try:
+                return handle_box["h"].score(cands)
+            except FloatingPointError:
+                # A PRM may refuse to return NaN/inf scores (RoverPrm does): treat them as non-finite, so that
+                # the selection falls back (and counts it) instead of stopping the robot mid-episode.
+                handle_box["nonfinite"] = handle_box.get("nonfinite", 0) + 1
+                return np.full(len(cands), np.nan), np.full((len(cands), 6), np.nan)
 
         seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
         res = rover_select(first, score, self._cfg, tick_rng(seed, k, 1), hold=hold)
@@ -221,6 +230,7 @@ class RoVerSelector(LeafSystem):
             counts[res.fallback] = counts.get(res.fallback, 0) + 1
         counts["nonfinite_proposals"] += res.nonfinite_proposals
         counts["bad_directions"] += res.bad_directions
+        counts["prm_refused"] += handle_box.get("nonfinite", 0)
 
         chunk = None
         if props.chunk_length > 1 and res.chosen_parent >= 0 and not self._reselect:

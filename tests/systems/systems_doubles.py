@@ -100,9 +100,10 @@ class TargetPolicy:
 class OraclePrm:
     """reward -||a - a*||, direction (a* - a)/||a* - a|| on the pose, a* = the TargetPolicy expert; counts calls."""
 
-    def __init__(self, policy, nan_scores=False):
+    def __init__(self, policy, nan_scores=False, refuse_nan=False):
         self.policy = policy
         self.nan_scores = nan_scores
+        self.refuse_nan = refuse_nan  # raise FloatingPointError instead of returning NaN, as RoverPrm does
         self.pre_encode_calls = 0
         self.score_batches = []
 
@@ -118,6 +119,8 @@ class OraclePrm:
         n = np.linalg.norm(diff, axis=1)
         r = -n
         if self.nan_scores:
+            if self.refuse_nan:
+                raise FloatingPointError("PRM produced NaN/inf scores")
             r = np.full_like(r, np.nan)
         return r, diff / np.maximum(n, 1e-12)[:, None]
 

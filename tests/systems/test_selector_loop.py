@@ -139,6 +139,14 @@ def test_nan_policy_and_nan_prm_never_reach_the_robot():
     assert _diag(sim, sel).fallback_counts["first_finite_proposal"] == 4
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
         assert np.array_equal(a[:6], props[0, :6])
+    # A PRM that refuses NaN scores with FloatingPointError (as RoverPrm does): the same fallback, counted.
+    pol = TargetPolicy()
+    d, st, _, _, sel = build(pol, OraclePrm(pol, nan_scores=True, refuse_nan=True), N=8, M=8)
+    sim = simulate(d, 0.35)
+    counts = _diag(sim, sel).fallback_counts
+    assert counts["first_finite_proposal"] == 4 and counts["prm_refused"] == 8  # two score calls per tick
+    for (_, a), (_, props, _) in zip(st.log, pol.calls):
+        assert np.array_equal(a[:6], props[0, :6])
     # (FakeStation asserts on every tick that the action it reads is finite.)
 
 
