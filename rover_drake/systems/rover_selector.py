@@ -206,17 +206,17 @@ class RoVerSelector(LeafSystem):
 
         def score(cands):
             # The PRM input is pulled lazily: Best-of-1 without expansion never encodes.
-            if "h" not in handle_box:
-                t = time.perf_counter()  # HasValue already evaluates a connected port: time both
-                if not self._prm.HasValue(context):
-                    raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or use "
-                                     "N = 1, M = 0 (the base policy alone)")
-                handle_box["h"] = self._prm.Eval(context)
-                handle_box["eval_s"] = time.perf_counter() - t
             try:
+                if "h" not in handle_box:
+                    t = time.perf_counter()  # HasValue already evaluates a connected port: time both
+                    if not self._prm.HasValue(context):
+                        raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
+                                         "use N = 1, M = 0 (the base policy alone)")
+                    handle_box["h"] = self._prm.Eval(context)
+                    handle_box["eval_s"] = time.perf_counter() - t
                 return handle_box["h"].score(cands)
             except FloatingPointError:
-                # A PRM may refuse to return NaN/inf scores (RoverPrm does): treat them as non-finite, so that
+                # A PRM may refuse NaN/inf features or scores (RoverPrm does): treat them as non-finite, so that
                 # the selection falls back (and counts it) instead of stopping the robot mid-episode.
                 handle_box["nonfinite"] = handle_box.get("nonfinite", 0) + 1
                 return np.full(len(cands), np.nan), np.full((len(cands), 6), np.nan)
