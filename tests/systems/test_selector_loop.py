@@ -220,3 +220,17 @@ def test_systems_reject_bad_arguments_clearly():
         RoVerSelector(control_period=0.0)
     with pytest.raises(ValueError, match="seed"):
         RoVerSelector(seed=-1)
+
+
+def test_a_prm_that_refuses_to_encode_falls_back_to_the_first_proposal():
+    class RefusingPrm(OraclePrm):
+        def pre_encode(self, obs):
+            self.pre_encode_calls += 1
+            raise FloatingPointError("non-finite features")
+
+    pol = TargetPolicy()
+    d, st, _, _, sel = build(pol, RefusingPrm(pol), N=4, M=4)
+    sim = simulate(d, 0.25)
+    assert _diag(sim, sel).fallback_counts["first_finite_proposal"] == 3
+    for (_, a), (_, props, _) in zip(st.log, pol.calls):
+        assert np.array_equal(a[:6], props[0, :6])
