@@ -212,30 +212,29 @@ class RoverPrm(nn.Module):
         """Plug in a vision encoder: a module following `VisionEncoder`'s protocol
         (`forward(images[B,3,S,S]) -> (global[B,D], patches[B,N,D])`, `width == config.vision_width`), or a
         safetensors file with this model's ViT layout (e.g. converted local MAE weights)."""
-        if isinstance(encoder, nn.Module):
-            if getattr(encoder, "width", None) != self.config.vision_width:
-                raise ValueError(f"vision encoder must expose width == config.vision_width "
-                                 f"({self.config.vision_width}), got {getattr(encoder, 'width', None)}")
-            self.vision = encoder.to(self.device)
-            if freeze:
-                freeze_module(self.vision)
-        else:
-            load_encoder_weights(self.vision, encoder, freeze=freeze)
+        self._plug_encoder("vision", encoder, self.config.vision_width, "config.vision_width", freeze)
         self.config.freeze_vision = freeze
 
     def set_text_encoder(self, encoder: nn.Module | str | Path, freeze: bool = True) -> None:
         """Plug in a text encoder: a module with `forward(ids[B,L], eos[B]) -> [B, config.text_embed_dim]` over
         `ByteTokenizer` ids and `width == config.text_embed_dim`, or a safetensors file with this layout."""
-        if isinstance(encoder, nn.Module):
-            if getattr(encoder, "width", None) != self.config.text_embed_dim:
-                raise ValueError(f"text encoder must expose width == config.text_embed_dim "
-                                 f"({self.config.text_embed_dim}), got {getattr(encoder, 'width', None)}")
-            self.text = encoder.to(self.device)
-            if freeze:
-                freeze_module(self.text)
-        else:
-            load_encoder_weights(self.text, encoder, freeze=freeze)
+        self._plug_encoder("text", encoder, self.config.text_embed_dim, "config.text_embed_dim", freeze)
         self.config.freeze_text = freeze
+
+    def _plug_encoder(self, attr: str, encoder: nn.Module | str | Path, width: int, width_name: str,
+                      freeze: bool) -> None:
+        if isinstance(encoder, nn.Module):
+            if getattr(encoder, "width", None) != width:
+                raise ValueError(f"{attr} encoder must expose width == {width_name} ({width}), "
+                                 f"got {getattr(encoder, 'width', None)}")
+            setattr(self, attr, encoder.to(self.device))
+            if freeze:
+                freeze_module(getattr(self, attr))
+        else:
+            load_encoder_weights(getattr(self, attr), encoder, freeze=freeze)
+        # A swapped-in module's parameter versions start afresh, so the version sum alone may not change: drop
+        # the derived copies (text features, bf16 weights and twin) outright.
+        self._lowp_weights, self._text_cache, self._twin_cache = {}, {}, {}
 
     # ------------------------------------------------------------ validation
     def _check_obs(self, obs: Mapping[str, Any], batched: bool) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
