@@ -12,7 +12,7 @@ from typing import Callable
 import numpy as np
 
 from rover_drake.tts.config import ACTION_DIM, POSE_DIM, TtsConfig
-from rover_drake.tts.expansion import cone_sample, expand_proposals, gaussian_sample, split_budget
+from rover_drake.tts.expansion import expand_proposals, split_budget
 from rover_drake.tts.gripper import apply_gripper, gripper_vote
 from rover_drake.tts.selection import FALLBACK_FIRST_PROPOSAL, FALLBACK_NONE, select_best
 
@@ -138,14 +138,11 @@ def rover_select(
         if fallback == FALLBACK_FIRST_PROPOSAL or M == 0:
             break
         t = time.perf_counter()
-        best, u = cands[chosen], dirs[chosen]
-        usable = config.mode == "dg" and np.all(np.isfinite(u)) and np.linalg.norm(u) > 1e-12
-        eps = cone_sample(u, M, config.alpha, config.sigma, rng) if usable else gaussian_sample(M, config.sigma, rng)
-        new = np.repeat(best[None], M, axis=0)
-        new[:, :POSE_DIM] += eps
-        if config.clip:
-            new[:, :POSE_DIM] = np.clip(new[:, :POSE_DIM], -1.0, 1.0)
-        new[:, -1] = best[-1]
+        # The current best is one more proposal to expand, with its own direction (Gaussian if unusable).
+        new, _, _ = expand_proposals(
+            cands[chosen][None], np.array([M]), rng, mode=config.mode, sigma=config.sigma, alpha=config.alpha,
+            directions=dirs[chosen][None] if config.mode == "dg" else None, clip=config.clip,
+        )
         timings["expand"] += time.perf_counter() - t
         t = time.perf_counter()
         r_new, d_new = _score(score_fn, new)
@@ -155,9 +152,7 @@ def rover_select(
         rewards = np.concatenate([rewards, r_new])
         dirs = np.concatenate([dirs, d_new])
         parents = np.concatenate([parents, np.full(M, parents[chosen])])
-        fin = np.isfinite(rewards)
-        if fin.any():
-            chosen = int(np.argmax(np.where(fin, rewards, -np.inf)))
+        chosen, _ = select_best(rewards)  # the main call had a finite reward, so this is an argmax over finite ones
     return TtsResult(
         action=cands[chosen].copy(), candidates=cands, rewards=rewards, directions=dirs, parents=parents,
         chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
