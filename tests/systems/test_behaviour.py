@@ -1,0 +1,56 @@
+"""The same seeds give the same episodes, selections and diagnostics as the recorded fixture.
+
+The fixture (`tests/fixtures/behaviour.npz`, written by `tests/fixtures/record_behaviour.py`) was recorded before
+the house was tidied; a refactor that changes what runs, what is chosen or what is scored fails here.
+"""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+_spec = importlib.util.spec_from_file_location("record_behaviour", FIXTURES / "record_behaviour.py")
+record_behaviour = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(record_behaviour)
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    return dict(np.load(record_behaviour.FIXTURE))
+
+
+@pytest.fixture(scope="module")
+def prm():
+    import torch
+
+    torch.set_num_threads(1)
+    return record_behaviour.make_prm()
+
+
+@pytest.mark.parametrize("case", list(record_behaviour.CASES))
+def test_loop_case_matches_the_recording(case, prm, recorded):
+    now = record_behaviour.run_case(case, prm)
+    assert np.array_equal(now["chosen"], recorded[f"{case}/chosen"])
+    assert np.array_equal(now["chosen_parent"], recorded[f"{case}/chosen_parent"])
+    assert np.array_equal(now["steps"], recorded[f"{case}/steps"])
+    np.testing.assert_allclose(now["action"], recorded[f"{case}/action"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(now["rewards"], recorded[f"{case}/rewards"], rtol=0, atol=1e-5, equal_nan=True)
+    np.testing.assert_array_equal(now["counts"], recorded[f"{case}/counts"])
+    np.testing.assert_allclose(now["q_default"], recorded[f"{case}/q_default"], atol=1e-12)
+
+
+def test_expert_episode_matches_the_recording(recorded):
+    now = record_behaviour.expert_case()
+    for key in ("action", "state", "overhead_sum", "steps"):
+        np.testing.assert_allclose(now[key], recorded[f"expert/{key}"], rtol=0, atol=1e-6, err_msg=key)
+
+
+def test_recorded_cases_are_not_degenerate(recorded):
+    """The recording itself must be able to catch a change: rewards vary and choices are not all the first."""
+    r = recorded["dg/rewards"]
+    assert np.nanstd(r, axis=1).min() > 1e-3
+    assert len(set(recorded["dg/chosen"].tolist())) > 1
+    assert len(set(recorded["random/chosen"].tolist())) > 1
+    assert not np.array_equal(recorded["dg/action"], recorded["random/action"])
