@@ -4,31 +4,32 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from rover_drake.policies import ScriptedNoisyPolicy
-from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm import PrmConfig, RoVerPrm
 from rover_drake.station import build_station, get_plant, load_scenario
-from rover_drake.systems import PolicySystem, PrivilegedObservation, PrmSystem, RoVerSelector
+from rover_drake.systems import ObservationSystem, PolicySystem, PrivilegedObservation, PrmSystem, RoVerSelector
 from rover_drake.systems.loop import connect_observation
 from rover_drake.tasks import get_task
 from rover_drake.tts import TtsConfig
 
 task = get_task("pick_place")
 scene = task.sample_scene(seed=0, condition="seen")
+config = TtsConfig(num_proposals=8, num_expansions=24, mode="dg")  # N lives here; the PolicySystem draws it
 b = DiagramBuilder()
 station = b.AddSystem(build_station(task.add_to_scenario(load_scenario(), scene)))
-policy = b.AddSystem(PolicySystem(ScriptedNoisyPolicy(task, sigma=0.3), num_proposals=8))
-prm = b.AddSystem(PrmSystem(RoverPrm(PrmConfig.preset("small"))))  # or RoverPrm.from_pretrained(folder)
-selector = b.AddSystem(RoVerSelector(TtsConfig(num_proposals=8, num_expansions=24, mode="dg")))
-connect_observation(b, station, policy)  # cameras + right.state
-connect_observation(b, station, prm)
+observation = b.AddSystem(ObservationSystem(privileged=True))  # privileged: the scripted expert reads poses
+policy = b.AddSystem(PolicySystem(ScriptedNoisyPolicy(task, pose_noise=0.3), num_proposals=config.num_proposals))
+prm = b.AddSystem(PrmSystem(RoVerPrm(PrmConfig.preset("small"))))  # or RoVerPrm.from_pretrained(folder)
+selector = b.AddSystem(RoVerSelector(config))
+connect_observation(b, station, observation)  # cameras + right.state
+b.Connect(observation.GetOutputPort("observation"), policy.GetInputPort("observation"))
+b.Connect(observation.GetOutputPort("observation"), prm.GetInputPort("observation"))
 b.Connect(station.GetOutputPort("right.state"), selector.GetInputPort("state"))
 b.Connect(policy.GetOutputPort("proposals"), selector.GetInputPort("proposals"))
 b.Connect(prm.GetOutputPort("prm"), selector.GetInputPort("prm"))
 b.Connect(selector.GetOutputPort("action"), station.GetInputPort("right.action"))
-# The scripted expert also reads object poses (a learned policy would not need this):
 privileged = b.AddSystem(PrivilegedObservation(task, get_plant(station)))
 b.Connect(station.GetOutputPort("plant_state"), privileged.GetInputPort("plant_state"))
-b.Connect(privileged.GetOutputPort("privileged"), policy.GetInputPort("privileged"))
+b.Connect(privileged.GetOutputPort("privileged"), observation.GetInputPort("privileged"))
 diagram = b.Build()
 
 simulator = Simulator(diagram)
@@ -36,8 +37,7 @@ context = simulator.get_mutable_context()
 plant = get_plant(station)
 task.set_initial_state(plant, plant.GetMyMutableContextFromRoot(context), scene)
 privileged.set_scene(privileged.GetMyMutableContextFromRoot(context), scene)
-for system in (policy, prm):
-    system.set_instruction(system.GetMyMutableContextFromRoot(context), scene.instruction)
+observation.set_episode(observation.GetMyMutableContextFromRoot(context), scene)  # instruction + scene, once
 simulator.AdvanceTo(2.0)
 diag = selector.GetOutputPort("diagnostics").Eval(selector.GetMyContextFromRoot(context))
 print(f"tick {diag.tick}: chose candidate {diag.chosen} of {len(diag.candidates)}, action {diag.action.round(3)}")

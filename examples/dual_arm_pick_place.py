@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -29,9 +28,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--M", type=int, default=24, help="expanded candidates per tick, split across the N")
     p.add_argument("--mode", choices=("dg", "random"), default="dg", help="direction-guided or Gaussian expansion")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
-    p.add_argument("--sigma", type=float, default=0.1, help="expansion magnitude scale (sigma_base)")
+    p.add_argument("--expansion-sigma", type=float, default=None,
+                   help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--refine", type=int, default=0, help="extra refinement rounds around the current best")
-    p.add_argument("--policy-sigma", type=float, default=0.3, help="pose noise of the scripted base policy")
+    p.add_argument("--pose-noise", type=float, default=0.3, help="pose-noise std of the scripted base policy")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: task time limit)")
     p.add_argument("--meshcat", action="store_true", help="live 3-D view in Meshcat (runs at real time)")
     p.add_argument("--video", type=Path, default=None, help="write an MP4 of both cameras side by side")
@@ -47,29 +47,20 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(args.threads)
 
-    from rover_drake.policies import ScriptedNoisyPolicy
-    from rover_drake.systems.loop import build_loop, default_prm, run_loop_episode
-    from rover_drake.tasks import get_task
-    from rover_drake.tts import TtsConfig
+    from rover_drake.rollout.episode import run_episode
+    from rover_drake.rollout.settings import LoopSettings, make_loop
 
-    task = get_task(args.task)
-    scene = task.sample_scene(args.seed, args.condition)
-    policy = ScriptedNoisyPolicy(task, sigma=args.policy_sigma)
-    print(f"base policy: the scripted expert + N(0, {args.policy_sigma}^2) pose noise (no learned policy is shipped)",
-          file=sys.stderr)
-    prm, config = None, None
-    if not args.no_rover:
-        prm, what = default_prm()
-        print(f"PRM: {what}", file=sys.stderr)
-        config = TtsConfig(num_proposals=args.N, num_expansions=args.M, mode=args.mode,
-                           alpha=math.radians(args.alpha), sigma=args.sigma, refine_rounds=args.refine)
-
+    settings = LoopSettings(task=args.task, condition=args.condition, pose_noise=args.pose_noise,
+                            rover=not args.no_rover, N=args.N, M=args.M, mode=args.mode, alpha_deg=args.alpha,
+                            expansion_sigma=args.expansion_sigma, refine_rounds=args.refine)
     meshcat = None
     if args.meshcat or args.html:
         from pydrake.geometry import StartMeshcat
 
         meshcat = StartMeshcat()
-    loop = build_loop(task, scene, policy=policy, prm=prm, config=config, rover=not args.no_rover, meshcat=meshcat)
+    loop, notes = make_loop(settings, scene_seed=args.seed, meshcat=meshcat)
+    scene = loop.scene
+    print(f"base policy: {notes['policy']}; PRM: {notes['prm']}", file=sys.stderr)
 
     frames = []
 
@@ -80,9 +71,8 @@ def main(argv=None) -> int:
 
     if args.html:
         meshcat.StartRecording(frames_per_second=1.0 / loop.control_period * 3)
-    summary = run_loop_episode(loop, seed=args.seed, max_steps=args.max_steps,
-                               on_tick=record if args.video else None, realtime_rate=1.0 if args.meshcat else 0.0,
-                               progress=sys.stderr.isatty())
+    summary = run_episode(loop, seed=args.seed, max_steps=args.max_steps, on_tick=record if args.video else None,
+                          realtime_rate=1.0 if args.meshcat else 0.0, progress=sys.stderr.isatty())
     if args.html:
         meshcat.StopRecording()
         meshcat.PublishRecording()

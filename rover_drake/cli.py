@@ -12,7 +12,7 @@ import sys
 
 # name -> (module, one-line help)
 COMMANDS = {
-    "collect": ("rover_drake.data.collect", "record scripted-expert demonstrations"),
+    "collect": ("rover_drake.rollout.collect", "record scripted-expert demonstrations"),
     "train-prm": ("rover_drake.prm.train", "train the RoVer process reward model"),
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),

@@ -9,15 +9,15 @@ number of ticks, and reports the ratios. Both runs start with a short warm-up ep
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import math
 import os
 import platform
 import sys
 from pathlib import Path
 from typing import Any
 
-TIMING_KEYS = ("render", "policy", "pre_encode", "expand", "score", "total")
+from rover_drake.rollout.episode import TIMING_KEYS
 
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
@@ -25,25 +25,20 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
-    from rover_drake.policies import ScriptedNoisyPolicy
-    from rover_drake.systems.loop import build_loop, default_prm, run_loop_episode
-    from rover_drake.tasks import get_task
-    from rover_drake.tts import TtsConfig
+    from rover_drake.rollout.episode import run_episode
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
 
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     if threads is not None:
         torch.set_num_threads(int(threads))
-    t = get_task(task)
-    scene = t.sample_scene(seed, "seen")
-    prm, prm_what = default_prm()
+    settings = LoopSettings(task=task, pose_noise=0.3, N=N, M=M, mode=mode)
+    prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
-        loop = build_loop(t, scene, policy=ScriptedNoisyPolicy(t, sigma=0.3), prm=prm if rover else None,
-                          config=TtsConfig(num_proposals=N, num_expansions=M, mode=mode) if rover else None,
-                          rover=rover)
-        run_loop_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
-        s = run_loop_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
+        loop, _ = make_loop(dataclasses.replace(settings, rover=rover), scene_seed=seed, prm=prm)
+        run_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
+        s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
         runs[name] = {"real_time_factor": s.real_time_factor, "wall_s": s.wall_s, "sim_s": s.sim_s,
                       "steps": s.steps, "tick_ms": {k: s.tick_ms.get(k, 0.0) for k in TIMING_KEYS},
                       "wall_ms_per_tick": 1e3 * s.wall_s / max(s.steps, 1), "N": s.N, "M": s.M}

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm.modeling_prm import RoVerPrm
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
@@ -86,7 +86,7 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     cfg = PrmConfig.preset(preset)
-    model = RoverPrm(cfg, device=device).eval()
+    model = RoVerPrm(cfg, device=device).eval()
     obs = random_observation(cfg, seed)
     rng = np.random.default_rng(seed + 1)
     kmax = max(candidates)

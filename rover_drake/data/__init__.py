@@ -1,7 +1,7 @@
 """The episode format: an atomic, resumable writer, the reader and per-tick samples (see README.md here).
 
-The reader and writer are pure numpy; `rover_drake.data.collect` (the `rover-drake collect` command) imports
-the station only when it runs.
+Pure numpy, no Drake: `rover_drake.rollout.collect` (the `rover-drake collect` command) runs the experts and
+writes through this package.
 """
 
 from rover_drake.data.format import ARRAY_SPECS, FORMAT_NAME, FORMAT_VERSION, META_KEYS

@@ -16,10 +16,10 @@ import re
 
 import numpy as np
 
+from rover_drake.interfaces import ACTION_DIM, STATE_DIM
+
 FORMAT_NAME = "rover-drake-episodes"
 FORMAT_VERSION = 1
-STATE_DIM = 8
-ACTION_DIM = 7
 
 EPISODE_RE = re.compile(r"^episode_(\d{6})$")
 REJECTED_RE = re.compile(r"^episode_(\d{6})\.rejected\.json$")

@@ -1,4 +1,4 @@
-"""Evaluation reports: success rate per (condition, arm) with a Wilson interval, as JSON, Markdown and a bar plot."""
+"""Evaluation reports: success rate per (condition, method) with a Wilson interval, as JSON, Markdown and a bar plot."""
 
 from __future__ import annotations
 
@@ -20,28 +20,35 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def summarize(rows: list[dict]) -> dict:
-    """{condition: {arm: {"n", "successes", "rate", "ci95", "mean_steps", "mean_tick_ms"}}}."""
+    """{condition: {method: {"n", "successes", "rate", "ci95", "mean_steps", "mean_tick_ms"}}}."""
     groups = defaultdict(list)
     for r in rows:
-        groups[(r["condition"], r["arm"])].append(r)
+        groups[(r["condition"], r["method"])].append(r)
     out: dict = defaultdict(dict)
-    for (cond, arm), rs in sorted(groups.items()):
+    for (cond, method), rs in sorted(groups.items()):
         n = len(rs)
         k = sum(bool(r["success"]) for r in rs)
         ticks = [r.get("tick_ms", {}).get("total", 0.0) for r in rs]
-        out[cond][arm] = {"n": n, "successes": k, "rate": k / n, "ci95": list(wilson_interval(k, n)),
+        out[cond][method] = {"n": n, "successes": k, "rate": k / n, "ci95": list(wilson_interval(k, n)),
                           "mean_steps": sum(r["steps"] for r in rs) / n, "mean_tick_ms": sum(ticks) / n}
     return dict(out)
 
 
+METHOD_ORDER = ("base", "rover_dg", "rover_random")
+
+
+def _methods(summary: dict) -> list[str]:
+    found = {m for c in summary.values() for m in c}
+    return sorted(found, key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER), m))
+
+
 def markdown_table(summary: dict) -> str:
-    arms = sorted({a for c in summary.values() for a in c}, key=lambda a: ("base", "dg", "random").index(a)
-                  if a in ("base", "dg", "random") else 9)
-    lines = ["| condition | " + " | ".join(arms) + " |", "|---|" + "---|" * len(arms)]
-    for cond, by_arm in summary.items():
+    methods = _methods(summary)
+    lines = ["| condition | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    for cond, by_method in summary.items():
         cells = []
-        for a in arms:
-            s = by_arm.get(a)
+        for m in methods:
+            s = by_method.get(m)
             cells.append("-" if s is None else f"{100 * s['rate']:.0f}% ({s['successes']}/{s['n']})")
         lines.append(f"| {cond} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -60,25 +67,25 @@ def write_report(rows: list[dict], out_dir: Path) -> dict:
         import matplotlib.pyplot as plt
 
         conds = list(summary)
-        arms = sorted({a for c in summary.values() for a in c})
-        width = 0.8 / max(len(arms), 1)
+        methods = _methods(summary)
+        width = 0.8 / max(len(methods), 1)
         fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(conds), 3.2))
-        for i, arm in enumerate(arms):
+        for i, method in enumerate(methods):
             xs, ys, lo, hi = [], [], [], []
             for j, c in enumerate(conds):
-                s = summary[c].get(arm)
+                s = summary[c].get(method)
                 if s is None:
                     continue
-                xs.append(j + (i - (len(arms) - 1) / 2) * width)
+                xs.append(j + (i - (len(methods) - 1) / 2) * width)
                 ys.append(100 * s["rate"])
                 lo.append(100 * (s["rate"] - s["ci95"][0]))
                 hi.append(100 * (s["ci95"][1] - s["rate"]))
-            ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=arm)
+            ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=method)
         ax.set_xticks(range(len(conds)), conds)
         ax.set_ylabel("success (%)")
         ax.set_ylim(0, 105)
         ax.legend(fontsize=8)
-        ax.set_title(f"{rows[0]['task']}: success per arm (95% Wilson CI)")
+        ax.set_title(f"{rows[0]['task']}: success per method (95% Wilson CI)")
         fig.tight_layout()
         fig.savefig(out_dir / "success.png", dpi=120)
         plt.close(fig)

@@ -1,36 +1,37 @@
-"""Evaluation: the same seeded scenes run under several arms (base policy alone, RoVer direction-guided, RoVer
-random), in worker processes, one JSON line per finished episode.
+"""Evaluation: the same seeded scenes run under several methods (the base policy alone, RoVer direction-guided,
+RoVer with random expansion), in worker processes, one JSON line per finished episode.
 
-Resumable: `results.jsonl` is appended one whole line per episode, and a rerun skips every (arm, task, condition,
-seed) already there. Threads give no speed-up with Python systems in the loop, so parallel rollouts use processes.
+Resumable: `results.jsonl` is appended one whole line per episode, and a rerun skips every (method, task,
+condition, seed) already there. Threads give no speed-up with Python systems in the loop, so parallel rollouts use processes.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-ARMS = ("base", "dg", "random")
+# method -> (RoVer on, expansion mode)
+METHODS = {"base": (False, "dg"), "rover_dg": (True, "dg"), "rover_random": (True, "random")}
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """What to evaluate. `arms` are "base" (the policy alone), "dg" and "random" (RoVer with that expansion)."""
+    """What to evaluate. `methods`: "base" (the policy's first proposal alone), "rover_dg" and "rover_random"
+    (RoVer with direction-guided or random expansion, at the same N and M)."""
 
     task: str = "pick_place"
     conditions: tuple = ("seen",)
     episodes: int = 10
     seed: int = 0
-    arms: tuple = ARMS
+    methods: tuple = tuple(METHODS)
     N: int = 8
     M: int = 24
     alpha_deg: float = 30.0
-    sigma: float = 0.1
-    policy_sigma: float = 0.3
+    expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
+    pose_noise: float = 0.3
     prm: str | None = None  # a checkpoint folder; None: the shipped default (or an untrained PRM, said so)
     max_steps: int | None = None
 
@@ -41,21 +42,21 @@ class EvalConfig:
         for c in self.conditions:
             if c not in task.conditions:
                 raise ValueError(f"unknown condition {c!r} for task {self.task!r}; expected one of {task.conditions}")
-        for a in self.arms:
-            if a not in ARMS:
-                raise ValueError(f"unknown arm {a!r}; expected some of {ARMS}")
+        for m in self.methods:
+            if m not in METHODS:
+                raise ValueError(f"unknown method {m!r}; expected some of {tuple(METHODS)}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
 
 
 def episode_keys(config: EvalConfig) -> list[tuple[str, str, int]]:
-    """(arm, condition, seed) for every episode, in a fixed order; episode i of a condition uses seed + i."""
-    return [(arm, cond, config.seed + i) for cond in config.conditions for i in range(config.episodes)
-            for arm in config.arms]
+    """(method, condition, seed) for every episode, in a fixed order; episode i of a condition uses seed + i."""
+    return [(method, cond, config.seed + i) for cond in config.conditions for i in range(config.episodes)
+            for method in config.methods]
 
 
 def _key(row: dict) -> tuple[str, str, str, int]:
-    return (row["arm"], row["task"], row["condition"], int(row["seed"]))
+    return (row["method"], row["task"], row["condition"], int(row["seed"]))
 
 
 def load_results(path: Path) -> list[dict]:
@@ -75,33 +76,29 @@ def load_results(path: Path) -> list[dict]:
     return rows
 
 
-def run_one(config_dict: dict, arm: str, condition: str, seed: int) -> dict:
+def loop_settings(cfg: EvalConfig, method: str, condition: str):
+    """The LoopSettings of one method on one condition."""
+    from rover_drake.rollout.settings import LoopSettings
+
+    rover, mode = METHODS[method]
+    return LoopSettings(task=cfg.task, condition=condition, pose_noise=cfg.pose_noise, rover=rover, N=cfg.N,
+                        M=cfg.M, mode=mode, alpha_deg=cfg.alpha_deg, expansion_sigma=cfg.expansion_sigma,
+                        prm=cfg.prm)
+
+
+def run_one(config_dict: dict, method: str, condition: str, seed: int) -> dict:
     """One episode in this process (the worker entry point). Returns the result row."""
     import torch
 
     torch.set_num_threads(1)  # one process per core
-    from rover_drake.policies import ScriptedNoisyPolicy
-    from rover_drake.prm.modeling_prm import RoverPrm
-    from rover_drake.systems.loop import build_loop, default_prm, run_loop_episode
-    from rover_drake.tasks import get_task
-    from rover_drake.tts import TtsConfig
+    from rover_drake.rollout.episode import run_episode
+    from rover_drake.rollout.settings import make_loop
 
     cfg = EvalConfig(**config_dict)
-    task = get_task(cfg.task)
-    scene = task.sample_scene(seed, condition)
-    policy = ScriptedNoisyPolicy(task, sigma=cfg.policy_sigma)
-    prm, prm_note = None, "none"
-    if arm != "base":
-        if cfg.prm:
-            prm, prm_note = RoverPrm.from_pretrained(cfg.prm), cfg.prm
-        else:
-            prm, prm_note = default_prm()
-    tts = TtsConfig(num_proposals=cfg.N, num_expansions=cfg.M, mode="dg" if arm == "base" else arm,
-                    alpha=math.radians(cfg.alpha_deg), sigma=cfg.sigma)
-    loop = build_loop(task, scene, policy=policy, prm=prm, config=tts, rover=arm != "base")
-    summary = run_loop_episode(loop, seed=seed, max_steps=cfg.max_steps)
-    row = {"arm": arm, "task": cfg.task, "condition": condition, "seed": seed, "prm": prm_note}
-    row.update(summary.as_dict())
+    loop, notes = make_loop(loop_settings(cfg, method, condition), scene_seed=seed)
+    result = run_episode(loop, seed=seed, max_steps=cfg.max_steps)
+    row = {"method": method, "task": cfg.task, "condition": condition, "seed": seed, "prm": notes["prm"]}
+    row.update(result.as_dict())
     return row
 
 
@@ -123,7 +120,7 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, progress
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
         changed = {k for k in set(old) | set(cfg_json)
-                   if k not in ("episodes", "conditions", "arms") and old.get(k) != cfg_json.get(k)}
+                   if k not in ("episodes", "conditions", "methods") and old.get(k) != cfg_json.get(k)}
         if changed:
             raise ValueError(f"{out} holds results of another setting ({sorted(changed)} differ); "
                              "use a new --out folder")
@@ -140,15 +137,15 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, progress
             os.fsync(f.fileno())
             rows.append(row)
             bar.update(1)
-            bar.set_postfix_str(f"{row['arm']} {row['condition']} seed {row['seed']}: "
+            bar.set_postfix_str(f"{row['method']} {row['condition']} seed {row['seed']}: "
                                 f"{'ok' if row['success'] else 'fail'}")
 
         if workers <= 1:
-            for arm, cond, seed in todo:
-                record(run_one(cfg_dict, arm, cond, seed))
+            for method, cond, seed in todo:
+                record(run_one(cfg_dict, method, cond, seed))
         else:
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(run_one, cfg_dict, arm, cond, seed) for arm, cond, seed in todo]
+                futures = [pool.submit(run_one, cfg_dict, method, cond, seed) for method, cond, seed in todo]
                 for fut in as_completed(futures):
                     record(fut.result())
     bar.close()
@@ -159,14 +156,15 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, progress
 def add_arguments(p) -> None:
     p.add_argument("--task", default="pick_place")
     p.add_argument("--conditions", nargs="+", default=["seen"])
-    p.add_argument("--episodes", type=int, default=10, help="episodes per condition and arm")
-    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i, the same scene for every arm")
-    p.add_argument("--arms", nargs="+", default=list(ARMS), choices=ARMS)
+    p.add_argument("--episodes", type=int, default=10, help="episodes per condition and method")
+    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i, the same scene for every method")
+    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=tuple(METHODS))
     p.add_argument("--N", type=int, default=8)
     p.add_argument("--M", type=int, default=24)
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
-    p.add_argument("--sigma", type=float, default=0.1, help="expansion magnitude scale")
-    p.add_argument("--policy-sigma", type=float, default=0.3, help="the scripted noisy policy's pose noise")
+    p.add_argument("--expansion-sigma", type=float, default=None,
+                   help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
+    p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
@@ -175,8 +173,9 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     config = EvalConfig(task=args.task, conditions=tuple(args.conditions), episodes=args.episodes, seed=args.seed,
-                        arms=tuple(args.arms), N=args.N, M=args.M, alpha_deg=args.alpha, sigma=args.sigma,
-                        policy_sigma=args.policy_sigma, prm=args.prm, max_steps=args.max_steps)
+                        methods=tuple(args.methods), N=args.N, M=args.M, alpha_deg=args.alpha,
+                        expansion_sigma=args.expansion_sigma, pose_noise=args.pose_noise, prm=args.prm,
+                        max_steps=args.max_steps)
     rows = evaluate(config, args.out, workers=args.workers)
     print((Path(args.out) / "report.md").read_text())
     return 0 if rows else 1

@@ -6,7 +6,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-ACTION_DIM = 7
+from rover_drake.interfaces import ACTION_DIM
+
 FRAMES = ("world", "local")
 
 

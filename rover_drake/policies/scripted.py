@@ -6,10 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from rover_drake.policies.base import ACTION_DIM, FRAMES
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM
+from rover_drake.policies.base import FRAMES
 from rover_drake.tts.frames import state_rotation, world_to_local
-
-POSE_DIM = 6
 
 
 class ScriptedNoisyPolicy:
@@ -21,7 +20,7 @@ class ScriptedNoisyPolicy:
 
     Args:
         task: a task name or a Task object.
-        sigma: std of the pose noise in normalized action units (0.3: well above sigma_base = 0.1, so that RoVer has
+        pose_noise: std of the pose noise in normalized action units (0.3: well above sigma_base = 0.1, so that RoVer has
             something to fix).
         bias: a fixed 6-D pose offset added to every proposal (a systematically wrong policy).
         frame: "world", or "local" to emit end-effector-frame deltas (Dita-style), for the frame handling.
@@ -33,7 +32,7 @@ class ScriptedNoisyPolicy:
     def __init__(
         self,
         task: Any,
-        sigma: float = 0.3,
+        pose_noise: float = 0.3,
         bias=None,
         frame: str = "world",
         chunk_length: int = 1,
@@ -46,8 +45,8 @@ class ScriptedNoisyPolicy:
             task = get_task(task)
         if not callable(getattr(task, "expert_action", None)):
             raise ValueError(f"task must be a task name or a Task with expert_action(scene, obs), got {task!r}")
-        if not (np.isfinite(sigma) and sigma >= 0):
-            raise ValueError(f"sigma must be a finite number >= 0, got {sigma!r}")
+        if not (np.isfinite(pose_noise) and pose_noise >= 0):
+            raise ValueError(f"pose_noise must be a finite number >= 0, got {pose_noise!r}")
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         if int(chunk_length) != chunk_length or chunk_length < 1:
@@ -58,7 +57,7 @@ class ScriptedNoisyPolicy:
         if b.shape != (POSE_DIM,) or not np.all(np.isfinite(b)):
             raise ValueError(f"bias must be {POSE_DIM} finite numbers, got {bias!r}")
         self.task = task
-        self.sigma = float(sigma)
+        self.pose_noise = float(pose_noise)
         self.bias = b
         self.frame = frame
         self.chunk_length = int(chunk_length)
@@ -81,7 +80,7 @@ class ScriptedNoisyPolicy:
             raise ValueError(f"n must be an integer >= 1, got {n!r}")
         T = self.chunk_length
         a = np.repeat(self.expert(obs)[None, None], n, axis=0).repeat(T, axis=1)  # [n, T, 7]
-        a[..., :POSE_DIM] += self.bias + rng.normal(0.0, self.sigma, size=(n, T, POSE_DIM))
+        a[..., :POSE_DIM] += self.bias + rng.normal(0.0, self.pose_noise, size=(n, T, POSE_DIM))
         if self.gripper_flip_prob > 0:
             flip = rng.random((n, T)) < self.gripper_flip_prob
             a[..., -1] = np.where(flip, -np.sign(a[..., -1] + 1e-12), a[..., -1])

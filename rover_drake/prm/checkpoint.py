@@ -129,3 +129,51 @@ def load_optimizer(optimizer: torch.optim.Optimizer, folder: str | Path) -> None
         optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
     except (ValueError, KeyError, RuntimeError) as exc:
         raise CheckpointError(f"optimizer state in {folder} does not match the model: {exc}") from exc
+
+
+def find_prm_checkpoint() -> Path | None:
+    """The shipped PRM checkpoint folder under models/checkpoints/, if any.
+
+    A checkpoint is a folder with config.json + model.safetensors whose config is a PrmConfig (it has the
+    `dir_dim` and `resampler_latents` fields). Among several, names containing "prm" come first, then "small",
+    then by name.
+    """
+    from rover_drake.paths import checkpoints_dir
+
+    try:
+        root = checkpoints_dir()
+    except FileNotFoundError:
+        return None
+    if not root.is_dir():
+        return None
+    found = []
+    for folder in sorted(p for p in root.rglob("config.json")):
+        folder = folder.parent
+        if not (folder / "model.safetensors").is_file():
+            continue
+        try:
+            cfg = json.loads((folder / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(cfg, dict) and {"dir_dim", "resampler_latents"} <= set(cfg):
+            found.append(Path(folder))
+    found.sort(key=lambda p: ("prm" not in p.name.lower(), "small" not in p.name.lower(), p.name))
+    return found[0] if found else None
+
+
+def default_prm(preset: str = "small", device: str | None = None, seed: int = 0) -> tuple[Any, str]:
+    """The PRM to use out of the box, and a sentence saying which one it is.
+
+    The shipped checkpoint when there is one; otherwise a freshly initialised (untrained) `preset` PRM, whose
+    scores carry no information: it exercises the loop and its timing, not RoVer's gains.
+    """
+    from rover_drake.prm.configuration_prm import PrmConfig
+    from rover_drake.prm.modeling_prm import RoVerPrm
+
+    folder = find_prm_checkpoint()
+    if folder is not None:
+        return RoVerPrm.from_pretrained(folder, device=device), f"trained PRM checkpoint {folder}"
+    torch.manual_seed(seed)
+    prm = RoVerPrm(PrmConfig.preset(preset), device=device)
+    return prm, (f"an UNTRAINED '{preset}' PRM (no PRM checkpoint under models/checkpoints/): its scores are "
+                 "random, so RoVer's choices here are uninformed")

@@ -8,10 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ACTION_DIM = 7  # [dx, dy, dz, drx, dry, drz, g], see docs/interfaces.md
-POSE_DIM = 6
-STATE_DIM = 8  # 6-D pose + 2-D one-hot gripper
-CAMERAS = ("overhead", "wrist")
+from rover_drake.interfaces import ACTION_DIM, CAMERAS, POSE_DIM, STATE_DIM  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -64,7 +61,7 @@ class PrmConfig:
     epochs: int = 20
     warmup_steps: int = 100
     seed: int = 0
-    train_share_prefix: bool = True  # run each observation's prefix once per batch (exact; see RoverPrm.forward)
+    train_share_prefix: bool = True  # run each observation's prefix once per batch (exact; see RoVerPrm.forward)
     preset_name: str = "small"
     extra: dict[str, Any] = field(default_factory=dict)
 

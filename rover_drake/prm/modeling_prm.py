@@ -132,7 +132,7 @@ def validate_actions(actions: Any, batch_shape: tuple[int, ...] | None = None, n
     return a
 
 
-class RoverPrm(nn.Module):
+class RoVerPrm(nn.Module):
     """RoVer's process reward model R_phi(h, a) -> (reward r, unit direction u_hat in the 6-D pose subspace)."""
 
     def __init__(self, config: PrmConfig | None = None, device: str | torch.device | None = None):
@@ -197,7 +197,7 @@ class RoverPrm(nn.Module):
     def device(self) -> torch.device:
         return self.wpe.weight.device
 
-    def train(self, mode: bool = True) -> "RoverPrm":
+    def train(self, mode: bool = True) -> "RoVerPrm":
         super().train(mode)
         # Frozen encoders stay in eval mode (no dropout / statistics drift) while the rest trains.
         for module, frozen in ((self.vision, self.config.freeze_vision), (self.text, self.config.freeze_text)):
@@ -428,7 +428,7 @@ class RoverPrm(nn.Module):
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
                                self._weights_version())
 
-    def _lowp_twin(self, dtype: torch.dtype) -> "RoverPrm":
+    def _lowp_twin(self, dtype: torch.dtype) -> "RoVerPrm":
         """A copy of the model in `dtype` for the fast pre_encode (made once per weights version): casting the
         fp32 encoders on every tick would cost as much as running them."""
         version = self._weights_version()
@@ -626,11 +626,11 @@ class RoverPrm(nn.Module):
         folder = Path(folder)
         with atomic_folder(folder) as tmp:
             self.config.save(tmp / CONFIG_NAME)
-            save_tensors(self.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoverPrm"})
+            save_tensors(self.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoVerPrm"})
         return folder
 
     @classmethod
-    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "RoverPrm":
+    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "RoVerPrm":
         """Load a checkpoint folder; mismatched config/weights or a corrupt file raise a clear error."""
         folder = Path(folder)
         if not folder.is_dir():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-POSE_DIM = 6
+from rover_drake.interfaces import POSE_DIM
 
 
 @dataclass

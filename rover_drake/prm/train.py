@@ -26,7 +26,7 @@ from .configuration_prm import PrmConfig
 from .dataset import PrmSteps, load_demonstrations, synthetic_steps
 from .losses import total_loss
 from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
-from .modeling_prm import RoverPrm
+from .modeling_prm import RoVerPrm
 from .sampling import direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
@@ -34,7 +34,7 @@ LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png
 
 @dataclass
 class TrainResult:
-    model: RoverPrm
+    model: RoVerPrm
     history: list[dict[str, Any]] = field(default_factory=list)
     out_dir: Path | None = None
 
@@ -52,7 +52,7 @@ def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
                                 config.num_worse, generator=gen)
 
 
-def train_step(model: RoverPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
+def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
                config: PrmConfig, gen: torch.Generator) -> dict[str, float]:
     """One optimisation step on a batch of observations: sample tuples, full forward, loss, clip, AdamW."""
     tup = _tuples(config, expert, gen)
@@ -70,7 +70,7 @@ def train_step(model: RoverPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
 
 
 @torch.no_grad()
-def evaluate(model: RoverPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345, batch_size: int = 64,
+def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345, batch_size: int = 64,
              sweep: int = 16) -> dict[str, float]:
     """Validation on fixed anchor tuples: pairwise accuracy, cosine alignment, angle error (deg), and the
     Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick)."""
@@ -109,19 +109,19 @@ def evaluate(model: RoverPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     }
 
 
-def save_training_checkpoint(folder: Path, model: RoverPrm, optimizer: torch.optim.Optimizer,
+def save_training_checkpoint(folder: Path, model: RoVerPrm, optimizer: torch.optim.Optimizer,
                              state: dict[str, Any]) -> None:
     """`folder` = config.json + model.safetensors + optimizer state + trainer_state.json, written atomically."""
     from .checkpoint import atomic_folder, save_tensors, WEIGHTS_NAME, CONFIG_NAME
 
     with atomic_folder(folder) as tmp:
         model.config.save(tmp / CONFIG_NAME)
-        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoverPrm"})
+        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoVerPrm"})
         save_optimizer(optimizer, tmp)
         (tmp / TRAINER_STATE_NAME).write_text(json.dumps(state, indent=1))
 
 
-def make_optimizer(model: RoverPrm, config: PrmConfig) -> torch.optim.AdamW:
+def make_optimizer(model: RoVerPrm, config: PrmConfig) -> torch.optim.AdamW:
     # No weight decay on biases, norms, embeddings and the query tokens (GPT-2 practice).
     decay, no_decay = [], []
     for name, p in model.named_parameters():
@@ -154,7 +154,7 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
         saved = PrmConfig.load(out / LAST / "config.json")
         saved.epochs = max(saved.epochs, config.epochs)
         config = saved
-        model = RoverPrm.from_pretrained(out / LAST, device=device)
+        model = RoVerPrm.from_pretrained(out / LAST, device=device)
         model.config.epochs = config.epochs
         optimizer = make_optimizer(model, config)
         load_optimizer(optimizer, out / LAST)
@@ -166,7 +166,7 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
         history = _read_log(out / LOG_NAME)[:start_epoch]
     else:
         torch.manual_seed(config.seed)
-        model = RoverPrm(config, device=device)
+        model = RoVerPrm(config, device=device)
         optimizer = make_optimizer(model, config)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)

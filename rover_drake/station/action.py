@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
-ACTION_DIM = 7
-POSE_DIM = 6
-MAX_TRANSLATION_STEP = 0.02  # metres per control tick at |d| = 1
-MAX_ROTATION_STEP = 0.1  # radians per control tick at |d| = 1
-CONTROL_PERIOD = 0.1  # seconds: 10 Hz control ticks
-
-GRIPPER_OPEN_ONEHOT = np.array([1.0, 0.0])
-GRIPPER_CLOSED_ONEHOT = np.array([0.0, 1.0])
+from rover_drake.interfaces import (  # noqa: F401  (re-exported: the station's action vocabulary)
+    ACTION_DIM,
+    CONTROL_PERIOD,
+    GRIPPER_CLOSED_ONEHOT,
+    GRIPPER_OPEN_ONEHOT,
+    MAX_ROTATION_STEP,
+    MAX_TRANSLATION_STEP,
+    POSE_DIM,
+    rotation_from_vector,
+    rotation_to_vector,
+)
 
 
 def validate_action(action, name: str = "action") -> np.ndarray:
@@ -36,33 +39,6 @@ def validate_action(action, name: str = "action") -> np.ndarray:
         raise ValueError(f"{name} has non-finite entries at indices {bad} ({a.tolist()}); "
                          "expected finite floats in [-1, 1]")
     return np.clip(a, -1.0, 1.0)
-
-
-def rotation_from_vector(rotvec: np.ndarray) -> np.ndarray:
-    """exp([w]x): the 3x3 rotation matrix of a rotation vector (Rodrigues' formula)."""
-    w = np.asarray(rotvec, dtype=np.float64)
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
-
-
-def rotation_to_vector(R: np.ndarray) -> np.ndarray:
-    """log(R) as a rotation vector (the inverse of `rotation_from_vector`), angle in [0, pi]."""
-    R = np.asarray(R, dtype=np.float64)
-    cos_angle = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos_angle))
-    if angle < 1e-9:
-        return np.zeros(3)
-    if np.pi - angle < 1e-6:
-        # Near pi the skew part vanishes; take the axis from the symmetric part.
-        M = (R + np.eye(3)) / 2.0
-        axis = M[:, int(np.argmax(np.diag(M)))]
-        return angle * axis / np.linalg.norm(axis)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * np.sin(angle))
-    return angle * w
 
 
 def action_to_delta(action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,12 +10,12 @@ from pathlib import Path
 def build_default_loop(task: str = "pick_place", seed: int = 0):
     """The default RoVer loop for `task`, with a tiny untrained PRM (the structure does not depend on weights)."""
     from rover_drake.prm.configuration_prm import PrmConfig
-    from rover_drake.prm.modeling_prm import RoverPrm
+    from rover_drake.prm.modeling_prm import RoVerPrm
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 
     t = get_task(task)
-    return build_loop(t, t.sample_scene(seed, "seen"), prm=RoverPrm(PrmConfig.preset("tiny")))
+    return build_loop(t, t.sample_scene(seed, "seen"), prm=RoVerPrm(PrmConfig.preset("tiny")))
 
 
 def write_diagram(out_dir: str | Path, task: str = "pick_place", name: str = "rover_loop") -> list[Path]:

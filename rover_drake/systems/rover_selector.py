@@ -10,24 +10,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from rover_drake.systems.common import (
-    Diagnostics,
-    PrmHandle,
-    Proposals,
-    check_control_period,
-    check_seed,
-    tick_index,
-    tick_rng,
-)
-from rover_drake.tts import ACTION_DIM, FALLBACK_HOLD, FALLBACK_NONE, TtsConfig, rover_select
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM, STATE_DIM
+from rover_drake.systems.clock import check_control_period, tick_index
+from rover_drake.systems.seeding import SELECTOR_STREAM, check_seed, tick_rng
+from rover_drake.systems.values import COUNTER_KEYS, Diagnostics, PrmHandle, Proposals
+from rover_drake.tts import FALLBACK_HOLD, FALLBACK_NONE, TtsConfig, rover_select
 from rover_drake.tts.frames import local_to_world, state_rotation
-from rover_drake.tts.rover import hold_action
-
-STATE_DIM = 8
-# Cumulative counts per episode: fallbacks that picked the action, NaN/inf proposals dropped, unusable PRM
-# directions (Gaussian expansion instead), and score calls the PRM refused with FloatingPointError (non-finite).
-FALLBACK_KEYS = ("best_finite", "first_finite_proposal", "hold", "nonfinite_proposals", "bad_directions",
-                 "prm_refused")
+from rover_drake.tts.rover import TtsResult, hold_action
 
 
 @dataclass
@@ -40,7 +29,7 @@ class _Held:
     chunk_start: int = -1
     chunk_frame: str = "world"
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
-    counts: dict = field(default_factory=lambda: {k: 0 for k in FALLBACK_KEYS})
+    counts: dict = field(default_factory=lambda: {k: 0 for k in COUNTER_KEYS})
 
     def __deepcopy__(self, memo):
         # Drake clones abstract state at every simulator step; the arrays inside are frozen (read-only) when
@@ -171,89 +160,107 @@ class RoVerSelector(LeafSystem):
         prev = context.get_abstract_state(self._held).get_value()
         k = tick_index(context.get_time(), self._dt)
         arm = np.asarray(self._state.Eval(context), dtype=np.float64)
-        counts = dict(prev.counts)
-        hold = hold_action(arm)
+        if not self._reselect and prev.chunk is not None and 0 < k - prev.chunk_start < len(prev.chunk):
+            held = _continue_chunk(prev, k, arm)
+        else:
+            held = self._select(context, prev, k, arm)
+        held.diagnostics.timings_ms["total"] = 1e3 * (time.perf_counter() - t_start)
+        value.set_value(_Selection(held.action, held))
 
-        if (not self._reselect and prev.chunk is not None and 0 < k - prev.chunk_start < len(prev.chunk)):
-            step = prev.chunk[k - prev.chunk_start].copy()
-            if prev.chunk_frame == "local":
-                step = local_to_world(step, state_rotation(arm))
-            fallback = FALLBACK_NONE
-            if not np.all(np.isfinite(step)):
-                step, fallback = hold, FALLBACK_HOLD
-                counts["hold"] += 1
-            diag = Diagnostics(tick=k, source="chunk", candidates=step[None], chosen=0,
-                               chosen_parent=prev.diagnostics.chosen_parent, action=step, fallback=fallback,
-                               fallback_counts=dict(counts),
-                               timings_ms={"total": 1e3 * (time.perf_counter() - t_start)})
-            held = _Held(tick=k, action=step, chunk=prev.chunk, chunk_start=prev.chunk_start,
-                         chunk_frame=prev.chunk_frame, diagnostics=diag, counts=counts)
-            value.set_value(_Selection(step, held))
-            return
-
+    def _select(self, context, prev: _Held, k: int, arm: np.ndarray) -> _Held:
+        """A fresh selection from this tick's proposals (Algorithm 1 through `rover_select`)."""
         props: Proposals = self._proposals.Eval(context)
         actions = np.asarray(props.actions, dtype=np.float64)
         if actions.ndim != 3 or actions.shape[0] < 1 or actions.shape[2] != ACTION_DIM:
             raise ValueError(f"RoVerSelector: proposals must have shape [N, T, {ACTION_DIM}] (N >= 1), "
                              f"got {actions.shape}")
+        if actions.shape[0] != self._cfg.num_proposals:
+            raise ValueError(f"RoVerSelector: {actions.shape[0]} proposals arrived but TtsConfig.num_proposals is "
+                             f"{self._cfg.num_proposals}; build the PolicySystem with the config's N")
         if props.frame not in ("world", "local"):
             raise ValueError(f"RoVerSelector: proposals.frame must be 'world' or 'local', got {props.frame!r}")
         first = actions[:, 0, :]
         if props.frame == "local":
             first = local_to_world(first, state_rotation(arm))
-
-        handle_box: dict = {}
-
-        def score(cands):
-            # The PRM input is pulled lazily: Best-of-1 without expansion never encodes.
-            try:
-                if "h" not in handle_box:
-                    t = time.perf_counter()  # HasValue already evaluates a connected port: time both
-                    if not self._prm.HasValue(context):
-                        raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
-                                         "use N = 1, M = 0 (the base policy alone)")
-                    handle_box["h"] = self._prm.Eval(context)
-                    handle_box["eval_s"] = time.perf_counter() - t
-                return handle_box["h"].score(cands)
-            except FloatingPointError:
-                # A PRM may refuse NaN/inf features or scores (RoverPrm does): treat them as non-finite, so that
-                # the selection falls back (and counts it) instead of stopping the robot mid-episode.
-                handle_box["nonfinite"] = handle_box.get("nonfinite", 0) + 1
-                return np.full(len(cands), np.nan), np.full((len(cands), 6), np.nan)
-
+        hold = hold_action(arm)
+        scorer = _Scorer(self._prm, context)
         seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
-        res = rover_select(first, score, self._cfg, tick_rng(seed, k, 1), hold=hold)
+        res = rover_select(first, scorer, self._cfg, tick_rng(seed, k, SELECTOR_STREAM), hold=hold)
         action = np.asarray(res.action, dtype=np.float64)
         if not np.all(np.isfinite(action)):  # unreachable by construction; the robot must never see it
             action, res.fallback = hold, FALLBACK_HOLD
+        counts = dict(prev.counts)
         if res.fallback != FALLBACK_NONE:
             counts[res.fallback] = counts.get(res.fallback, 0) + 1
         counts["nonfinite_proposals"] += res.nonfinite_proposals
         counts["bad_directions"] += res.bad_directions
-        counts["prm_refused"] += handle_box.get("nonfinite", 0)
+        counts["prm_refused"] += scorer.refused
 
         chunk = None
         if props.chunk_length > 1 and res.chosen_parent >= 0 and not self._reselect:
             chunk = actions[res.chosen_parent].copy()
             chunk[0] = action  # step 0 executes now (world frame); later steps stay in the policy's frame
-
-        h = handle_box.get("h")
-        timings = {
-            "render": 1e3 * (props.timings.get("render", 0.0) + (h.timings.get("render", 0.0) if h else 0.0)),
-            "policy": 1e3 * props.timings.get("policy", 0.0),
-            "pre_encode": 1e3 * (h.timings.get("pre_encode", 0.0) if h else 0.0),
-            "expand": 1e3 * res.timings.get("expand", 0.0),
-            # The PRM input is pulled inside the first score call: keep its render/pre_encode out of "score".
-            "score": 1e3 * (res.timings.get("score", 0.0) - handle_box.get("eval_s", 0.0)),
-        }
         diag = Diagnostics(tick=k, source="select", candidates=res.candidates, rewards=res.rewards,
                            directions=res.directions, parents=res.parents, chosen=res.chosen,
                            chosen_parent=res.chosen_parent, action=action, fallback=res.fallback,
-                           fallback_counts=dict(counts), timings_ms=timings)
-        timings["total"] = 1e3 * (time.perf_counter() - t_start)
-        held = _Held(tick=k, action=action, chunk=chunk, chunk_start=k, chunk_frame=props.frame, diagnostics=diag,
+                           counters=dict(counts), timings_ms=_timings_ms(props, scorer, res))
+        return _Held(tick=k, action=action, chunk=chunk, chunk_start=k, chunk_frame=props.frame, diagnostics=diag,
                      counts=counts)
-        value.set_value(_Selection(action, held))
+
+
+def _continue_chunk(prev: _Held, k: int, arm: np.ndarray) -> _Held:
+    """Step k - chunk_start of the chunk chosen earlier (converted with this tick's pose if local)."""
+    step = prev.chunk[k - prev.chunk_start].copy()
+    if prev.chunk_frame == "local":
+        step = local_to_world(step, state_rotation(arm))
+    counts = dict(prev.counts)
+    fallback = FALLBACK_NONE
+    if not np.all(np.isfinite(step)):
+        step, fallback = hold_action(arm), FALLBACK_HOLD
+        counts["hold"] += 1
+    diag = Diagnostics(tick=k, source="chunk", candidates=step[None], chosen=0,
+                       chosen_parent=prev.diagnostics.chosen_parent, action=step, fallback=fallback,
+                       counters=dict(counts))
+    return _Held(tick=k, action=step, chunk=prev.chunk, chunk_start=prev.chunk_start, chunk_frame=prev.chunk_frame,
+                 diagnostics=diag, counts=counts)
+
+
+class _Scorer:
+    """The score function `rover_select` calls for one tick: pulls the `prm` input on first use (Best-of-1
+    without expansion never encodes) and turns a PRM's refusal (FloatingPointError) into non-finite scores, so
+    that the selection falls back and counts it instead of stopping the robot mid-episode."""
+
+    def __init__(self, port, context) -> None:
+        self._port, self._context = port, context
+        self.handle: PrmHandle | None = None
+        self.eval_s = 0.0  # seconds spent pulling the input (its render and pre_encode), kept out of "score"
+        self.refused = 0
+
+    def __call__(self, cands: np.ndarray):
+        try:
+            if self.handle is None:
+                t = time.perf_counter()  # HasValue already evaluates a connected port: time both
+                if not self._port.HasValue(self._context):
+                    raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
+                                     "use N = 1, M = 0 (the base policy alone)")
+                self.handle = self._port.Eval(self._context)
+                self.eval_s = time.perf_counter() - t
+            return self.handle.score(cands)
+        except FloatingPointError:  # from pre_encode (pulling the input) or from score
+            self.refused += 1
+            return np.full(len(cands), np.nan), np.full((len(cands), POSE_DIM), np.nan)
+
+
+def _timings_ms(props: Proposals, scorer: _Scorer, res: TtsResult) -> dict:
+    """Milliseconds per stage of one selection tick (the caller adds "total")."""
+    h = scorer.handle.timings if scorer.handle is not None else {}
+    return {
+        "render": 1e3 * (props.timings.get("render", 0.0) + h.get("render", 0.0)),
+        "policy": 1e3 * props.timings.get("policy", 0.0),
+        "pre_encode": 1e3 * h.get("pre_encode", 0.0),
+        "expand": 1e3 * res.timings.get("expand", 0.0),
+        "score": 1e3 * (res.timings.get("score", 0.0) - scorer.eval_s),
+    }
 
 
 def _value_producer(calc):

@@ -4,7 +4,6 @@ colours and shapes per condition.
 
     task = get_task("pick_place")
     scene = task.sample_scene(seed=0, condition="unseen_object")
-    result = run_episode(task, "unseen_object", seed=0)   # the scripted expert, in the station
 """
 
 from __future__ import annotations
@@ -30,14 +29,4 @@ def task_conditions() -> list[tuple[str, str]]:
     return [(n, c) for n, t in TASKS.items() for c in t.conditions]
 
 
-def __getattr__(name):
-    # run_episode needs the station; import it lazily so scene sampling works without building one.
-    if name in ("run_episode", "EpisodeResult"):
-        from rover_drake.tasks import episode
-
-        return getattr(episode, name)
-    raise AttributeError(name)
-
-
-__all__ = ["CONDITIONS", "Scene", "SceneObject", "Task", "TASKS", "TASK_NAMES", "get_task", "task_conditions",
-           "run_episode", "EpisodeResult"]
+__all__ = ["CONDITIONS", "Scene", "SceneObject", "Task", "TASKS", "TASK_NAMES", "get_task", "task_conditions"]

@@ -11,22 +11,11 @@ import math
 
 import numpy as np
 
-from rover_drake.station.action import MAX_ROTATION_STEP, MAX_TRANSLATION_STEP, rotation_to_vector
+from rover_drake.interfaces import MAX_ROTATION_STEP, MAX_TRANSLATION_STEP, rotation_to_vector, rpy_to_matrix
 
 # Fingertips reach this far below the tool-centre point (models/robot/make_arm_sdf.py: finger 0.065 m from
 # gripper +0.05, tcp at gripper +0.09).
 FINGERTIP_BELOW_TCP = 0.025
-
-
-def rpy_to_matrix(rpy) -> np.ndarray:
-    """Drake's RollPitchYaw convention: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
 
 
 def rot_z(yaw: float) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 from rover_drake.tts.config import ACTION_DIM, MODES, POSE_DIM, TtsConfig
 from rover_drake.tts.expansion import cone_sample, expand_proposals, gaussian_sample, split_budget
-from rover_drake.tts.frames import local_to_world, rpy_to_matrix, state_rotation, world_to_local
+from rover_drake.tts.frames import local_to_world, state_rotation, world_to_local
 from rover_drake.tts.gripper import apply_gripper, gripper_vote
 from rover_drake.tts.rover import FALLBACK_HOLD, TtsResult, hold_action, rover_select
 from rover_drake.tts.selection import (
@@ -14,7 +14,7 @@ from rover_drake.tts.selection import (
 
 __all__ = [
     "ACTION_DIM", "POSE_DIM", "MODES", "TtsConfig", "cone_sample", "gaussian_sample", "expand_proposals",
-    "split_budget", "local_to_world", "world_to_local", "rpy_to_matrix", "state_rotation", "gripper_vote",
+    "split_budget", "local_to_world", "world_to_local", "state_rotation", "gripper_vote",
     "apply_gripper", "rover_select", "TtsResult", "hold_action", "select_best", "FALLBACK_NONE",
     "FALLBACK_BEST_FINITE", "FALLBACK_FIRST_PROPOSAL", "FALLBACK_HOLD",
 ]

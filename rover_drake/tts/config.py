@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-ACTION_DIM = 7  # [dx, dy, dz, drx, dry, drz, g], as in docs/interfaces.md
-POSE_DIM = 6  # expansion noise touches these components only; the gripper is never noised
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM  # noqa: F401  (re-exported by rover_drake.tts)
 
 MODES = ("dg", "random")
 
@@ -18,10 +17,12 @@ class TtsConfig:
     Attributes:
         num_proposals: N, base-policy proposals per tick (paper default 8).
         num_expansions: M, extra candidates split across the N proposals (paper default 24); 0 is Best-of-N.
-        mode: "dg" (direction-guided cone sampling, Algorithm 1) or "random" (Gaussian N(0, sigma^2 I6), the
+        mode: "dg" (direction-guided cone sampling, Algorithm 1) or "random" (Gaussian N(0, expansion_sigma^2 I6), the
             paper's unguided baseline).
         alpha: angular bound of the cone around the PRM direction, radians (default 30 degrees).
-        sigma: expansion magnitude scale in normalized action units; sigma_base = 0.1 (paper, appendix A.2).
+        expansion_sigma: the test-time expansion magnitude scale in normalized action units. The paper uses the
+            PRM's training sigma_base (0.1, appendix A.2) here; loops built from settings default to the loaded
+            checkpoint's `sigma_base`.
         refine_rounds: extra rounds that expand M candidates around the current best with its direction and keep
             the best (0 = Algorithm 1 as written).
         clip: clip generated candidates' pose to [-1, 1] so that the scored action is the executed one (the station
@@ -32,7 +33,7 @@ class TtsConfig:
     num_expansions: int = 24
     mode: str = "dg"
     alpha: float = math.radians(30.0)
-    sigma: float = 0.1
+    expansion_sigma: float = 0.1
     refine_rounds: int = 0
     clip: bool = True
 
@@ -45,8 +46,8 @@ class TtsConfig:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not (math.isfinite(self.alpha) and 0.0 <= self.alpha <= math.pi):
             raise ValueError(f"alpha must be an angle in [0, pi] radians, got {self.alpha!r}")
-        if not (math.isfinite(self.sigma) and self.sigma >= 0.0):
-            raise ValueError(f"sigma must be a finite number >= 0, got {self.sigma!r}")
+        if not (math.isfinite(self.expansion_sigma) and self.expansion_sigma >= 0.0):
+            raise ValueError(f"expansion_sigma must be a finite number >= 0, got {self.expansion_sigma!r}")
         if int(self.refine_rounds) != self.refine_rounds or self.refine_rounds < 0:
             raise ValueError(f"refine_rounds must be an integer >= 0, got {self.refine_rounds!r}")
 

@@ -12,20 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_drake.tts.config import ACTION_DIM
-
-
-def rpy_to_matrix(rpy) -> np.ndarray:
-    """R_WE from roll-pitch-yaw (Drake's RollPitchYaw: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    r, p, y = (float(x) for x in np.asarray(rpy, dtype=np.float64).reshape(3))
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+from rover_drake.interfaces import ACTION_DIM, rpy_to_matrix
 
 
 def _check(actions: np.ndarray) -> np.ndarray:

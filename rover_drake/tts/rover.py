@@ -11,7 +11,8 @@ from typing import Callable
 
 import numpy as np
 
-from rover_drake.tts.config import ACTION_DIM, POSE_DIM, TtsConfig
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM, to_numpy
+from rover_drake.tts.config import TtsConfig
 from rover_drake.tts.expansion import expand_proposals, split_budget
 from rover_drake.tts.gripper import apply_gripper, gripper_vote
 from rover_drake.tts.selection import FALLBACK_FIRST_PROPOSAL, FALLBACK_NONE, select_best
@@ -40,21 +41,16 @@ class TtsResult:
 
 
 def _score(score_fn: ScoreFn, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The one place a PRM's outputs (torch tensors or arrays) become float64 numpy, checked for shape."""
     rewards, dirs = score_fn(actions)
-    rewards = np.asarray(_to_numpy(rewards), dtype=np.float64).reshape(-1)
-    dirs = np.asarray(_to_numpy(dirs), dtype=np.float64)
+    rewards = to_numpy(rewards).reshape(-1)
+    dirs = to_numpy(dirs)
     k = actions.shape[0]
     if rewards.shape != (k,):
         raise ValueError(f"PRM score must return rewards of shape [{k}], got {rewards.shape}")
     if dirs.shape != (k, POSE_DIM):
         raise ValueError(f"PRM score must return directions of shape [{k}, {POSE_DIM}], got {dirs.shape}")
     return rewards, dirs
-
-
-def _to_numpy(x):
-    if hasattr(x, "detach"):  # torch tensor, on any device
-        return x.detach().cpu().numpy()
-    return x
 
 
 def hold_action(state: np.ndarray | None) -> np.ndarray:
@@ -121,7 +117,7 @@ def rover_select(
     t = time.perf_counter()
     counts = split_budget(M, props.shape[0])
     exp, exp_parent, bad_dirs = expand_proposals(
-        props, counts, rng, mode=config.mode, sigma=config.sigma, alpha=config.alpha, directions=dirs_p,
+        props, counts, rng, mode=config.mode, sigma=config.expansion_sigma, alpha=config.alpha, directions=dirs_p,
         clip=config.clip,
     )
     cands = np.concatenate([props, exp])
@@ -134,13 +130,25 @@ def rover_select(
     timings["score"] += time.perf_counter() - t
     chosen, fallback = select_best(rewards, first_proposal=0)
 
+    if fallback != FALLBACK_FIRST_PROPOSAL and M > 0:
+        cands, rewards, dirs, parents, chosen, calls = _refine(
+            score_fn, config, rng, cands, rewards, dirs, parents, chosen, calls, timings)
+    return TtsResult(
+        action=cands[chosen].copy(), candidates=cands, rewards=rewards, directions=dirs, parents=parents,
+        chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
+        bad_directions=bad_dirs, score_calls=calls, timings=timings,
+    )
+
+
+def _refine(score_fn: ScoreFn, config: TtsConfig, rng: np.random.Generator, cands: np.ndarray, rewards: np.ndarray,
+            dirs: np.ndarray, parents: np.ndarray, chosen: int, calls: int, timings: dict):
+    """`config.refine_rounds` more rounds: expand M candidates around the current best (with its own direction,
+    Gaussian if unusable), score them and keep the best. Returns the grown arrays, the new choice and the calls."""
+    M = config.num_expansions
     for _ in range(config.refine_rounds):
-        if fallback == FALLBACK_FIRST_PROPOSAL or M == 0:
-            break
         t = time.perf_counter()
-        # The current best is one more proposal to expand, with its own direction (Gaussian if unusable).
         new, _, _ = expand_proposals(
-            cands[chosen][None], np.array([M]), rng, mode=config.mode, sigma=config.sigma, alpha=config.alpha,
+            cands[chosen][None], np.array([M]), rng, mode=config.mode, sigma=config.expansion_sigma, alpha=config.alpha,
             directions=dirs[chosen][None] if config.mode == "dg" else None, clip=config.clip,
         )
         timings["expand"] += time.perf_counter() - t
@@ -153,8 +161,4 @@ def rover_select(
         dirs = np.concatenate([dirs, d_new])
         parents = np.concatenate([parents, np.full(M, parents[chosen])])
         chosen, _ = select_best(rewards)  # the main call had a finite reward, so this is an argmax over finite ones
-    return TtsResult(
-        action=cands[chosen].copy(), candidates=cands, rewards=rewards, directions=dirs, parents=parents,
-        chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
-        bad_directions=bad_dirs, score_calls=calls, timings=timings,
-    )
+    return cands, rewards, dirs, parents, chosen, calls

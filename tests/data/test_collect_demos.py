@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-import rover_drake.data.collect as collect_mod
-from rover_drake.data.collect import collect
+import rover_drake.rollout.collect as collect_mod
+from rover_drake.rollout.collect import collect
 from rover_drake.data.format import TMP_PREFIX
 from rover_drake.data.reader import EpisodeDataset
 
@@ -59,21 +59,21 @@ def test_collect_interrupt_resume_and_read(tmp_path, monkeypatch):
     assert {"overhead", "wrist", "state", "instruction", "time", "action", "episode", "step"} <= set(samples[0])
 
     # The same seed reproduces the recorded episode exactly.
-    from rover_drake.tasks.episode import run_episode
+    from rover_drake.rollout import run_expert_episode
 
-    replay = run_episode(TASK, COND, 11, record=True)
-    np.testing.assert_array_equal(replay.steps["state"], ds[1].arrays()["state"])
-    np.testing.assert_array_equal(replay.steps["wrist"], ds[1].arrays()["wrist"])
+    replay = run_expert_episode(TASK, COND, 11, record=True)
+    np.testing.assert_array_equal(replay.record["state"], ds[1].arrays()["state"])
+    np.testing.assert_array_equal(replay.record["wrist"], ds[1].arrays()["wrist"])
 
     with pytest.raises(ValueError, match="holds a different dataset.*seed: folder has 10, this run 11"):
         collect(TASK, COND, 3, out, seed=11, progress=False)
 
 
 def test_failed_expert_episodes_are_recorded_not_kept(tmp_path, monkeypatch):
-    from rover_drake.tasks.episode import run_episode as real_run
+    from rover_drake.rollout.episode import run_expert_episode as real_run
 
     # A two-tick limit: the expert cannot finish, so the episode fails.
-    monkeypatch.setattr("rover_drake.tasks.episode.run_episode",
+    monkeypatch.setattr("rover_drake.rollout.episode.run_expert_episode",
                         lambda *a, **k: real_run(*a, **{**k, "max_steps": 2}))
     s = collect(TASK, COND, 1, tmp_path / "a", seed=0, progress=False)
     assert (s.kept, s.successes) == (0, 0)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from rover_drake.policies import ScriptedNoisyPolicy, as_chunks, check_policy
-from rover_drake.tts import local_to_world, rpy_to_matrix
+from rover_drake.interfaces import rpy_to_matrix
+from rover_drake.tts import local_to_world
 
 
 class FixedTask:
@@ -29,7 +30,7 @@ def _obs(rpy=(0.0, 0.0, 0.0)):
 
 def test_noise_is_gaussian_on_the_pose_only():
     task = FixedTask(EXPERT)
-    pol = ScriptedNoisyPolicy(task, sigma=0.3, clip=False)
+    pol = ScriptedNoisyPolicy(task, pose_noise=0.3, clip=False)
     a = pol.predict_action(_obs(), 20000, np.random.default_rng(0))
     assert a.shape == (20000, 7)
     assert np.allclose(a[:, :6].mean(0), EXPERT[:6], atol=0.01)
@@ -39,10 +40,10 @@ def test_noise_is_gaussian_on_the_pose_only():
 
 
 def test_bias_clip_and_gripper_flips():
-    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), sigma=0.0, bias=[0.5, 0, 0, 0, 0, 0], gripper_flip_prob=1.0)
+    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=0.0, bias=[0.5, 0, 0, 0, 0, 0], gripper_flip_prob=1.0)
     a = pol.predict_action(_obs(), 3, np.random.default_rng(0))
     assert np.allclose(a[:, 0], 0.7) and np.all(a[:, 6] == -1.0)
-    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), sigma=5.0)
+    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=5.0)
     a = pol.predict_action(_obs(), 100, np.random.default_rng(0))
     assert a[:, :6].max() <= 1.0 and a[:, :6].min() >= -1.0
 
@@ -56,7 +57,7 @@ def test_same_rng_same_proposals():
 
 def test_local_frame_variant_maps_back_to_the_world_expert():
     rpy = (0.3, -0.2, 1.4)
-    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), sigma=0.0, frame="local")
+    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=0.0, frame="local")
     a = pol.predict_action(_obs(rpy), 2, np.random.default_rng(0))
     assert not np.allclose(a[0], EXPERT)
     assert np.allclose(local_to_world(a, rpy_to_matrix(np.float32(rpy))), EXPERT[None], atol=1e-6)
@@ -71,8 +72,8 @@ def test_chunked_variant_shape():
 
 
 def test_bad_arguments_raise_clear_errors():
-    with pytest.raises(ValueError, match="sigma"):
-        ScriptedNoisyPolicy(FixedTask(EXPERT), sigma=-1)
+    with pytest.raises(ValueError, match="pose_noise"):
+        ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=-1)
     with pytest.raises(ValueError, match="frame"):
         ScriptedNoisyPolicy(FixedTask(EXPERT), frame="camera")
     with pytest.raises(ValueError, match="bias"):

@@ -3,7 +3,7 @@ import torch
 
 from prm_helpers import sharpen
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm.modeling_prm import RoVerPrm
 
 
 @pytest.fixture(scope="module")
@@ -12,6 +12,6 @@ def tiny_config() -> PrmConfig:
 
 
 @pytest.fixture(scope="module")
-def tiny_model(tiny_config) -> RoverPrm:
+def tiny_model(tiny_config) -> RoVerPrm:
     torch.manual_seed(0)
-    return sharpen(RoverPrm(tiny_config, device="cpu")).eval()
+    return sharpen(RoVerPrm(tiny_config, device="cpu")).eval()

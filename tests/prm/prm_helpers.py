@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm.modeling_prm import RoVerPrm
 
 
 def make_obs(config: PrmConfig, seed: int = 0, instruction: str = "put the red block in the bowl") -> dict:
@@ -17,7 +17,7 @@ def make_obs(config: PrmConfig, seed: int = 0, instruction: str = "put the red b
             "state": state, "instruction": instruction, "time": 0.0}
 
 
-def sharpen(model: RoverPrm, scale: float = 0.3, seed: int = 0) -> RoverPrm:
+def sharpen(model: RoVerPrm, scale: float = 0.3, seed: int = 0) -> RoVerPrm:
     """Perturb every weight so rewards and directions vary strongly across candidates (a freshly initialised
     model scores all candidates almost alike, which would make agreement tests too easy to pass)."""
     g = torch.Generator().manual_seed(seed)

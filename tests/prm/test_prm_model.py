@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import PerceptionCache, RoverPrm
+from rover_drake.prm.modeling_prm import PerceptionCache, RoVerPrm
 
 from prm_helpers import make_obs
 
@@ -75,7 +75,7 @@ def test_bf16_scoring_ranks_like_fp32(tiny_model, tiny_config):
 
 
 def test_stale_cache_is_refused(tiny_config):
-    model = RoverPrm(tiny_config, device="cpu").eval()
+    model = RoVerPrm(tiny_config, device="cpu").eval()
     cache = model.pre_encode(make_obs(tiny_config))
     with torch.no_grad():
         model.reward_query.add_(1.0)

@@ -10,7 +10,7 @@ from prm_helpers import make_obs
 from rover_drake.prm.checkpoint import CheckpointError
 from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.dataset import load_demonstrations, synthetic_steps
-from rover_drake.prm.modeling_prm import RoverPrm
+from rover_drake.prm.modeling_prm import RoVerPrm
 from rover_drake.prm.train import train_prm
 
 
@@ -48,7 +48,7 @@ def test_run_folder_and_checkpoint_round_trip(trained):
     for name in ("config.json", "model.safetensors", "optimizer.safetensors", "optimizer.json",
                  "trainer_state.json"):
         assert (out / "last" / name).is_file()
-    loaded = RoverPrm.from_pretrained(out / "final", device="cpu").eval()
+    loaded = RoVerPrm.from_pretrained(out / "final", device="cpu").eval()
     obs, expert = val.batch(np.arange(1))
     obs1 = {k: v[0] for k, v in obs.items()}
     acts = np.random.default_rng(0).uniform(-0.5, 0.5, (16, 7)).astype(np.float32)
@@ -66,25 +66,25 @@ def test_bad_checkpoints_give_clear_errors(trained, tmp_path):
     result, _ = trained
     src = result.out_dir / "final"
     with pytest.raises(FileNotFoundError, match="checkpoint folder not found"):
-        RoverPrm.from_pretrained(tmp_path / "nope")
+        RoVerPrm.from_pretrained(tmp_path / "nope")
     # weights for another architecture
     bad_cfg = tmp_path / "mismatch"
     bad_cfg.mkdir()
     (bad_cfg / "model.safetensors").write_bytes((src / "model.safetensors").read_bytes())
     PrmConfig.preset("tiny", hidden_size=96).save(bad_cfg / "config.json")
     with pytest.raises(CheckpointError, match="do not match config.json"):
-        RoverPrm.from_pretrained(bad_cfg)
+        RoVerPrm.from_pretrained(bad_cfg)
     # a truncated weights file
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
     (corrupt / "config.json").write_text((src / "config.json").read_text())
     (corrupt / "model.safetensors").write_bytes((src / "model.safetensors").read_bytes()[:5000])
     with pytest.raises(CheckpointError, match="corrupt"):
-        RoverPrm.from_pretrained(corrupt)
+        RoVerPrm.from_pretrained(corrupt)
     # a garbled config
     (corrupt / "config.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
-        RoverPrm.from_pretrained(corrupt)
+        RoVerPrm.from_pretrained(corrupt)
 
 
 def test_resume_continues_exactly(tmp_path):

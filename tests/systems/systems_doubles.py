@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from rover_drake.systems import PolicySystem, PrmSystem, RoVerSelector
+from rover_drake.systems import ObservationSystem, PolicySystem, PrmSystem, RoVerSelector
 from rover_drake.tts import TtsConfig
 
 
@@ -103,7 +103,7 @@ class OraclePrm:
     def __init__(self, policy, nan_scores=False, refuse_nan=False):
         self.policy = policy
         self.nan_scores = nan_scores
-        self.refuse_nan = refuse_nan  # raise FloatingPointError instead of returning NaN, as RoverPrm does
+        self.refuse_nan = refuse_nan  # raise FloatingPointError instead of returning NaN, as RoVerPrm does
         self.pre_encode_calls = 0
         self.score_batches = []
 
@@ -129,20 +129,20 @@ def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), i
     """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector)."""
     b = DiagramBuilder()
     st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
-    pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed, privileged=False))
+    obs = b.AddNamedSystem("observation", ObservationSystem())
+    pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed))
     sel = b.AddNamedSystem("selector", RoVerSelector(TtsConfig(num_proposals=N, num_expansions=M, mode=mode),
                                                       seed=seed, **sel_kwargs))
     for cam in ("overhead", "wrist"):
-        b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), pol.GetInputPort(cam))
-    b.Connect(st.GetOutputPort("right.state"), pol.GetInputPort("state"))
+        b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))
+    b.Connect(st.GetOutputPort("right.state"), obs.GetInputPort("state"))
+    b.Connect(obs.GetOutputPort("observation"), pol.GetInputPort("observation"))
     b.Connect(st.GetOutputPort("right.state"), sel.GetInputPort("state"))
     b.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
     prm_sys = None
     if prm is not None:
         prm_sys = b.AddNamedSystem("prm", PrmSystem(prm))
-        for cam in ("overhead", "wrist"):
-            b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), prm_sys.GetInputPort(cam))
-        b.Connect(st.GetOutputPort("right.state"), prm_sys.GetInputPort("state"))
+        b.Connect(obs.GetOutputPort("observation"), prm_sys.GetInputPort("observation"))
         b.Connect(prm_sys.GetOutputPort("prm"), sel.GetInputPort("prm"))
     b.Connect(sel.GetOutputPort("action"), st.GetInputPort("right.action"))
     return b.Build(), st, pol, prm_sys, sel

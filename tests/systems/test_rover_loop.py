@@ -5,20 +5,21 @@ import pytest
 
 from rover_drake.policies import ScriptedNoisyPolicy
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoverPrm
-from rover_drake.systems.loop import build_loop, run_loop_episode
+from rover_drake.prm.modeling_prm import RoVerPrm
+from rover_drake.rollout import run_episode
+from rover_drake.systems.loop import build_loop
 from rover_drake.tasks import get_task
 from rover_drake.tts import TtsConfig
 
 
 class CountingPrm:
-    """A real (tiny, untrained) RoverPrm that counts its pre_encode and score calls."""
+    """A real (tiny, untrained) RoVerPrm that counts its pre_encode and score calls."""
 
     def __init__(self):
         import torch
 
         torch.manual_seed(0)
-        self.prm = RoverPrm(PrmConfig.preset("tiny", image_size=128, patch_size=16))
+        self.prm = RoVerPrm(PrmConfig.preset("tiny", image_size=128, patch_size=16))
         self.pre_encode_calls = 0
         self.score_sizes = []
 
@@ -36,25 +37,26 @@ def run():
     task = get_task("pick_place")
     scene = task.sample_scene(0, "seen")
     prm = CountingPrm()
-    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, sigma=0.3), prm=prm,
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=0.3), prm=prm,
                       config=TtsConfig(num_proposals=4, num_expansions=8))
-    summary = run_loop_episode(loop, seed=1, max_steps=5, stop_on_success=False)
+    summary = run_episode(loop, seed=1, max_steps=5, stop_on_success=False)
     return loop, prm, summary
 
 
 def test_loop_has_the_expected_subsystems_and_connections(run):
     loop, _, _ = run
     names = {s.get_name() for s in loop.diagram.GetSystems()}
-    assert {"station", "policy", "prm", "rover_selector", "privileged"} <= names
+    assert {"station", "observation", "policy", "prm", "rover_selector", "privileged"} <= names
     conn = {(dst.get_name(), dst.get_input_port(i).get_name()): (src.get_name(), src.get_output_port(j).get_name())
             for (dst, i), (src, j) in loop.diagram.connection_map().items()}
     assert conn[("station", "right.action")] == ("rover_selector", "action")
     assert conn[("rover_selector", "proposals")] == ("policy", "proposals")
     assert conn[("rover_selector", "prm")] == ("prm", "prm")
-    for sink in ("policy", "prm"):
-        assert conn[(sink, "overhead")] == ("station", "overhead.rgb_image")
-        assert conn[(sink, "wrist")] == ("station", "wrist.rgb_image")
-    assert conn[("policy", "privileged")] == ("privileged", "privileged")
+    for sink in ("policy", "prm"):  # one observation, built once, for both
+        assert conn[(sink, "observation")] == ("observation", "observation")
+    assert conn[("observation", "overhead")] == ("station", "overhead.rgb_image")
+    assert conn[("observation", "wrist")] == ("station", "wrist.rgb_image")
+    assert conn[("observation", "privileged")] == ("privileged", "privileged")
 
 
 def test_real_prm_encodes_once_per_tick_and_scores_in_one_batch(run):
@@ -66,26 +68,25 @@ def test_real_prm_encodes_once_per_tick_and_scores_in_one_batch(run):
     assert summary.tick_ms["pre_encode"] > 0 and summary.tick_ms["score"] > 0
 
 
-def test_base_loop_sees_the_same_observation_as_the_task_runner():
-    """The loop's observation (PolicySystem + PrivilegedObservation) equals the tasks' EpisodeRunner.observe()."""
-    from rover_drake.tasks.episode import EpisodeRunner
+def test_the_observation_is_the_stations_cameras_and_state():
+    """What the policy and the PRM see is the station's images and arm state, the scene's instruction, the time;
+    the scripted expert's first action comes from that observation."""
+    from rover_drake.systems.observation_system import image_to_rgb
 
     task = get_task("pick_place")
     scene = task.sample_scene(3, "seen")
-    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, sigma=0.0), rover=False)
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=0.0), rover=False)
     context = loop.create_context(seed=0)
-    props = loop.policy_system.GetOutputPort("proposals").Eval(loop.policy_system.GetMyContextFromRoot(context))
-    theirs = EpisodeRunner(task, scene).observe()
-    ours = props.obs
-    assert np.allclose(ours["state"], theirs["state"], atol=1e-6)
+    obs = loop.diagram.GetOutputPort("observation").Eval(context)
+    station_context = loop.station.GetMyContextFromRoot(context)
     for cam in ("overhead", "wrist"):
-        # Same scene and poses; two separately built render engines may differ in a few edge pixels.
-        differ = np.any(ours[cam] != theirs[cam], axis=2)
-        assert ours[cam].shape == theirs[cam].shape == (128, 128, 3) and differ.mean() < 0.01
-    assert ours["instruction"] == theirs["instruction"] == scene.instruction
-    assert np.allclose(props.actions[0, 0], task.expert_action(scene, theirs))
+        direct = image_to_rgb(loop.station.GetOutputPort(f"{cam}.rgb_image").Eval(station_context))
+        assert obs[cam].shape == (128, 128, 3) and np.array_equal(obs[cam], direct)
+    assert np.allclose(obs["state"][:6], loop.station.GetOutputPort("right.state").Eval(station_context)[:6])
+    np.testing.assert_array_equal(obs["state"][6:], [1.0, 0.0])  # open: no command has run yet
+    assert obs["instruction"] == scene.instruction and obs["time"] == 0.0
     action = loop.diagram.GetOutputPort("action").Eval(context)
-    assert np.allclose(action, task.expert_action(scene, theirs))
+    assert np.allclose(action, task.expert_action(scene, obs))
 
 
 def test_rover_needs_a_prm():
@@ -109,13 +110,13 @@ def test_write_diagram(tmp_path):
 
 def test_default_prm_uses_a_shipped_checkpoint_when_there_is_one(tmp_path, monkeypatch):
     from rover_drake.paths import models_dir
-    from rover_drake.systems.loop import default_prm, find_prm_checkpoint
+    from rover_drake.prm.checkpoint import default_prm, find_prm_checkpoint
 
     (tmp_path / "package.xml").write_text((models_dir() / "package.xml").read_text())
     monkeypatch.setenv("ROVER_DRAKE_MODELS", str(tmp_path))
     assert find_prm_checkpoint() is None
     assert "UNTRAINED" in default_prm(preset="tiny")[1]
-    RoverPrm(PrmConfig.preset("tiny")).save_pretrained(tmp_path / "checkpoints" / "my_prm")
+    RoVerPrm(PrmConfig.preset("tiny")).save_pretrained(tmp_path / "checkpoints" / "my_prm")
     (tmp_path / "checkpoints" / "not_a_prm").mkdir()
     (tmp_path / "checkpoints" / "not_a_prm" / "config.json").write_text('{"kind": "policy"}')
     (tmp_path / "checkpoints" / "not_a_prm" / "model.safetensors").write_bytes(b"")

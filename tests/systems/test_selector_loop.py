@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from systems_doubles import OraclePrm, TargetPolicy, build, simulate
 
-from rover_drake.tts import local_to_world, rpy_to_matrix
+from rover_drake.interfaces import rpy_to_matrix
+from rover_drake.tts import local_to_world
 
 
 def _diag(sim, sel):
@@ -124,26 +125,26 @@ def test_nan_policy_and_nan_prm_never_reach_the_robot():
     d, st, _, _, sel = build(pol, OraclePrm(pol), N=8, M=8)
     sim = simulate(d, 0.35)
     diag = _diag(sim, sel)
-    assert diag.fallback_counts["nonfinite_proposals"] == 4 * 4
+    assert diag.counters["nonfinite_proposals"] == 4 * 4
     assert np.all(diag.parents >= 4)
     # Every proposal NaN: the robot holds its pose.
     pol = TargetPolicy(nan_rows=8)
     d, st, _, _, sel = build(pol, OraclePrm(pol), N=8, M=8)
     sim = simulate(d, 0.35)
-    assert _diag(sim, sel).fallback_counts["hold"] == 4
+    assert _diag(sim, sel).counters["hold"] == 4
     assert all(np.array_equal(a[:6], np.zeros(6)) for _, a in st.log)
     # A PRM that scores NaN: the first finite proposal executes, counted.
     pol = TargetPolicy()
     d, st, _, _, sel = build(pol, OraclePrm(pol, nan_scores=True), N=8, M=8)
     sim = simulate(d, 0.35)
-    assert _diag(sim, sel).fallback_counts["first_finite_proposal"] == 4
+    assert _diag(sim, sel).counters["first_finite_proposal"] == 4
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
         assert np.array_equal(a[:6], props[0, :6])
-    # A PRM that refuses NaN scores with FloatingPointError (as RoverPrm does): the same fallback, counted.
+    # A PRM that refuses NaN scores with FloatingPointError (as RoVerPrm does): the same fallback, counted.
     pol = TargetPolicy()
     d, st, _, _, sel = build(pol, OraclePrm(pol, nan_scores=True, refuse_nan=True), N=8, M=8)
     sim = simulate(d, 0.35)
-    counts = _diag(sim, sel).fallback_counts
+    counts = _diag(sim, sel).counters
     assert counts["first_finite_proposal"] == 4 and counts["prm_refused"] == 8  # two score calls per tick
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
         assert np.array_equal(a[:6], props[0, :6])
@@ -222,6 +223,31 @@ def test_systems_reject_bad_arguments_clearly():
         RoVerSelector(seed=-1)
 
 
+def test_selector_refuses_a_policy_system_with_another_n():
+    """N has one source, the TtsConfig: a PolicySystem drawing another number is an error, not a silent mix."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems_doubles import FakeStation
+    from rover_drake.systems import ObservationSystem, PolicySystem, RoVerSelector
+    from rover_drake.tts import TtsConfig
+
+    b = DiagramBuilder()
+    st = b.AddSystem(FakeStation())
+    obs = b.AddSystem(ObservationSystem())
+    pol = b.AddSystem(PolicySystem(TargetPolicy(), num_proposals=4))
+    sel = b.AddSystem(RoVerSelector(TtsConfig(num_proposals=8, num_expansions=0, mode="random")))
+    for cam in ("overhead", "wrist"):
+        b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))
+    b.Connect(st.GetOutputPort("right.state"), obs.GetInputPort("state"))
+    b.Connect(st.GetOutputPort("right.state"), sel.GetInputPort("state"))
+    b.Connect(obs.GetOutputPort("observation"), pol.GetInputPort("observation"))
+    b.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
+    b.Connect(sel.GetOutputPort("action"), st.GetInputPort("right.action"))
+    d = b.Build()
+    with pytest.raises(ValueError, match="4 proposals arrived but TtsConfig.num_proposals is 8"):
+        sel.GetOutputPort("action").Eval(sel.GetMyContextFromRoot(d.CreateDefaultContext()))
+
+
 def test_a_prm_that_refuses_to_encode_falls_back_to_the_first_proposal():
     class RefusingPrm(OraclePrm):
         def pre_encode(self, obs):
@@ -231,6 +257,6 @@ def test_a_prm_that_refuses_to_encode_falls_back_to_the_first_proposal():
     pol = TargetPolicy()
     d, st, _, _, sel = build(pol, RefusingPrm(pol), N=4, M=4)
     sim = simulate(d, 0.25)
-    assert _diag(sim, sel).fallback_counts["first_finite_proposal"] == 3
+    assert _diag(sim, sel).counters["first_finite_proposal"] == 3
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
         assert np.array_equal(a[:6], props[0, :6])

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from rover_drake.interfaces import rpy_to_matrix
 from rover_drake.tts import (
     FALLBACK_BEST_FINITE,
     FALLBACK_FIRST_PROPOSAL,
@@ -10,7 +11,6 @@ from rover_drake.tts import (
     apply_gripper,
     gripper_vote,
     local_to_world,
-    rpy_to_matrix,
     select_best,
     world_to_local,
 )

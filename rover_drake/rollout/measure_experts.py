@@ -1,7 +1,7 @@
-"""Measures the scripted experts' success rates: `python -m rover_drake.tasks.measure_experts [--episodes 50]`.
+"""Measures the scripted experts' success rates: `python -m rover_drake.rollout.measure_experts [--episodes 50]`.
 
 Runs every task-condition for seeds 0..E-1 without rendering (the experts do not look at the cameras) and
-prints one line per task-condition plus the seeds that failed, so a failure can be replayed with `run_episode`.
+prints one line per task-condition plus the seeds that failed, so a failure can be replayed with `run_expert_episode`.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import time
 
 from tqdm import tqdm
 
+from rover_drake.rollout.episode import run_expert_episode
 from rover_drake.tasks import get_task, task_conditions
-from rover_drake.tasks.episode import run_episode
 
 
 def measure(task: str, condition: str, episodes: int, first_seed: int = 0) -> dict:
@@ -20,8 +20,8 @@ def measure(task: str, condition: str, episodes: int, first_seed: int = 0) -> di
     t0 = time.time()
     ok, failed_seeds, steps = 0, [], 0
     for seed in tqdm(range(first_seed, first_seed + episodes), desc=f"{task}/{condition}", leave=False):
-        r = run_episode(get_task(task), condition, seed, render=False)
-        steps += r.num_steps
+        r = run_expert_episode(get_task(task), condition, seed, render=False)
+        steps += r.steps
         if r.success:
             ok += 1
         else:

@@ -35,10 +35,10 @@ def episode_meta(result, index: int, control_period: float) -> dict:
         "condition": result.condition,
         "seed": int(result.seed),
         "instruction": result.instruction,
-        "steps": int(result.num_steps),
+        "steps": int(result.steps),
         "success": bool(result.success),
         "failed": bool(result.failed),
-        "sim_time": float(result.sim_time),
+        "sim_time": float(result.sim_s),
         "control_period": float(control_period),
         "image_size": list(result.image_size) if result.image_size else None,
         "scene": result.scene.to_dict(),
@@ -55,7 +55,7 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     """
     from rover_drake.station import load_scenario
     from rover_drake.tasks import get_task
-    from rover_drake.tasks.episode import run_episode
+    from rover_drake.rollout.episode import run_expert_episode
 
     t = get_task(task)
     t.check_condition(condition)
@@ -82,12 +82,12 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     summary.skipped = episodes - len(todo)
     bar = tqdm(todo, desc=f"collect {task}/{condition}", unit="ep", disable=not progress)
     for i in bar:
-        result = run_episode(t, condition, seed + i, scenario=scenario, render=True, record=True)
+        result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True)
         meta = episode_meta(result, i, scenario.control_period)
         summary.attempted += 1
         summary.successes += int(result.success)
         if result.success or keep_failed:
-            write_episode(root, i, meta, result.steps)
+            write_episode(root, i, meta, result.record)
             summary.kept += 1
             summary.kept_indices.append(i)
         else:

@@ -1,0 +1,174 @@
+"""The one episode runner: steps a built loop (`rover_drake.systems.loop.build_loop`) tick by tick.
+
+At every control tick k the runner advances the simulator to k * dt (the pre-update Context), checks the task's
+success and failure predicates, pulls the selector's diagnostics (which computes the tick's selection once; the
+update event reuses it), optionally records the observation and the executed action, and goes on. The episode ends
+on success, on failure (an object off the table is a failure, not an exception) or at the task's time limit. The
+same loop and seed give the same episode.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from rover_drake.interfaces import CAMERAS, OBS_STATE, OBS_TIME
+
+TIMING_KEYS = ("render", "policy", "pre_encode", "expand", "score", "total")
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode did (`as_dict` gives the JSON-ready summary). `record` holds the per-tick arrays of the
+    episode format (rover_drake/data) when the episode ran with `record=True`, else it is empty."""
+
+    task: str
+    condition: str
+    seed: int
+    scene: Any
+    success: bool
+    failed: bool
+    steps: int  # control ticks whose action ran
+    sim_s: float
+    wall_s: float
+    tick_ms: dict = field(default_factory=dict)  # mean per selection tick: render, policy, pre_encode, ...
+    counters: dict = field(default_factory=dict)  # the selector's cumulative counters (fallbacks and events)
+    rover: bool = True
+    N: int = 1
+    M: int = 0
+    mode: str = "dg"
+    record: dict = field(default_factory=dict)
+
+    @property
+    def instruction(self) -> str:
+        return self.scene.instruction
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        return tuple(int(v) for v in self.record["overhead"].shape[1:3]) if "overhead" in self.record else None
+
+    def as_dict(self) -> dict:
+        return {"success": bool(self.success), "failed": bool(self.failed), "steps": int(self.steps),
+                "sim_s": round(self.sim_s, 4), "wall_s": round(self.wall_s, 4),
+                "real_time_factor": round(self.real_time_factor, 4),
+                "tick_ms": {k: round(v, 3) for k, v in self.tick_ms.items()}, "counters": dict(self.counters),
+                "rover": self.rover, "N": self.N, "M": self.M, "mode": self.mode if self.rover else "none"}
+
+
+def run_episode(
+    loop: Any,
+    seed: int = 0,
+    *,
+    max_steps: int | None = None,
+    stop_on_success: bool = True,
+    stop_on_failure: bool = True,
+    record: bool = False,
+    on_tick: Callable[[int, Any, Any], None] | None = None,
+    simulator: Simulator | None = None,
+    realtime_rate: float = 0.0,
+    progress: bool = False,
+) -> EpisodeResult:
+    """Runs one episode of `loop` (a RoVerLoop) with `seed` and returns what it did.
+
+    `max_steps` caps the ticks (default: the task's time limit). `record=True` keeps every tick's observation
+    (both images, state, time) and executed action in `result.record`, in the episode format of rover_drake/data.
+    `on_tick(k, loop, context)` is called at each tick time before the tick's action runs (e.g. to record the
+    cameras from `loop.diagram` outputs). `progress` shows a tqdm bar over the ticks on stderr.
+    """
+    dt = loop.control_period
+    if max_steps is None:
+        max_steps = int(round(float(getattr(loop.task, "time_limit", 20.0)) / dt))
+    if record and not loop.observation_system.has_cameras:
+        raise ValueError("record=True needs a loop with cameras: the episode format stores both camera images")
+    if simulator is None:
+        simulator = Simulator(loop.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
+    context = simulator.get_mutable_context()
+    loop.reset(context, seed)
+    simulator.Initialize()
+    plant_context = loop.plant.GetMyContextFromRoot(context)
+    diag_port = loop.diagram.GetOutputPort("diagnostics")
+    obs_port = loop.diagram.GetOutputPort("observation")
+    rec: dict[str, list] = {k: [] for k in (*CAMERAS, OBS_STATE, "action", OBS_TIME)}
+    sums = {k: 0.0 for k in TIMING_KEYS}
+    n_select = 0
+    success = failed = False
+    steps = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_steps, desc="episode", unit="tick", leave=False)
+    wall0 = time.perf_counter()
+    for k in range(max_steps):
+        if bar is not None and k > 0:
+            bar.update(1)
+        simulator.AdvanceTo(k * dt)  # stops at tick k before its events: the pre-update Context
+        if k > 0:
+            success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
+            failed = bool(loop.task.failed(loop.plant, plant_context, loop.scene))
+            if (success and stop_on_success) or (failed and stop_on_failure):
+                break
+        diag = diag_port.Eval(context)  # the tick's selection (cached; the update reuses it)
+        if diag.source == "select":
+            n_select += 1
+            for key in TIMING_KEYS:
+                sums[key] += diag.timings_ms.get(key, 0.0)
+        if record:
+            obs = obs_port.Eval(context)
+            for key in (*CAMERAS, OBS_STATE, OBS_TIME):
+                rec[key].append(np.array(obs[key]))
+            rec["action"].append(np.asarray(diag.action, dtype=np.float32))
+        if on_tick is not None:
+            on_tick(k, loop, context)
+        steps = k + 1
+    else:
+        simulator.AdvanceTo(max_steps * dt)
+        success = bool(loop.task.success(loop.plant, plant_context, loop.scene))
+        failed = bool(loop.task.failed(loop.plant, plant_context, loop.scene))
+    wall = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
+    diag = loop.selector.last_diagnostics(loop.selector.GetMyContextFromRoot(context))
+    cfg = loop.config
+    result = EpisodeResult(
+        task=loop.task.name, condition=loop.scene.condition, seed=int(seed), scene=loop.scene, success=success,
+        failed=failed, steps=steps, sim_s=float(context.get_time()), wall_s=wall,
+        tick_ms={k: v / max(n_select, 1) for k, v in sums.items()}, counters=dict(diag.counters),
+        rover=loop.rover, N=cfg.num_proposals, M=cfg.num_expansions, mode=cfg.mode,
+    )
+    if record and rec["action"]:
+        result.record = {
+            **{cam: np.stack(rec[cam]) for cam in CAMERAS},
+            OBS_STATE: np.stack(rec[OBS_STATE]).astype(np.float32), "action": np.stack(rec["action"]),
+            OBS_TIME: np.asarray(rec[OBS_TIME], dtype=np.float64),
+        }
+    return result
+
+
+def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: bool = True, record: bool = False,
+                       max_steps: int | None = None, scenario: Any = None, meshcat: Any = None) -> EpisodeResult:
+    """The task's scripted expert (noise-free) on the scene of `seed`: a base-only loop through `run_episode`.
+
+    `render=False` leaves the cameras out (the experts do not look at them; several times faster).
+    """
+    from rover_drake.policies import ScriptedNoisyPolicy
+    from rover_drake.systems.loop import build_loop
+    from rover_drake.tasks import get_task
+
+    if isinstance(task, str):
+        task = get_task(task)
+    if record and not render:
+        raise ValueError("record=True needs render=True: the episode format stores both camera images")
+    scene = task.sample_scene(seed, condition)
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=0.0), rover=False, scenario=scenario,
+                      meshcat=meshcat, cameras=render)
+    return run_episode(loop, seed=seed, max_steps=max_steps, record=record)

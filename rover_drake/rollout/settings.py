@@ -1,0 +1,119 @@
+"""From flat settings to a built loop: the one recipe that the example, `rover-drake eval` and `bench loop` use.
+
+    settings = LoopSettings(task="pick_place", N=8, M=24, mode="dg", alpha_deg=30)
+    loop, notes = make_loop(settings, scene_seed=3)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+POLICIES = ("scripted",)
+MODES = ("dg", "random")
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """Everything that decides a loop, in plain values (JSON-ready, one dataclass for every entry point).
+
+    Attributes:
+        task, condition: which scenes (`rover_drake.tasks`).
+        policy: the base policy: "scripted" (the task's expert plus Gaussian pose noise).
+        pose_noise: the scripted policy's pose-noise std, normalized action units.
+        rover: False runs the base policy alone (its first proposal, no PRM).
+        N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle
+            (degrees) and refinement rounds.
+        expansion_sigma: the test-time expansion scale; None takes the PRM checkpoint's training `sigma_base` (the
+            paper uses the same number for both).
+        prm: a PRM checkpoint folder; None: the shipped default (or an untrained PRM, said so in the notes).
+        reselect_every_step: re-select inside a chosen chunk at every tick.
+        cameras: False leaves the images out (scripted policies without RoVer only).
+    """
+
+    task: str = "pick_place"
+    condition: str = "seen"
+    policy: str = "scripted"
+    pose_noise: float = 0.3
+    rover: bool = True
+    N: int = 8
+    M: int = 24
+    mode: str = "dg"
+    alpha_deg: float = 30.0
+    expansion_sigma: float | None = None
+    refine_rounds: int = 0
+    prm: str | None = None
+    reselect_every_step: bool = False
+    cameras: bool = True
+
+    def __post_init__(self) -> None:
+        from rover_drake.tasks import get_task
+
+        get_task(self.task).check_condition(self.condition)
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if self.mode not in MODES:
+            raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
+        if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
+            raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
+
+
+def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
+    """The base policy the settings name, and a sentence saying what it is."""
+    from rover_drake.policies import ScriptedNoisyPolicy
+
+    return (ScriptedNoisyPolicy(task, pose_noise=settings.pose_noise),
+            f"the scripted expert + N(0, {settings.pose_noise}^2) pose noise")
+
+
+def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
+    """The PRM the settings name (a checkpoint folder, else the shipped default), and a sentence saying which."""
+    from rover_drake.prm.checkpoint import default_prm
+    from rover_drake.prm.modeling_prm import RoVerPrm
+
+    if settings.prm:
+        return RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
+    return default_prm(device=device)
+
+
+def tts_config(settings: LoopSettings, prm: Any = None):
+    """The TtsConfig of the settings; the expansion scale defaults to the PRM's training sigma_base."""
+    from rover_drake.tts import TtsConfig
+
+    sigma = settings.expansion_sigma
+    if sigma is None:
+        sigma = float(getattr(getattr(prm, "config", None), "sigma_base", 0.1))
+    return TtsConfig(num_proposals=settings.N, num_expansions=settings.M, mode=settings.mode,
+                     alpha=math.radians(settings.alpha_deg), expansion_sigma=sigma,
+                     refine_rounds=settings.refine_rounds)
+
+
+def make_loop(settings: LoopSettings, scene_seed: int, *, prm: Any = None, policy: Any = None,
+              meshcat: Any = None) -> tuple[Any, dict]:
+    """Builds the loop of `settings` for the scene of `scene_seed`.
+
+    `prm` / `policy` reuse already-loaded objects (a worker running many episodes loads them once). Returns the
+    RoVerLoop and notes {"policy": ..., "prm": ...} saying what was used.
+    """
+    from rover_drake.systems.loop import build_loop
+    from rover_drake.tasks import get_task
+
+    task = get_task(settings.task)
+    scene = task.sample_scene(scene_seed, settings.condition)
+    notes = {"prm": "none"}
+    if policy is None:
+        policy, notes["policy"] = make_policy(settings, task)
+    else:
+        notes["policy"] = type(policy).__name__
+    config = None
+    if settings.rover:
+        if prm is None:
+            prm, notes["prm"] = make_prm(settings)
+        else:
+            notes["prm"] = settings.prm or "given"
+        config = tts_config(settings, prm)
+    loop = build_loop(task, scene, policy=policy, prm=prm if settings.rover else None, config=config,
+                      rover=settings.rover, meshcat=meshcat, reselect_every_step=settings.reselect_every_step,
+                      cameras=settings.cameras)
+    return loop, notes
