@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from rover_drake.prm.baselines import score_feature_cache, score_no_cache
 from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.modeling_prm import RoVerPrm
 
@@ -110,22 +111,22 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
         acts = all_actions[:k]
         row: dict[str, Any] = {"candidates": k}
         if k <= no_cache_max:
-            row["no_cache_s"] = _best_time(lambda: model.score_no_cache(obs, acts), repeats)
+            row["no_cache_s"] = _best_time(lambda: score_no_cache(model, obs, acts), repeats)
             per_cand_no_cache = row["no_cache_s"] / k
             row["no_cache_extrapolated"] = False
         else:
             if per_cand_no_cache is None:
-                per_cand_no_cache = _best_time(lambda: model.score_no_cache(obs, all_actions[:1]), repeats)
+                per_cand_no_cache = _best_time(lambda: score_no_cache(model, obs, all_actions[:1]), repeats)
             row["no_cache_s"] = per_cand_no_cache * k
             row["no_cache_extrapolated"] = True
         if k <= feature_cache_max:
-            row["feature_cache_s"] = _best_time(lambda: model.score_feature_cache(model.pre_encode(obs), acts),
+            row["feature_cache_s"] = _best_time(lambda: score_feature_cache(model, model.pre_encode(obs), acts),
                                                 repeats)
             per_cand_feature = (row["feature_cache_s"] - enc_s) / k
             row["feature_cache_extrapolated"] = False
         else:
             if per_cand_feature is None:
-                per_cand_feature = (_best_time(lambda: model.score_feature_cache(model.pre_encode(obs),
+                per_cand_feature = (_best_time(lambda: score_feature_cache(model, model.pre_encode(obs),
                                                                                  all_actions[:100]), repeats)
                                     - enc_s) / 100
             row["feature_cache_s"] = enc_s + per_cand_feature * k

@@ -12,11 +12,9 @@ suffix, this is exactly the full forward (`forward`), which re-runs everything p
 
 from __future__ import annotations
 
-import copy
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 import torch
@@ -28,6 +26,7 @@ from .checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_fold
 from .configuration_prm import CAMERAS, PrmConfig
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
+from .cached_scoring import lowp_twin, score_suffix, suffix_weights
 from .resampler import PerceiverResampler
 
 
@@ -408,7 +407,7 @@ class RoVerPrm(nn.Module):
         `score(..., dtype=torch.bfloat16)`); the default fp32 is exact."""
         if dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"pre_encode dtype must be torch.float32 or torch.bfloat16, got {dtype}")
-        src = self if dtype == torch.float32 else self._lowp_twin(dtype)
+        src = self if dtype == torch.float32 else lowp_twin(self, dtype)
         was_training = self.training
         self.eval()
         try:
@@ -427,41 +426,6 @@ class RoVerPrm(nn.Module):
             self.train(was_training)
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
                                self._weights_version())
-
-    def _lowp_twin(self, dtype: torch.dtype) -> "RoVerPrm":
-        """A copy of the model in `dtype` for the fast pre_encode (made once per weights version): casting the
-        fp32 encoders on every tick would cost as much as running them."""
-        version = self._weights_version()
-        hit = self._twin_cache.get(dtype)
-        if hit is not None and hit[0] == version:
-            return hit[1]
-        saved = (self._lowp_weights, self._text_cache, self._twin_cache)
-        self._lowp_weights, self._text_cache, self._twin_cache = {}, {}, {}
-        try:
-            with torch.inference_mode(False), torch.no_grad():  # normal tensors, so versions are tracked
-                twin = copy.deepcopy(self).to(dtype).eval().requires_grad_(False)
-        finally:
-            self._lowp_weights, self._text_cache, self._twin_cache = saved
-        self._twin_cache = {dtype: (version, twin)}
-        return twin
-
-    def _fast_weights(self, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
-        """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates)."""
-        version = self._weights_version()
-        key = (dtype, self.device)
-        hit = self._lowp_weights.get(key)
-        if hit is not None and hit[0] == version:
-            return hit[1]
-        layers = []
-        for blk in self.blocks:
-            # Matmul weights in `dtype`; LayerNorm parameters stay fp32 (the residual stream is fp32).
-            mats = [t.detach().to(dtype) for t in (blk.c_attn.weight, blk.c_attn.bias, blk.c_proj.weight,
-                                                   blk.c_proj.bias, blk.c_fc.weight, blk.c_fc.bias,
-                                                   blk.mlp_proj.weight, blk.mlp_proj.bias)]
-            norms = [t.detach() for t in (blk.ln_1.weight, blk.ln_1.bias, blk.ln_2.weight, blk.ln_2.bias)]
-            layers.append((norms[0], norms[1], mats[0], mats[1], mats[2], mats[3], norms[2], norms[3], *mats[4:]))
-        self._lowp_weights = {key: (version, layers)}
-        return layers
 
     def _check_cache(self, cache: PerceptionCache) -> None:
         if not isinstance(cache, PerceptionCache):
@@ -484,7 +448,7 @@ class RoVerPrm(nn.Module):
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         if dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"score dtype must be torch.float32 or torch.bfloat16, got {dtype}")
-        weights = self._fast_weights(dtype)
+        weights = suffix_weights(self, dtype)
         # bf16: matmuls and attention in bf16, the residual stream and LayerNorms in fp32
         keys, values, qkv0 = cache.as_dtype(dtype)
         rewards, dirs = [], []
@@ -493,7 +457,7 @@ class RoVerPrm(nn.Module):
         for start in range(0, a.shape[0], chunk_size):
             tok = self.amplifier(self.action_embed(a[start:start + chunk_size]))
             tok = self.embed_ln(tok + pos_a)
-            hid = self._score_suffix(tok, weights, keys, values, qkv0)
+            hid = score_suffix(self, tok, weights, keys, values, qkv0)
             hid = F.layer_norm(hid, (hid.shape[-1],), self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
             r, d = self._heads(hid[:, 0], hid[:, 1])
             rewards.append(r)
@@ -504,121 +468,11 @@ class RoVerPrm(nn.Module):
             raise FloatingPointError("PRM produced NaN/inf scores; the weights or the cached observation are bad")
         return rewards, dirs
 
-    def _score_suffix(self, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,
-                      qkv0: torch.Tensor) -> torch.Tensor:
-        """The suffix through all layers against the cached prefix K/V. act [N, H] -> query hiddens [N, 2, H].
-
-        The prefix part of attention is one GEMM per layer against the cached keys [heads, P, d] and the 3x3
-        causal self part is separate; the two softmax parts are merged with a shared max. Exact dead work is
-        skipped: layer 0's query-token QKV comes from the cache, and the last layer only needs the action's K/V.
-        """
-        cfg = self.config
-        n, hsz = act.shape
-        nh = cfg.num_heads
-        hd = hsz // nh
-        scale = 1.0 / math.sqrt(hd)
-        eps = self.blocks[0].ln_1.eps
-        last = len(weights) - 1
-
-        def lin(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-            return F.linear(inp.to(w.dtype), w, b).float()  # fp32 residual stream, matmul in w's dtype
-
-        def lin_lowp(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-            return F.linear(inp.to(w.dtype), w, b)
-
-        x = None  # [N, 3, H] residual stream, once the queries depend on the candidate
-        for li, (l1w, l1b, wqkv, bqkv, wo, bo, l2w, l2b, wfc, bfc, wpr, bpr) in enumerate(weights):
-            if li == 0:
-                qkv_a = lin_lowp(F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv, bqkv)
-                qkv = torch.cat([qkv_a.unsqueeze(1), qkv0.unsqueeze(0).expand(n, 2, 3 * hsz)], dim=1)
-                x = torch.cat([act.unsqueeze(1), self._query_embeds(act.dtype).unsqueeze(0).expand(n, 2, hsz)], 1)
-            else:
-                qkv = lin_lowp(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
-            # [N, 3, 3, nh, hd] -> [3 (q,k,v), nh, N, 3 tokens, hd]
-            qkv = qkv.view(n, 3, 3, nh, hd).permute(2, 3, 0, 1, 4)
-            rows = slice(1, 3) if li == last else slice(0, 3)  # last layer: the action's output is unused
-            q = qkv[0][:, :, rows].contiguous()
-            k_s, v_s = qkv[1], qkv[2]
-            r = q.shape[2]
-            s_p = torch.bmm(q.view(nh, n * r, hd), keys[li].transpose(1, 2)).mul_(scale)  # [nh, N*r, P]
-            s_s = (q.unsqueeze(3) * k_s.unsqueeze(2)).sum(-1).mul_(scale)  # [nh, N, r, 3]: no tiny GEMMs
-            s_s = s_s + self._causal_bias(r, s_s.dtype, s_s.device)
-            # the two softmax parts share one max; the cached K/V are never copied per candidate
-            m = torch.maximum(s_p.amax(-1).view(nh, n, r), s_s.amax(-1))
-            e_p = s_p.view(nh, n, r, -1).sub_(m.unsqueeze(-1)).exp_()
-            e_s = (s_s - m.unsqueeze(-1)).exp_()
-            denom = e_p.sum(-1) + e_s.sum(-1)
-            o = torch.bmm(e_p.view(nh, n * r, -1), values[li]).view(nh, n, r, hd)
-            for j in range(3):  # 3 suffix keys: multiply-adds beat N x heads tiny GEMMs
-                o.add_(e_s[..., j:j + 1] * v_s[:, :, j:j + 1])
-            o.div_(denom.unsqueeze(-1))
-            o = o.permute(1, 2, 0, 3).reshape(n, r, hsz)
-            x = x[:, rows] + lin(o, wo, bo)
-            # bf16 path: the 4H-wide GELU activations stay in bf16 between the two MLP matmuls
-            hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps).to(wfc.dtype), wfc, bfc))
-            x = x + F.linear(hmid, wpr, bpr).float()
-        return x
-
     def _query_embeds(self, dtype: torch.dtype) -> torch.Tensor:
         """The two query tokens as they enter layer 0 (candidate-independent): [2, H]."""
         p = self.config.prefix_len
         q = torch.stack([self.reward_query, self.direction_query]) + self.wpe.weight[p + 1:p + 3]
         return self.embed_ln(q).to(dtype)
-
-    _bias_cache: dict = {}
-
-    @classmethod
-    def _causal_bias(cls, rows: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-        """Additive mask for the suffix's self part: the last `rows` suffix tokens over all 3."""
-        key = (rows, dtype, str(device))
-        if key not in cls._bias_cache:
-            full = torch.full((3, 3), float("-inf")).triu(1)[3 - rows:]
-            cls._bias_cache[key] = full.to(dtype=dtype, device=device)
-        return cls._bias_cache[key]
-
-    @torch.inference_mode()
-    def score_feature_cache(self, cache: PerceptionCache, actions: Any,
-                            chunk_size: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
-        """Baseline with encoder features cached only: the full sequence re-runs the transformer per candidate."""
-        self._check_cache(cache)
-        a = validate_actions(actions).to(self.device)
-        was_training = self.training
-        self.eval()
-        try:
-            rewards, dirs = [], []
-            for start in range(0, a.shape[0], chunk_size):
-                chunk = a[start:start + chunk_size]
-                suffix = self._suffix_embeds(self.action_encode(chunk))
-                prefix = cache.prefix_embeds.unsqueeze(0).expand(chunk.shape[0], -1, -1)
-                r, d = self._transformer(prefix, suffix)
-                rewards.append(r)
-                dirs.append(d)
-        finally:
-            self.train(was_training)
-        return torch.cat(rewards), torch.cat(dirs)
-
-    @torch.inference_mode()
-    def score_no_cache(self, obs: Mapping[str, Any], actions: Any,
-                       chunk_size: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
-        """The paper's baseline: perception re-encoded for every candidate (the full forward per candidate)."""
-        self._check_obs(obs, batched=False)
-        a = validate_actions(actions)
-        single = {c: _as_tensor(obs[c], c) for c in (*CAMERAS, "state")}
-        was_training = self.training
-        self.eval()
-        try:
-            rewards, dirs = [], []
-            for start in range(0, a.shape[0], chunk_size):
-                chunk = a[start:start + chunk_size]
-                n = chunk.shape[0]
-                batch = {k: v.unsqueeze(0).expand(n, *v.shape) for k, v in single.items()}
-                batch["instruction"] = [obs["instruction"]] * n
-                r, d = self.forward(batch, chunk.unsqueeze(1))
-                rewards.append(r[:, 0])
-                dirs.append(d[:, 0])
-        finally:
-            self.train(was_training)
-        return torch.cat(rewards), torch.cat(dirs)
 
     # ------------------------------------------------------------- save/load
     def save_pretrained(self, folder: str | Path) -> Path:

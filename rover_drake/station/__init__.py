@@ -1,13 +1,13 @@
 """The dual-arm Drake station: scenario YAML, robot, per-arm differential IK, cameras (docs/interfaces.md)."""
 
-from rover_drake.station.action import (
+from rover_drake.interfaces import (  # the action vocabulary the station speaks (defined in interfaces)
     ACTION_DIM,
     CONTROL_PERIOD,
     MAX_ROTATION_STEP,
     MAX_TRANSLATION_STEP,
     POSE_DIM,
-    validate_action,
 )
+from rover_drake.station.action import validate_action
 from rover_drake.station.scenario import Scenario, load_scenario
 from rover_drake.station.station import (
     RIGHT_WORKSPACE_X,

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_drake.interfaces import (  # noqa: F401  (re-exported: the station's action vocabulary)
+from rover_drake.interfaces import (
     ACTION_DIM,
-    CONTROL_PERIOD,
     GRIPPER_CLOSED_ONEHOT,
     GRIPPER_OPEN_ONEHOT,
     MAX_ROTATION_STEP,
     MAX_TRANSLATION_STEP,
-    POSE_DIM,
     rotation_from_vector,
     rotation_to_vector,
 )

@@ -7,8 +7,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from rover_drake.interfaces import ACTION_DIM
 from rover_drake.station.action import (
-    ACTION_DIM,
     apply_action,
     gripper_closed,
     gripper_onehot,

@@ -1,6 +1,7 @@
 """Test-time-scaling math (no Drake): cone and Gaussian expansion, gripper vote, frame conversion, selection."""
 
-from rover_drake.tts.config import ACTION_DIM, MODES, POSE_DIM, TtsConfig
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM
+from rover_drake.tts.config import MODES, TtsConfig
 from rover_drake.tts.expansion import cone_sample, expand_proposals, gaussian_sample, split_budget
 from rover_drake.tts.frames import local_to_world, state_rotation, world_to_local
 from rover_drake.tts.gripper import apply_gripper, gripper_vote

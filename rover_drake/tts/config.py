@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from rover_drake.interfaces import ACTION_DIM, POSE_DIM  # noqa: F401  (re-exported by rover_drake.tts)
 
 MODES = ("dg", "random")
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_drake.tts.config import ACTION_DIM, POSE_DIM
+from rover_drake.interfaces import ACTION_DIM, POSE_DIM
 
 
 def split_budget(num_expansions: int, num_proposals: int) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_drake.tts.config import ACTION_DIM
+from rover_drake.interfaces import ACTION_DIM
 
 
 def gripper_vote(proposals: np.ndarray) -> float:

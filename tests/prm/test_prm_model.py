@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import torch
 
+from rover_drake.prm.baselines import score_feature_cache, score_no_cache
 from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import PerceptionCache, RoVerPrm
+from rover_drake.prm.modeling_prm import RoVerPrm
 
 from prm_helpers import make_obs
 
@@ -25,12 +26,12 @@ def test_cached_scores_equal_uncached(tiny_model, tiny_config):
     acts = _actions(37)
     cache = tiny_model.pre_encode(obs)
     r, d = tiny_model.score(cache, acts, chunk_size=8)  # several chunks, one partial
-    r_full, d_full = tiny_model.score_no_cache(obs, acts)
+    r_full, d_full = score_no_cache(tiny_model, obs, acts)
     assert r.std() > 0.05, "rewards must vary across candidates for this test to mean anything"
     assert (r - r_full).abs().max() < 1e-5
     assert (d - d_full).abs().max() < 1e-5
     # the feature-level cache (encoders only) agrees too
-    r_feat, d_feat = tiny_model.score_feature_cache(cache, acts)
+    r_feat, d_feat = score_feature_cache(tiny_model, cache, acts)
     assert (r_feat - r_full).abs().max() < 1e-5
     assert (d_feat - d_full).abs().max() < 1e-5
     # and so does the batched training forward, with and without a shared prefix
