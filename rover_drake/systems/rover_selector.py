@@ -195,6 +195,7 @@ class RoVerSelector(LeafSystem):
         counts["nonfinite_proposals"] += res.nonfinite_proposals
         counts["bad_directions"] += res.bad_directions
         counts["prm_refused"] += scorer.refused
+        counts["clipped"] += res.clipped
 
         chunk = None
         if props.chunk_length > 1 and res.chosen_parent >= 0 and not self._reselect:

@@ -42,7 +42,7 @@ class PrmHandle:
 # first_finite_proposal, hold. Events that did not: NaN/inf proposals dropped, unusable PRM directions (Gaussian
 # expansion instead), score calls the PRM refused (FloatingPointError), candidates changed by clipping to [-1, 1].
 COUNTER_KEYS = ("best_finite", "first_finite_proposal", "hold", "nonfinite_proposals", "bad_directions",
-                "prm_refused")
+                "prm_refused", "clipped")
 
 
 @dataclass

@@ -14,18 +14,25 @@ class TtsConfig:
     """How RoVer expands and selects candidates at one control tick.
 
     Attributes:
-        num_proposals: N, base-policy proposals per tick (paper default 8).
-        num_expansions: M, extra candidates split across the N proposals (paper default 24); 0 is Best-of-N.
+        num_proposals: N, base-policy proposals per tick. Default 8 is ours: the paper gives no N, M or alpha;
+            8 proposals keep one batched policy call cheap on a CPU, and K = N + M = 32 is the budget our loop runs
+            faster than real time with on 2 cores (README, bench loop).
+        num_expansions: M, extra candidates split across the N proposals (default 24, ours, 3 per proposal);
+            0 is Best-of-N (no directions are asked for then).
         mode: "dg" (direction-guided cone sampling, Algorithm 1) or "random" (Gaussian N(0, expansion_sigma^2 I6), the
             paper's unguided baseline).
-        alpha: angular bound of the cone around the PRM direction, radians (default 30 degrees).
+        alpha: angular bound of the cone around the PRM direction, radians (default 30 degrees, ours: wide enough
+            to absorb the measured direction error of our PRMs, narrow enough to stay on the "better" side).
         expansion_sigma: the test-time expansion magnitude scale in normalized action units. The paper uses the
             PRM's training sigma_base (0.1, appendix A.2) here; loops built from settings default to the loaded
             checkpoint's `sigma_base`.
         refine_rounds: extra rounds that expand M candidates around the current best with its direction and keep
             the best (0 = Algorithm 1 as written).
-        clip: clip generated candidates' pose to [-1, 1] so that the scored action is the executed one (the station
-            clips anyway); the N proposals themselves are never altered.
+        clip: clip every candidate's pose (the N proposals' too) to [-1, 1] before scoring, so that the scored
+            action is the executed one. Clipping distorts a cone that crosses a bound: for a proposal at +1 with an
+            outward direction the mean step shrinks (0.080 -> 0.052 in one measurement), so the diagnostics count
+            the candidates it changed (`clipped`). With clip=False the candidates are scored as drawn and only the
+            executed action is clipped. The gripper always carries the in-range vote.
     """
 
     num_proposals: int = 8

@@ -12,8 +12,8 @@ def gripper_vote(proposals: np.ndarray) -> float:
 
     A proposal votes "close" when g >= 0 (the station's rule) and "open" otherwise; non-finite g values do not
     vote. The majority wins. A tie is broken by the sign of the mean g of the voters (a confident side wins); an
-    exact zero mean closes, like g = 0 does. The returned value is the mean g of the winning voters, so that with
-    N = 1 (or unanimous proposals that agree) the candidate keeps a base-policy value.
+    exact zero mean closes, like g = 0 does. The returned value is the mean g of the winning voters, clipped to
+    [-1, 1], so that with N = 1 the candidate keeps the base policy's (in-range) value.
 
     Raises ValueError when no proposal has a finite g.
     """
@@ -31,16 +31,15 @@ def gripper_vote(proposals: np.ndarray) -> float:
     else:
         win_close = float(g.mean()) >= 0.0
     winners = g[close] if win_close else g[~close]
-    return float(winners.mean())
+    value = float(np.clip(winners.mean(), -1.0, 1.0))
+    if win_close != (value >= 0.0):  # a mean of huge opposite values cannot flip the vote
+        value = 1.0 if win_close else -1.0
+    return value
 
 
 def apply_gripper(candidates: np.ndarray, g: float) -> np.ndarray:
-    """Candidates whose gripper sign disagrees with the vote get the voted value g; agreeing ones keep theirs.
-
-    Keeping agreeing values untouched makes N = 1, M = 0 reproduce the base policy bit for bit.
-    """
+    """Every candidate carries the voted gripper value g (Algorithm 1), so that no two candidates' scores differ
+    by the gripper alone. With N = 1 the vote is the proposal's own value: the base policy is reproduced."""
     out = np.array(candidates, dtype=np.float64, copy=True)
-    disagree = (out[:, -1] >= 0.0) != (g >= 0.0)
-    disagree |= ~np.isfinite(out[:, -1])
-    out[disagree, -1] = g
+    out[:, -1] = g
     return out

@@ -36,6 +36,7 @@ class TtsResult:
     fallback: str = FALLBACK_NONE
     nonfinite_proposals: int = 0
     bad_directions: int = 0
+    clipped: int = 0  # candidates (proposals included) whose pose clipping to [-1, 1] changed
     score_calls: int = 0
     timings: dict = field(default_factory=dict)  # seconds: "expand", "score"
 
@@ -96,32 +97,41 @@ def rover_select(
             nonfinite_proposals=n_bad, timings={"expand": time.perf_counter() - t0, "score": 0.0},
         )
     props = apply_gripper(proposals[idx], gripper_vote(proposals[idx]))
+    n_clipped = 0
+    if config.clip:
+        props, n_clipped = clip_pose(props)
     timings = {"expand": time.perf_counter() - t0, "score": 0.0}
 
     M = config.num_expansions
     if score_fn is None or (props.shape[0] == 1 and M == 0 and config.refine_rounds == 0):
         # Nothing to compare: the proposal is the action (N = 1, M = 0 reproduces the base policy).
+        action, extra = clip_pose(props[0][None])
         return TtsResult(
-            action=props[0].copy(), candidates=props, rewards=np.full(props.shape[0], np.nan),
+            action=action[0], candidates=props, rewards=np.full(props.shape[0], np.nan),
             directions=np.full((props.shape[0], POSE_DIM), np.nan), parents=idx.copy(), chosen=0,
-            chosen_parent=int(idx[0]), nonfinite_proposals=n_bad, timings=timings,
+            chosen_parent=int(idx[0]), nonfinite_proposals=n_bad, clipped=n_clipped + extra, timings=timings,
         )
 
     calls = 0
     dirs_p = None
-    if config.mode == "dg" and M > 0:
+    if config.mode == "dg" and M > 0:  # M = 0 is Best-of-N: no directions are needed
         t = time.perf_counter()
         _, dirs_p = _score(score_fn, props)  # directions at each proposal
         calls += 1
         timings["score"] += time.perf_counter() - t
     t = time.perf_counter()
-    counts = split_budget(M, props.shape[0])
-    exp, exp_parent, bad_dirs = expand_proposals(
-        props, counts, rng, mode=config.mode, sigma=config.expansion_sigma, alpha=config.alpha, directions=dirs_p,
-        clip=config.clip,
-    )
-    cands = np.concatenate([props, exp])
-    parents = np.concatenate([idx, idx[exp_parent]])
+    bad_dirs = 0
+    cands, parents = props, idx.copy()
+    if M > 0:
+        exp, exp_parent, bad_dirs = expand_proposals(
+            props, split_budget(M, props.shape[0]), rng, mode=config.mode, sigma=config.expansion_sigma,
+            alpha=config.alpha, directions=dirs_p, clip=False,
+        )
+        if config.clip:
+            exp, c = clip_pose(exp)
+            n_clipped += c
+        cands = np.concatenate([props, exp])
+        parents = np.concatenate([idx, idx[exp_parent]])
     timings["expand"] += time.perf_counter() - t
 
     t = time.perf_counter()
@@ -130,27 +140,46 @@ def rover_select(
     timings["score"] += time.perf_counter() - t
     chosen, fallback = select_best(rewards, first_proposal=0)
 
-    if fallback != FALLBACK_FIRST_PROPOSAL and M > 0:
-        cands, rewards, dirs, parents, chosen, calls = _refine(
+    if fallback != FALLBACK_FIRST_PROPOSAL and M > 0 and config.refine_rounds > 0:
+        cands, rewards, dirs, parents, chosen, calls, c = _refine(
             score_fn, config, rng, cands, rewards, dirs, parents, chosen, calls, timings)
+        n_clipped += c
+    # Always in range when it runs; with config.clip (the default) clipping changed nothing here.
+    action, c = clip_pose(cands[chosen][None])
     return TtsResult(
-        action=cands[chosen].copy(), candidates=cands, rewards=rewards, directions=dirs, parents=parents,
+        action=action[0], candidates=cands, rewards=rewards, directions=dirs, parents=parents,
         chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
-        bad_directions=bad_dirs, score_calls=calls, timings=timings,
+        bad_directions=bad_dirs, clipped=n_clipped + c, score_calls=calls, timings=timings,
     )
+
+
+def clip_pose(candidates: np.ndarray) -> tuple[np.ndarray, int]:
+    """Candidates with the pose clipped to [-1, 1] (the gripper already carries the in-range vote), and how many
+    rows clipping changed. Clipping distorts a cone that crosses a bound (its mean step shrinks); the count makes
+    that visible in the diagnostics."""
+    out = np.array(candidates, dtype=np.float64, copy=True)
+    out[:, :POSE_DIM] = np.clip(out[:, :POSE_DIM], -1.0, 1.0)
+    out[:, -1] = np.clip(out[:, -1], -1.0, 1.0)
+    changed = int(np.any(out != candidates, axis=1).sum())
+    return out, changed
 
 
 def _refine(score_fn: ScoreFn, config: TtsConfig, rng: np.random.Generator, cands: np.ndarray, rewards: np.ndarray,
             dirs: np.ndarray, parents: np.ndarray, chosen: int, calls: int, timings: dict):
     """`config.refine_rounds` more rounds: expand M candidates around the current best (with its own direction,
-    Gaussian if unusable), score them and keep the best. Returns the grown arrays, the new choice and the calls."""
+    Gaussian if unusable), score them and keep the best. Returns the grown arrays, the new choice, the calls and
+    the candidates clipping changed."""
     M = config.num_expansions
+    n_clipped = 0
     for _ in range(config.refine_rounds):
         t = time.perf_counter()
         new, _, _ = expand_proposals(
-            cands[chosen][None], np.array([M]), rng, mode=config.mode, sigma=config.expansion_sigma, alpha=config.alpha,
-            directions=dirs[chosen][None] if config.mode == "dg" else None, clip=config.clip,
+            cands[chosen][None], np.array([M]), rng, mode=config.mode, sigma=config.expansion_sigma,
+            alpha=config.alpha, directions=dirs[chosen][None] if config.mode == "dg" else None, clip=False,
         )
+        if config.clip:
+            new, c = clip_pose(new)
+            n_clipped += c
         timings["expand"] += time.perf_counter() - t
         t = time.perf_counter()
         r_new, d_new = _score(score_fn, new)
@@ -161,4 +190,4 @@ def _refine(score_fn: ScoreFn, config: TtsConfig, rng: np.random.Generator, cand
         dirs = np.concatenate([dirs, d_new])
         parents = np.concatenate([parents, np.full(M, parents[chosen])])
         chosen, _ = select_best(rewards)  # the main call had a finite reward, so this is an argmax over finite ones
-    return cands, rewards, dirs, parents, chosen, calls
+    return cands, rewards, dirs, parents, chosen, calls, n_clipped

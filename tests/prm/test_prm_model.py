@@ -139,3 +139,21 @@ def test_paper_preset_sizes():
     assert (cfg.text_width, cfg.text_layers, cfg.text_embed_dim) == (512, 12, 512)
     assert (cfg.resampler_latents, cfg.resampler_depth, cfg.resampler_dim_head, cfg.resampler_heads) == (9, 3, 128, 4)
     assert cfg.freeze_vision and cfg.freeze_text and cfg.dropout == 0.1
+
+
+def test_amplifier_and_heads_have_the_papers_shapes(tiny_model, tiny_config):
+    """Action Amplifier H -> 2H -> H (GELU, LayerNorm); reward head H -> H/2 -> H/4 -> 1; direction head
+    H -> H/2 -> 6, normalized."""
+    h = tiny_config.hidden_size
+    lin = [m for m in tiny_model.amplifier if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in lin] == [(h, 2 * h), (2 * h, h)]
+    assert isinstance(tiny_model.amplifier[-1], torch.nn.LayerNorm)
+    assert any(isinstance(m, torch.nn.GELU) for m in tiny_model.amplifier)
+    lin = [m for m in tiny_model.reward_head if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in lin] == [(h, h // 2), (h // 2, h // 4), (h // 4, 1)]
+    lin = [m for m in tiny_model.direction_head if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in lin] == [(h, h // 2), (h // 2, 6)]
+    x = torch.randn(5, h)
+    r, d = tiny_model._heads(x, x)
+    assert r.shape == (5,) and d.shape == (5, 6)
+    assert torch.allclose(d.norm(dim=-1), torch.ones(5), atol=1e-5)

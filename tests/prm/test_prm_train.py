@@ -60,6 +60,10 @@ def test_run_folder_and_checkpoint_round_trip(trained):
     probe[1:, :6] += np.random.default_rng(1).normal(0, 0.15, (8, 6))
     r, d = loaded.score(loaded.pre_encode(obs1), probe)
     assert int(r.argmax()) == 0
+    # directions at the perturbed copies point back toward the expert, on average well within 90 degrees
+    toward = torch.as_tensor(expert[0, :6] - probe[1:, :6], dtype=torch.float32)
+    cos = torch.nn.functional.cosine_similarity(d[1:], toward, dim=-1)
+    assert float(cos.mean()) > 0.5, cos
 
 
 def test_bad_checkpoints_give_clear_errors(trained, tmp_path):

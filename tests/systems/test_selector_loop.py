@@ -8,6 +8,11 @@ from rover_drake.interfaces import rpy_to_matrix
 from rover_drake.tts import local_to_world
 
 
+def _in_range(action):
+    """What the selector executes for a lone proposal: its pose clipped to [-1, 1] (the station's range)."""
+    return np.clip(action, -1.0, 1.0)
+
+
 def _diag(sim, sel):
     return sel.GetOutputPort("diagnostics").Eval(sel.GetMyContextFromRoot(sim.get_context()))
 
@@ -88,7 +93,7 @@ def test_n1_m0_reproduces_the_base_policy_exactly_and_never_encodes():
     simulate(d, 0.55)
     assert len(st.log) == len(pol.calls) == 6
     for (_, executed), (_, props, _) in zip(st.log, pol.calls):
-        assert np.array_equal(executed, props[0])
+        assert np.array_equal(executed, _in_range(props[0]))
     assert prm.pre_encode_calls == 0  # Best-of-1 has nothing to score
 
 
@@ -96,7 +101,7 @@ def test_n1_m0_without_prm_connected():
     pol = TargetPolicy()
     d, st, _, _, _ = build(pol, None, N=1, M=0)
     simulate(d, 0.25)
-    assert [np.array_equal(a, p[0]) for (_, a), (_, p, _) in zip(st.log, pol.calls)] == [True] * 3
+    assert [np.array_equal(a, _in_range(p[0])) for (_, a), (_, p, _) in zip(st.log, pol.calls)] == [True] * 3
 
 
 def test_unconnected_prm_with_rover_is_a_clear_error():
@@ -139,7 +144,7 @@ def test_nan_policy_and_nan_prm_never_reach_the_robot():
     sim = simulate(d, 0.35)
     assert _diag(sim, sel).counters["first_finite_proposal"] == 4
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
-        assert np.array_equal(a[:6], props[0, :6])
+        assert np.array_equal(a[:6], _in_range(props[0])[:6])
     # A PRM that refuses NaN scores with FloatingPointError (as RoVerPrm does): the same fallback, counted.
     pol = TargetPolicy()
     d, st, _, _, sel = build(pol, OraclePrm(pol, nan_scores=True, refuse_nan=True), N=8, M=8)
@@ -147,7 +152,7 @@ def test_nan_policy_and_nan_prm_never_reach_the_robot():
     counts = _diag(sim, sel).counters
     assert counts["first_finite_proposal"] == 4 and counts["prm_refused"] == 8  # two score calls per tick
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
-        assert np.array_equal(a[:6], props[0, :6])
+        assert np.array_equal(a[:6], _in_range(props[0])[:6])
     # (FakeStation asserts on every tick that the action it reads is finite.)
 
 
@@ -196,7 +201,7 @@ def test_local_frame_proposals_are_converted_to_world():
     d, st, _, _, _ = build(pol, None, N=1, M=0, rpy=rpy)
     simulate(d, 0.25)
     for (_, a), (_, world, _) in zip(st.log, pol.calls):
-        assert np.allclose(a, world[0], atol=1e-6)
+        assert np.allclose(a, _in_range(world[0]), atol=1e-6)
         assert not np.allclose(a[:3], local_to_world(world[0], rpy_to_matrix(rpy).T)[:3])  # it was rotated
     # With RoVer the world-frame expansion still finds the world-frame expert.
     pol = LocalTargetPolicy()
@@ -259,4 +264,4 @@ def test_a_prm_that_refuses_to_encode_falls_back_to_the_first_proposal():
     sim = simulate(d, 0.25)
     assert _diag(sim, sel).counters["first_finite_proposal"] == 3
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
-        assert np.array_equal(a[:6], props[0, :6])
+        assert np.array_equal(a[:6], _in_range(props[0])[:6])

@@ -82,12 +82,16 @@ def test_expansion_noises_pose_only_and_keeps_parents():
 
 def test_dg_expansion_points_along_direction():
     rng = np.random.default_rng(4)
-    props = np.zeros((2, 7))
+    # Non-zero proposals: the candidate minus its parent must lie in the cone ("add epsilon", not "replace by it").
+    props = np.array([[0.3, -0.2, 0.1, 0.05, 0.0, -0.1, 1.0], [-0.4, 0.2, 0.3, 0.0, 0.1, 0.2, -1.0]])
     dirs = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, -1.0]])
     exp, parents, _ = expand_proposals(props, np.array([50, 50]), rng, mode="dg", sigma=0.1, alpha=0.3,
-                                       directions=dirs)
-    d = exp[:, :6] / np.linalg.norm(exp[:, :6], axis=1, keepdims=True)
+                                       directions=dirs, clip=False)
+    eps = exp[:, :6] - props[parents, :6]
+    d = eps / np.linalg.norm(eps, axis=1, keepdims=True)
     assert np.all(np.sum(d * dirs[parents], axis=1) >= math.cos(0.3) - 1e-9)
+    assert np.array_equal(exp[:, 6], props[parents, 6])  # the gripper is copied, never noised
+    assert np.all(np.linalg.norm(eps, axis=1) < 0.6)  # steps of about sigma, not the proposal's size
 
 
 def test_dg_without_usable_direction_falls_back_to_gaussian():

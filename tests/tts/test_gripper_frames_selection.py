@@ -42,9 +42,15 @@ def test_gripper_ignores_nonfinite_and_raises_without_votes():
         gripper_vote(np.zeros((3, 6)))
 
 
-def test_apply_gripper_keeps_agreeing_values():
+def test_apply_gripper_gives_every_candidate_the_voted_value():
     c = apply_gripper(_props([0.3, -0.5, 1.0]), 0.8)
-    assert c[:, 6].tolist() == [0.3, 0.8, 1.0]
+    assert c[:, 6].tolist() == [0.8, 0.8, 0.8]
+    assert np.array_equal(c[:, :6], _props([0.3, -0.5, 1.0])[:, :6])  # the pose is untouched
+
+
+def test_gripper_vote_is_in_range_and_keeps_its_side():
+    assert gripper_vote(_props([-1.1, -3.0, 0.5])) == -1.0
+    assert gripper_vote(_props([1e30, -0.2, 0.4])) == 1.0
 
 
 def test_rpy_matches_drake_rollpitchyaw():

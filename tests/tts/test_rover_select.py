@@ -66,9 +66,10 @@ def test_all_candidates_scored_in_one_batched_call_and_argmax_executes():
 def test_gripper_vote_applies_to_every_candidate():
     rng = np.random.default_rng(0)
     props = np.zeros((5, 7))
-    props[:, 6] = [1, 1, 1, -1, -1]
+    props[:, 6] = [0.2, 0.6, 1.0, -1, -0.5]  # close wins 3:2; the value is the closers' mean
     res = rover_select(props, OracleScore(np.ones(7) * 0.2), TtsConfig(num_proposals=5, num_expansions=10), rng)
-    assert np.all(res.candidates[:, 6] == 1.0)
+    assert np.allclose(res.candidates[:, 6], 0.6) and res.candidates.shape[0] == 15  # the same value everywhere
+    assert res.action[6] == pytest.approx(0.6)
 
 
 def test_n1_m0_returns_the_proposal_exactly():
@@ -97,7 +98,8 @@ def test_nan_proposals_are_dropped_and_nan_scores_fall_back():
         return np.full(len(actions), np.nan), np.full((len(actions), 6), np.nan)
 
     res = rover_select(props, all_nan, TtsConfig(num_proposals=4, num_expansions=8), rng)
-    assert res.fallback == FALLBACK_FIRST_PROPOSAL and np.array_equal(res.action, props[1])
+    voted = np.r_[props[1, :6], res.candidates[0, 6]]  # the first finite proposal, carrying the voted gripper
+    assert res.fallback == FALLBACK_FIRST_PROPOSAL and np.array_equal(res.action, voted)
     assert res.bad_directions == 3
 
     res = rover_select(np.full((3, 7), np.inf), all_nan, TtsConfig(), rng, hold=np.r_[np.zeros(6), 1.0])
