@@ -1,0 +1,382 @@
+"""The Diffusion Policy network (`DiffusionModel`): observation encoders, a 1-D conditional U-Net, and the
+diffusers schedulers for training (DDPM) and sampling (DDIM).
+
+Shape names used in the comments:
+    B  batch (training samples, or N proposals at inference)
+    To n_obs_steps (observations conditioned on, oldest first)
+    Tp horizon (actions denoised together)
+    Ta n_action_steps (actions returned; the slice [To-1, To-1+Ta) of the horizon)
+    Da action dim (7), Ds state dim (8), Fs state features (11)
+    S  encoder image side (config.image_size), C channels, K spatial-softmax keypoints
+    G  global conditioning width = To * (cameras * image_feature_dim + Fs) + text_embed_dim
+
+Written for this project from the architecture description of Chi et al. (CNN-based Diffusion Policy).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from rover_drake.prm.checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder, check_state_dict,
+                                        load_tensors, save_tensors)
+from rover_drake.prm.encoders import ByteTokenizer
+
+from .configuration_diffusion import ACTION_DIM, CAMERAS, STATE_DIM, STATE_FEATURE_DIM, DiffusionConfig
+
+
+def default_device() -> torch.device:
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+# ----------------------------------------------------------------------------- image preprocessing
+def resize_images(images: np.ndarray | torch.Tensor, size: int) -> torch.Tensor:
+    """uint8 `[..., H, W, 3]` -> uint8 `[..., size, size, 3]` by area averaging (a no-op at H = W = size).
+
+    The same function prepares training data and inference inputs, so both see identical pixels.
+    """
+    x = torch.as_tensor(images)
+    if x.shape[-3] == size and x.shape[-2] == size:
+        return x
+    lead = x.shape[:-3]
+    flat = x.reshape(-1, *x.shape[-3:]).permute(0, 3, 1, 2).float()  # [M, 3, H, W]
+    out = F.interpolate(flat, size=(size, size), mode="area")
+    out = out.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
+    return out.reshape(*lead, size, size, 3).contiguous()
+
+
+def state_features(state: torch.Tensor) -> torch.Tensor:
+    """`[..., 8]` state -> `[..., 11]`: xyz, sin(rpy), cos(rpy), one-hot gripper (continuous across +-pi)."""
+    rpy = state[..., 3:6]
+    return torch.cat([state[..., :3], torch.sin(rpy), torch.cos(rpy), state[..., 6:8]], dim=-1)
+
+
+def random_shift(images: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
+    """Pad `[M, C, S, S]` by `pad` (replicate) and crop back at a random offset per image (DrQ-style shift)."""
+    if pad <= 0:
+        return images
+    m, _, s, _ = images.shape
+    padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
+    off = torch.randint(0, 2 * pad + 1, (m, 2), generator=generator, device=generator.device).to(images.device)
+    ar = torch.arange(s, device=images.device)
+    rows = (off[:, 0:1] + ar)[:, None, :, None].expand(m, images.shape[1], s, s + 2 * pad)
+    shifted = padded.gather(2, rows)  # [M, C, S, S+2p]
+    cols = (off[:, 1:2] + ar)[:, None, None, :].expand(m, images.shape[1], s, s)
+    return shifted.gather(3, cols)
+
+
+# ----------------------------------------------------------------------------- vision
+class BasicBlock(nn.Module):
+    """ResNet BasicBlock (two 3x3 convs + identity or 1x1 projection), GroupNorm in place of BatchNorm."""
+
+    def __init__(self, c_in: int, c_out: int, stride: int, groups: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False)
+        self.norm1 = nn.GroupNorm(groups, c_out)
+        self.conv2 = nn.Conv2d(c_out, c_out, 3, 1, 1, bias=False)
+        self.norm2 = nn.GroupNorm(groups, c_out)
+        self.down = None
+        if stride != 1 or c_in != c_out:
+            self.down = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.GroupNorm(groups, c_out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.relu(self.norm1(self.conv1(x)))
+        y = self.norm2(self.conv2(y))
+        return F.relu(y + (x if self.down is None else self.down(x)))
+
+
+class SpatialSoftmax(nn.Module):
+    """`[M, C, h, w]` -> `[M, 2K]`: a 1x1 conv to K maps, softmax over pixels, expected (x, y) in [-1, 1] each."""
+
+    def __init__(self, channels: int, keypoints: int, side: int):
+        super().__init__()
+        self.proj = nn.Conv2d(channels, keypoints, 1)
+        lin = torch.linspace(-1.0, 1.0, side) if side > 1 else torch.zeros(1)
+        gy, gx = torch.meshgrid(lin, lin, indexing="ij")
+        self.register_buffer("grid", torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=1), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        attn = torch.softmax(self.proj(x).flatten(2), dim=-1)  # [M, K, h*w]
+        return (attn @ self.grid).flatten(1)  # [M, K, 2] -> [M, 2K]
+
+
+class ResNet18Encoder(nn.Module):
+    """ResNet-18 topology (stem, BasicBlocks [2, 2, 2, 2] at widths w, 2w, 4w, 8w), GroupNorm, spatial-softmax
+    keypoints and a linear: uint8-derived float images `[M, 3, S, S]` in [-1, 1] -> `[M, image_feature_dim]`."""
+
+    def __init__(self, config: DiffusionConfig):
+        super().__init__()
+        w, g = config.encoder_width, config.encoder_groups
+        self.stem = nn.Sequential(nn.Conv2d(3, w, 7, 2, 3, bias=False), nn.GroupNorm(g, w), nn.ReLU(inplace=True))
+        self.pool = nn.MaxPool2d(3, 2, 1) if config.encoder_stem_pool else nn.Identity()
+        widths = [w, 2 * w, 4 * w, 8 * w]
+        layers, c_in = [], w
+        for i, c in enumerate(widths):
+            stride = 1 if i == 0 else 2
+            layers += [BasicBlock(c_in, c, stride, g), BasicBlock(c, c, 1, g)]
+            c_in = c
+        self.layers = nn.Sequential(*layers)
+        self.keypoints = SpatialSoftmax(8 * w, config.spatial_keypoints, config.feature_map_side)
+        self.out = nn.Linear(2 * config.spatial_keypoints, config.image_feature_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(self.keypoints(self.layers(self.pool(self.stem(x)))))
+
+
+# ----------------------------------------------------------------------------- text
+class InstructionEncoder(nn.Module):
+    """Byte tokens -> embedding + position -> 1-D conv + GELU -> masked mean -> linear: `[B, text_embed_dim]`."""
+
+    def __init__(self, config: DiffusionConfig):
+        super().__init__()
+        d = config.text_embed_dim
+        self.tokenizer = ByteTokenizer(config.text_max_len)
+        self.embedding = nn.Embedding(ByteTokenizer.vocab_size, d)
+        self.position = nn.Parameter(torch.randn(config.text_max_len, d) * 0.02)
+        self.conv = nn.Conv1d(d, d, config.text_kernel_size, padding=config.text_kernel_size // 2)
+        self.out = nn.Linear(d, d)
+
+    def forward(self, instructions: Sequence[str]) -> torch.Tensor:
+        ids, _ = self.tokenizer(list(instructions))
+        ids = ids.to(self.position.device)
+        mask = (ids != ByteTokenizer.PAD).float()[:, :, None]  # [B, L, 1]
+        x = (self.embedding(ids) + self.position[: ids.shape[1]]) * mask
+        x = F.gelu(self.conv(x.transpose(1, 2))).transpose(1, 2)  # [B, L, D]
+        return self.out((x * mask).sum(1) / mask.sum(1).clamp(min=1.0))
+
+
+# ----------------------------------------------------------------------------- 1-D conditional U-Net
+class SinusoidalStepEmbedding(nn.Module):
+    def __init__(self, dim: int):
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:  # [B] -> [B, dim]
+        half = self.dim // 2
+        freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / (half - 1))
+        args = t.float()[:, None] * freqs[None]
+        return torch.cat([args.sin(), args.cos()], dim=-1)
+
+
+class Conv1dBlock(nn.Sequential):
+    """Conv1d -> GroupNorm -> Mish, length preserving."""
+
+    def __init__(self, c_in: int, c_out: int, kernel: int, groups: int):
+        super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), nn.Mish())
+
+
+class ConditionalResBlock1D(nn.Module):
+    """Two conv blocks with FiLM between them: `x [B, Cin, T]`, `cond [B, Dc]` -> `[B, Cout, T]`.
+
+    FiLM: cond -> Mish -> Linear -> per-channel (scale, bias), `h = scale * h + bias` after the first conv block.
+    """
+
+    def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel: int, groups: int):
+        super().__init__()
+        self.block1 = Conv1dBlock(c_in, c_out, kernel, groups)
+        self.block2 = Conv1dBlock(c_out, c_out, kernel, groups)
+        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * c_out))
+        self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.block1(x)
+        scale, bias = self.film(cond)[:, :, None].chunk(2, dim=1)  # each [B, Cout, 1]
+        h = self.block2(scale * h + bias)
+        return h + self.residual(x)
+
+
+class ConditionalUnet1D(nn.Module):
+    """`noisy actions [B, Tp, Da]`, `timesteps [B]`, `global_cond [B, G]` -> predicted noise `[B, Tp, Da]`.
+
+    Levels `down_dims`; each but the last halves the time axis (stride-2 conv), the decoder mirrors it with
+    transposed convs and skip connections; every residual block is FiLM-conditioned on [step embedding, G].
+    """
+
+    def __init__(self, config: DiffusionConfig, input_dim: int = ACTION_DIM):
+        super().__init__()
+        dsed, k, g = config.diffusion_step_embed_dim, config.kernel_size, config.n_groups
+        self.step_embed = nn.Sequential(SinusoidalStepEmbedding(dsed), nn.Linear(dsed, 4 * dsed), nn.Mish(),
+                                        nn.Linear(4 * dsed, dsed))
+        cond_dim = dsed + config.global_cond_dim
+        dims = [input_dim, *config.down_dims]
+        pairs = list(zip(dims[:-1], dims[1:]))
+        self.down = nn.ModuleList()
+        for i, (ci, co) in enumerate(pairs):
+            last = i == len(pairs) - 1
+            self.down.append(nn.ModuleList([
+                ConditionalResBlock1D(ci, co, cond_dim, k, g), ConditionalResBlock1D(co, co, cond_dim, k, g),
+                nn.Conv1d(co, co, 3, 2, 1) if not last else nn.Identity()]))
+        mid = config.down_dims[-1]
+        self.mid = nn.ModuleList([ConditionalResBlock1D(mid, mid, cond_dim, k, g) for _ in range(2)])
+        self.up = nn.ModuleList()
+        # One decoder level per halving: it takes the matching encoder level's skip, then doubles the length.
+        for ci, co in reversed(pairs[1:]):
+            self.up.append(nn.ModuleList([
+                ConditionalResBlock1D(2 * co, ci, cond_dim, k, g), ConditionalResBlock1D(ci, ci, cond_dim, k, g),
+                nn.ConvTranspose1d(ci, ci, 4, 2, 1)]))
+        start = config.down_dims[0]
+        self.final = nn.Sequential(Conv1dBlock(start, start, k, g), nn.Conv1d(start, input_dim, 1))
+
+    def forward(self, x: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
+        cond = torch.cat([self.step_embed(timesteps), global_cond], dim=-1)  # [B, dsed + G]
+        h = x.transpose(1, 2)  # [B, Da, Tp]
+        skips = []
+        for res1, res2, down in self.down:
+            h = res2(res1(h, cond), cond)
+            skips.append(h)
+            h = down(h)
+        for res in self.mid:
+            h = res(h, cond)
+        for res1, res2, up in self.up:
+            h = torch.cat([h, skips.pop()], dim=1)
+            h = up(res2(res1(h, cond), cond))
+        return self.final(h).transpose(1, 2)  # [B, Tp, Da]
+
+
+# ----------------------------------------------------------------------------- the whole model
+def _schedulers(config: DiffusionConfig):
+    from diffusers import DDIMScheduler, DDPMScheduler
+
+    common = dict(num_train_timesteps=config.num_train_timesteps, beta_schedule=config.beta_schedule,
+                  clip_sample=config.clip_sample, prediction_type=config.prediction_type)
+    train = DDPMScheduler(**common)
+    infer = DDIMScheduler(**common, set_alpha_to_one=True, steps_offset=0)
+    infer.set_timesteps(config.num_inference_steps)
+    return train, infer
+
+
+class DiffusionModel(nn.Module):
+    """Encoders + U-Net + normalization statistics (buffers, saved in model.safetensors) + schedulers."""
+
+    def __init__(self, config: DiffusionConfig | None = None, device: str | torch.device | None = None):
+        super().__init__()
+        self.config = config = config or DiffusionConfig()
+        self.encoders = nn.ModuleDict({cam: ResNet18Encoder(config) for cam in CAMERAS})
+        self.text = InstructionEncoder(config)
+        self.unet = ConditionalUnet1D(config)
+        # Per-dimension min/max of the training data; identity ([-1, 1]) until set_normalization is called.
+        self.register_buffer("action_min", -torch.ones(ACTION_DIM))
+        self.register_buffer("action_max", torch.ones(ACTION_DIM))
+        self.register_buffer("state_min", -torch.ones(STATE_FEATURE_DIM))
+        self.register_buffer("state_max", torch.ones(STATE_FEATURE_DIM))
+        self.noise_scheduler, self.sample_scheduler = _schedulers(config)
+        # channels_last halves the encoders' CPU time (oneDNN NHWC kernels; measured fwd+bwd 0.61 s -> 0.31 s).
+        self.encoders.to(memory_format=torch.channels_last)
+        self.to(device if device is not None else default_device())
+
+    @property
+    def device(self) -> torch.device:
+        return self.action_min.device
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    # ------------------------------------------------------------ normalization
+    def set_normalization(self, actions: np.ndarray | torch.Tensor, states: np.ndarray | torch.Tensor) -> None:
+        """Per-dim min/max from training data: `actions [M, 7]`, raw `states [M, 8]` (features computed here)."""
+        a = torch.as_tensor(np.asarray(actions), dtype=torch.float32).reshape(-1, ACTION_DIM)
+        s = state_features(torch.as_tensor(np.asarray(states), dtype=torch.float32).reshape(-1, STATE_DIM))
+        if not (torch.isfinite(a).all() and torch.isfinite(s).all()) or len(a) == 0 or len(s) == 0:
+            raise ValueError("normalization statistics need at least one finite action and state")
+        with torch.no_grad():
+            self.action_min.copy_(a.min(0).values)
+            self.action_max.copy_(a.max(0).values)
+            self.state_min.copy_(s.min(0).values)
+            self.state_max.copy_(s.max(0).values)
+
+    def _center_half(self, lo: torch.Tensor, hi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return (hi + lo) / 2, ((hi - lo) / 2).clamp(min=self.config.norm_min_half_range)
+
+    def normalize_actions(self, a: torch.Tensor) -> torch.Tensor:
+        c, h = self._center_half(self.action_min, self.action_max)
+        return (a - c) / h
+
+    def unnormalize_actions(self, a: torch.Tensor) -> torch.Tensor:
+        c, h = self._center_half(self.action_min, self.action_max)
+        return a * h + c
+
+    def normalize_state(self, state: torch.Tensor) -> torch.Tensor:
+        c, h = self._center_half(self.state_min, self.state_max)
+        return (state_features(state) - c) / h
+
+    # ------------------------------------------------------------------ encode
+    def encode_observations(self, images: dict[str, torch.Tensor], state: torch.Tensor,
+                            instructions: Sequence[str], generator: torch.Generator | None = None,
+                            augment: bool = False) -> torch.Tensor:
+        """`images[cam]` uint8 `[B, To, S, S, 3]`, `state [B, To, 8]`, B instructions -> `global_cond [B, G]`.
+
+        With `augment` each image gets a random shift of up to `config.random_shift` pixels (drawn from `generator`).
+        """
+        b, to = state.shape[:2]
+        feats = []
+        for cam in CAMERAS:
+            x = images[cam].to(self.device)
+            x = x.reshape(b * to, *x.shape[2:]).permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)  # [B*To,3,S,S]
+            if augment and self.config.random_shift:
+                x = random_shift(x, self.config.random_shift, generator or torch.Generator(x.device).manual_seed(0))
+            x = x.contiguous(memory_format=torch.channels_last)
+            feats.append(self.encoders[cam](x).reshape(b, to, -1))  # [B, To, F]
+        feats.append(self.normalize_state(state.to(self.device, torch.float32)))  # [B, To, Fs]
+        obs = torch.cat(feats, dim=-1).reshape(b, -1)  # [B, To * (cams * F + Fs)]
+        return torch.cat([obs, self.text(instructions)], dim=-1)  # [B, G]
+
+    # ------------------------------------------------------------------- train
+    def compute_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
+                     actions: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """DDPM loss on a batch: `actions [B, Tp, 7]` (raw), the rest as in `encode_observations`; images are
+        augmented in training mode only. `generator` drives the augmentation, noise and timesteps."""
+        cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
+        x0 = self.normalize_actions(actions.to(self.device, torch.float32))  # [B, Tp, Da] in about [-1, 1]
+        gen_kw = {"generator": generator} if generator is not None else {}
+        noise = torch.randn(x0.shape, device=self.device, **gen_kw)
+        t = torch.randint(0, self.config.num_train_timesteps, (x0.shape[0],), device=self.device, **gen_kw)
+        noisy = self.noise_scheduler.add_noise(x0, noise, t)
+        pred = self.unet(noisy, t, cond)
+        target = noise if self.config.prediction_type == "epsilon" else x0
+        return F.mse_loss(pred, target)
+
+    # ------------------------------------------------------------------ sample
+    @torch.no_grad()
+    def sample(self, global_cond: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """DDIM (eta = 0, deterministic given the noise): `global_cond [B, G]`, `noise [B, Tp, 7]` -> raw actions
+        `[B, Tp, 7]` (unnormalized, not yet clipped)."""
+        sched = self.sample_scheduler
+        x = noise.to(self.device, torch.float32)
+        for t in sched.timesteps:
+            tt = torch.full((x.shape[0],), int(t), device=self.device, dtype=torch.long)
+            eps = self.unet(x, tt, global_cond)
+            x = sched.step(eps, int(t), x).prev_sample
+        return self.unnormalize_actions(x)
+
+    # --------------------------------------------------------------- save/load
+    def save_pretrained(self, folder: str | Path) -> Path:
+        """Write `config.json` + `model.safetensors` (weights and normalization statistics) atomically."""
+        folder = Path(folder)
+        with atomic_folder(folder) as tmp:
+            self.config.save(tmp / CONFIG_NAME)
+            save_tensors(self.state_dict(), tmp / WEIGHTS_NAME,
+                         metadata={"format": "pt", "model": "DiffusionModel"})
+        return folder
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "DiffusionModel":
+        """Load a checkpoint folder; a missing, corrupt or mismatched file raises a clear error."""
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"Diffusion Policy checkpoint folder not found: {folder} "
+                                    f"(expected a folder with {CONFIG_NAME} and {WEIGHTS_NAME})")
+        config = DiffusionConfig.load(folder / CONFIG_NAME)
+        state = load_tensors(folder / WEIGHTS_NAME)
+        model = cls(config, device="cpu")
+        check_state_dict(model.state_dict(), state, str(folder / WEIGHTS_NAME))
+        bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+        if bad:
+            raise CheckpointError(f"weights in {folder} contain NaN/inf (e.g. {bad[:3]})")
+        model.load_state_dict(state)
+        return model.to(device if device is not None else default_device())
