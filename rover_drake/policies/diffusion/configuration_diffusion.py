@@ -59,8 +59,11 @@ class DiffusionConfig:
     lr: float = 3e-4  # higher than Chi's 1e-4: the model is ~20x smaller and runs far fewer steps on CPU
     weight_decay: float = 1e-6  # Chi et al.'s U-Net value
     betas: tuple[float, float] = (0.95, 0.999)  # Chi et al.
-    warmup_steps: int = 200  # linear warmup, then cosine decay to 0 (Chi et al. use 500 on far longer runs)
+    warmup_steps: int = 200  # linear warmup (Chi et al. use 500 on far longer runs)
+    lr_schedule: str = "cosine"  # after warmup: "cosine" decay to 0 over the run (Chi et al.) or "constant"
     grad_clip: float = 1.0
+    train_noise_samples: int = 1  # (noise, timestep) draws per encoded window; >1 cuts the loss variance for the
+    # price of U-Net passes only (the encoders run once); 1 is Chi et al.'s standard
     ema_power: float = 0.75  # EMA decay = 1 - (1 + step)^-power, capped at ema_max_decay (Chi et al.'s EMA)
     ema_max_decay: float = 0.9999
     epochs: int = 100
@@ -80,7 +83,7 @@ class DiffusionConfig:
             "n_obs_steps", "horizon", "n_action_steps", "image_size", "encoder_width", "encoder_groups",
             "spatial_keypoints", "image_feature_dim", "text_max_len", "text_embed_dim", "text_kernel_size",
             "kernel_size", "n_groups", "diffusion_step_embed_dim", "num_train_timesteps", "num_inference_steps",
-            "batch_size", "epochs")}
+            "batch_size", "epochs", "train_noise_samples")}
         for name, value in pos.items():
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"DiffusionConfig.{name} must be a positive int, got {value!r}")
@@ -123,6 +126,8 @@ class DiffusionConfig:
             raise ValueError("DiffusionConfig.norm_min_half_range must be > 0")
         if not (self.lr > 0 and self.weight_decay >= 0 and self.grad_clip > 0 and self.warmup_steps >= 0):
             raise ValueError("DiffusionConfig: lr and grad_clip must be > 0, weight_decay and warmup_steps >= 0")
+        if self.lr_schedule not in ("cosine", "constant"):
+            raise ValueError(f"DiffusionConfig.lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}")
         if not 0.0 <= self.ema_max_decay < 1.0 or self.ema_power <= 0:
             raise ValueError("DiffusionConfig: ema_max_decay must be in [0, 1) and ema_power > 0")
 
@@ -157,7 +162,8 @@ class DiffusionConfig:
             "tiny": dict(horizon=8, n_action_steps=4, image_size=32, encoder_width=8, encoder_groups=4,
                          spatial_keypoints=8, image_feature_dim=16, random_shift=0, text_max_len=32,
                          text_embed_dim=16, down_dims=(32, 64), n_groups=4, diffusion_step_embed_dim=16,
-                         batch_size=32, lr=2e-3, warmup_steps=10, epochs=5),
+                         batch_size=32, lr=3e-3, warmup_steps=10, lr_schedule="constant", train_noise_samples=16,
+                         ema_max_decay=0.9, epochs=5),
         }
         if name not in presets:
             raise ValueError(f"unknown DiffusionConfig preset {name!r}; known presets: {sorted(presets)}")

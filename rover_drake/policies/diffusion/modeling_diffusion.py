@@ -333,6 +333,9 @@ class DiffusionModel(nn.Module):
         augmented in training mode only. `generator` drives the augmentation, noise and timesteps."""
         cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
         x0 = self.normalize_actions(actions.to(self.device, torch.float32))  # [B, Tp, Da] in about [-1, 1]
+        k = self.config.train_noise_samples
+        if k > 1:  # K (noise, timestep) draws per encoded observation: [B*K, ...], the encoders run once
+            cond, x0 = cond.repeat_interleave(k, dim=0), x0.repeat_interleave(k, dim=0)
         gen_kw = {"generator": generator} if generator is not None else {}
         noise = torch.randn(x0.shape, device=self.device, **gen_kw)
         t = torch.randint(0, self.config.num_train_timesteps, (x0.shape[0],), device=self.device, **gen_kw)

@@ -1,0 +1,526 @@
+"""Training the Diffusion Policy base on demonstrations (`rover-drake train-policy`).
+
+    rover-drake train-policy --data demos/pick_place demos/push_button demos/stack_bowls --out runs/dp
+    rover-drake train-policy ... --resume                        # continue from RUN/last, exactly
+    rover-drake train-policy ... --rollout-every 10 --rollout-episodes 6   # closed-loop success in the log
+
+Samples are windows of To observations and Tp (horizon) actions; at the episode edges the first observation and
+the last action are repeated (Chi et al.'s padding: a window may start To-1 ticks before the episode and end
+Ta-1 ticks after it). Validation holds out whole episodes. AdamW, linear warmup then cosine decay, gradient
+clipping, an EMA of the weights (the EMA model is what is evaluated and saved as model.safetensors).
+
+The run folder holds `last/` (written atomically after every epoch: config.json, model.safetensors = EMA weights,
+online.safetensors = the raw weights, optimizer state, trainer_state.json with the epoch, step, LR-scheduler and
+EMA state), `final/` (the EMA model, loadable with `DiffusionPolicy.from_pretrained`), `metrics.jsonl` (one line
+per epoch: train/val loss, lr, seconds, and rollout success when run) and `curves.png`. The random streams
+(shuffling, augmentation, diffusion noise and timesteps) are seeded from (seed, epoch), so `--resume` draws
+exactly what the uninterrupted run would have.
+
+Rollouts (`--rollout-every K`): R closed-loop episodes on validation seeds (`rover_drake.tasks.seeds`, range
+"val") through `rover_drake.tasks.episode.run_episode`, cycling over the (task, condition) pairs of the training
+data. `run_episode` on its own would call `predict_action(obs, 1, rng)` on the single current observation and take
+the first action of the chunk; here the policy is wrapped in `HistoryRollout`, which keeps the To-step history
+(repeating the first observation at the start) and by default still re-plans every tick and executes the first
+action (as RoVer drives a chunked policy); `--rollout-execute chunk` executes whole chunks open loop instead (Chi
+et al.'s deployment). Either way it is a monitoring metric with few episodes, not an evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from rover_drake.prm.checkpoint import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
+                                        check_state_dict, load_optimizer, load_tensors, save_optimizer, save_tensors)
+
+from .configuration_diffusion import CAMERAS, DiffusionConfig
+from .modeling_diffusion import DiffusionModel, resize_images
+from .policy_diffusion import DiffusionPolicy
+
+LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
+ONLINE_NAME = "online.safetensors"
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass
+class WindowData:
+    """All ticks of some episodes in memory (images already resized) and the training windows over them."""
+
+    overhead: np.ndarray  # [M, S, S, 3] uint8, every tick of every episode, episode after episode
+    wrist: np.ndarray  # [M, S, S, 3] uint8
+    state: np.ndarray  # [M, 8] float32
+    action: np.ndarray  # [M, 7] float32
+    starts: np.ndarray  # [E] first tick of each episode in the arrays above
+    lengths: np.ndarray  # [E] ticks per episode
+    instructions: list[str]
+    sources: list[tuple[str, str]]  # (task, condition) per episode
+    config: DiffusionConfig
+    windows: np.ndarray = field(init=False)  # [W, 2]: (episode, first tick of the window; may be negative)
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        pad_before, pad_after = cfg.n_obs_steps - 1, cfg.n_action_steps - 1
+        rows = []
+        for e, length in enumerate(self.lengths):
+            last = max(int(length) - cfg.horizon + pad_after, -pad_before)  # at least one window per episode
+            rows += [(e, s) for s in range(-pad_before, last + 1)]
+        self.windows = np.asarray(rows, dtype=np.int64).reshape(-1, 2)
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    @property
+    def num_episodes(self) -> int:
+        return len(self.lengths)
+
+    def batch(self, idx: Sequence[int]) -> tuple[dict[str, torch.Tensor], torch.Tensor, list[str], torch.Tensor]:
+        """Windows `idx` -> images uint8 `[B, To, S, S, 3]` per camera, state `[B, To, 8]`, B instructions,
+        actions `[B, Tp, 7]`; ticks outside the episode repeat its first / last tick."""
+        cfg = self.config
+        w = self.windows[np.asarray(idx)]
+        ep, first = w[:, 0], w[:, 1]
+        length, base = self.lengths[ep][:, None], self.starts[ep][:, None]
+        t = first[:, None] + np.arange(cfg.horizon)[None]  # [B, Tp] episode-relative ticks
+        ticks = base + np.clip(t, 0, length - 1)  # [B, Tp] rows of the arrays
+        obs_ticks = ticks[:, : cfg.n_obs_steps]  # [B, To]
+        images = {cam: torch.from_numpy(getattr(self, cam)[obs_ticks]) for cam in CAMERAS}
+        return (images, torch.from_numpy(self.state[obs_ticks]), [self.instructions[e] for e in ep],
+                torch.from_numpy(self.action[ticks]))
+
+    def subset(self, episodes: Sequence[int]) -> "WindowData":
+        episodes = list(episodes)
+        rows = np.concatenate([np.arange(self.starts[e], self.starts[e] + self.lengths[e]) for e in episodes]) \
+            if episodes else np.zeros(0, dtype=np.int64)
+        lengths = self.lengths[episodes] if episodes else np.zeros(0, dtype=np.int64)
+        return WindowData(self.overhead[rows], self.wrist[rows], self.state[rows], self.action[rows],
+                          np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) if episodes else lengths,
+                          lengths, [self.instructions[e] for e in episodes], [self.sources[e] for e in episodes],
+                          self.config)
+
+    def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["WindowData", "WindowData"]:
+        """Hold out whole episodes (at least one when there are two or more and val_fraction > 0)."""
+        if not 0.0 <= val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        e = self.num_episodes
+        order = np.random.default_rng(seed).permutation(e)
+        n_val = 0 if val_fraction == 0 or e < 2 else min(e - 1, max(1, int(round(val_fraction * e))))
+        return self.subset(sorted(order[n_val:])), self.subset(sorted(order[:n_val]))
+
+
+def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig) -> WindowData:
+    """Episodes given as dicts of arrays (`overhead`, `wrist` [T, H, W, 3] uint8, `state` [T, 8], `action` [T, 7])
+    plus `instruction` (and optional `task`, `condition`)."""
+    if not episodes:
+        raise ValueError("no episodes to train on")
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action")}
+    lengths, instr, sources = [], [], []
+    for i, ep in enumerate(episodes):
+        for k in cols:
+            if k not in ep:
+                raise ValueError(f"episode {i} lacks {k!r}")
+        length = len(ep["action"])
+        for k in cols:
+            if len(ep[k]) != length:
+                raise ValueError(f"episode {i}: {k} has {len(ep[k])} ticks but action has {length}")
+        for cam in CAMERAS:
+            cols[cam].append(resize_images(np.asarray(ep[cam], dtype=np.uint8), config.image_size).numpy())
+        cols["state"].append(np.asarray(ep["state"], dtype=np.float32))
+        cols["action"].append(np.asarray(ep["action"], dtype=np.float32))
+        lengths.append(length)
+        instr.append(str(ep["instruction"]))
+        sources.append((str(ep.get("task", "")), str(ep.get("condition", ""))))
+    lengths = np.asarray(lengths, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    arrays = {k: np.concatenate(v) for k, v in cols.items()}
+    for k in ("state", "action"):
+        if not np.all(np.isfinite(arrays[k])):
+            raise ValueError(f"the demonstrations' {k} contain NaN or inf")
+    return WindowData(arrays["overhead"], arrays["wrist"], arrays["state"], arrays["action"], starts, lengths,
+                      instr, sources, config)
+
+
+def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, progress: bool = True) -> WindowData:
+    """Read every kept episode under each folder (rover_drake/data format) and resize its images once."""
+    from tqdm.auto import tqdm
+
+    from rover_drake.data.reader import EpisodeDataset
+
+    episodes = []
+    for d in dirs:
+        ds = EpisodeDataset(d)
+        for ep in tqdm(ds, desc=f"loading {d}", disable=not progress, leave=False):
+            a = ep.arrays()
+            episodes.append({"overhead": resize_images(a["overhead"], config.image_size).numpy(),
+                             "wrist": resize_images(a["wrist"], config.image_size).numpy(),
+                             "state": a["state"], "action": a["action"], "instruction": ep.instruction,
+                             "task": ep.meta["task"], "condition": ep.meta["condition"]})
+    if not episodes:
+        raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
+    return window_data_from_arrays(episodes, config)
+
+
+# ----------------------------------------------------------------------------- EMA and schedule
+class Ema:
+    """EMA of a model's parameters: decay = min(max_decay, 1 - (1 + step)^-power); buffers are copied."""
+
+    def __init__(self, model: DiffusionModel, power: float, max_decay: float, step: int = 0):
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        self.power, self.max_decay, self.step = power, max_decay, step
+
+    def decay(self) -> float:
+        return min(self.max_decay, max(0.0, 1.0 - (1.0 + self.step) ** -self.power))
+
+    @torch.no_grad()
+    def update(self, model: DiffusionModel) -> None:
+        d = self.decay()
+        for e, p in zip(self.model.parameters(), model.parameters()):
+            e.lerp_(p.detach(), 1.0 - d)
+        for e, b in zip(self.model.buffers(), model.buffers()):
+            e.copy_(b)
+        self.step += 1
+
+
+def lr_lambda(config: DiffusionConfig, total_steps: int):
+    """Linear warmup over `warmup_steps`, then cosine decay to 0 at `total_steps` (or constant)."""
+    warm = config.warmup_steps
+
+    def f(step: int) -> float:
+        if step < warm:
+            return (step + 1) / warm
+        if config.lr_schedule == "constant":
+            return 1.0
+        progress = min(1.0, (step - warm) / max(1, total_steps - warm))
+        return 0.5 * (1.0 + math.cos(math.pi * progress))
+
+    return f
+
+
+def make_optimizer(model: DiffusionModel, config: DiffusionConfig) -> torch.optim.AdamW:
+    decay, no_decay = [], []
+    for p in model.parameters():
+        (decay if p.ndim >= 2 else no_decay).append(p)  # no decay on biases and norm scales
+    return torch.optim.AdamW([{"params": decay, "weight_decay": config.weight_decay},
+                              {"params": no_decay, "weight_decay": 0.0}], lr=config.lr, betas=config.betas)
+
+
+# ----------------------------------------------------------------------------- evaluation
+@torch.no_grad()
+def validation_loss(model: DiffusionModel, data: WindowData, batch_size: int, seed: int = 12345) -> float:
+    """Mean DDPM loss over every validation window with fixed noise and timesteps (no augmentation)."""
+    if len(data) == 0:
+        return float("nan")
+    was = model.training
+    model.eval()
+    gen = torch.Generator(device=model.device).manual_seed(seed)
+    total = 0.0
+    try:
+        for s in range(0, len(data), batch_size):
+            idx = np.arange(s, min(s + batch_size, len(data)))
+            images, state, text, actions = data.batch(idx)
+            # one fixed stream: the same noise and timesteps every epoch, so the curve is comparable
+            total += float(model.compute_loss(images, state, text, actions, generator=gen)) * len(idx)
+    finally:
+        model.train(was)
+    return total / len(data)
+
+
+class HistoryRollout:
+    """A callable obs -> action[7] for `run_episode`: keeps the To-step history and re-plans every
+    `execute` ticks (1: every tick, first action of each chunk; n_action_steps: whole chunks open loop)."""
+
+    def __init__(self, policy: DiffusionPolicy, rng: np.random.Generator, execute: int = 1):
+        self.policy, self.rng, self.execute = policy, rng, max(1, min(int(execute), policy.chunk_length))
+        self.history: deque = deque(maxlen=policy.n_obs_steps)
+        self.pending: list[np.ndarray] = []
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        frame = {k: np.asarray(obs[k]) for k in (*CAMERAS, "state")}
+        if not self.history:
+            self.history.extend([frame] * self.policy.n_obs_steps)  # repeat the first observation
+        else:
+            self.history.append(frame)
+        if not self.pending:
+            hist = {k: np.stack([f[k] for f in self.history]) for k in frame}
+            hist["instruction"] = obs["instruction"]
+            chunk = self.policy.predict_action(hist, 1, self.rng)[0]  # [Ta, 7]
+            self.pending = list(chunk[: self.execute])
+        return self.pending.pop(0)
+
+
+def rollout_success(model: DiffusionModel, sources: Sequence[tuple[str, str]], episodes: int,
+                    max_steps: int | None = None, execute: int = 1, seed_offset: int = 0) -> dict[str, float]:
+    """Closed-loop success rate over `episodes` validation seeds, cycling over the (task, condition) pairs."""
+    from rover_drake.tasks.episode import run_episode
+    from rover_drake.tasks.seeds import seeds
+
+    pairs = sorted({s for s in sources if s[0]})
+    if not pairs:
+        raise ValueError("rollouts need the task and condition of the training episodes (meta.json)")
+    policy = DiffusionPolicy(model)
+    wins, t0 = 0, time.time()
+    for i, seed in enumerate(seeds("val", episodes, offset=seed_offset)):
+        task, cond = pairs[i % len(pairs)]
+        fn = HistoryRollout(policy, np.random.default_rng(seed), execute=execute)
+        wins += bool(run_episode(task, cond, seed, policy=fn, max_steps=max_steps).success)
+    return {"rollout_success": wins / episodes, "rollout_episodes": episodes, "rollout_s": time.time() - t0}
+
+
+# ----------------------------------------------------------------------------- checkpoints
+def save_training_checkpoint(folder: Path, model: DiffusionModel, ema: Ema, optimizer, scheduler,
+                             state: dict[str, Any]) -> None:
+    with atomic_folder(folder) as tmp:
+        model.config.save(tmp / CONFIG_NAME)
+        save_tensors(ema.model.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "DiffusionModel"})
+        save_tensors(model.state_dict(), tmp / ONLINE_NAME, metadata={"format": "pt", "model": "DiffusionModel"})
+        save_optimizer(optimizer, tmp)
+        full = dict(state, scheduler=scheduler.state_dict(), ema_step=ema.step)
+        (tmp / TRAINER_STATE_NAME).write_text(json.dumps(full, indent=1))
+
+
+def _load_into(model: DiffusionModel, path: Path) -> None:
+    tensors = load_tensors(path)
+    check_state_dict(model.state_dict(), tensors, str(path))
+    model.load_state_dict(tensors)
+
+
+def _match_layouts(optimizer: torch.optim.Optimizer) -> None:
+    """Give the reloaded moment buffers their parameter's strides (the encoders are channels_last, the file is
+    contiguous): AdamW's foreach kernels then compute exactly what the uninterrupted run did."""
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            for k, v in optimizer.state.get(p, {}).items():
+                if torch.is_tensor(v) and v.shape == p.shape and v.stride() != p.stride():
+                    optimizer.state[p][k] = torch.empty_like(p).copy_(v)
+
+
+@dataclass
+class TrainResult:
+    model: DiffusionModel  # the EMA model
+    history: list[dict[str, Any]] = field(default_factory=list)
+    out_dir: Path | None = None
+
+    @property
+    def policy(self) -> DiffusionPolicy:
+        return DiffusionPolicy(self.model)
+
+
+def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: WindowData,
+                 out_dir: str | Path | None = None, resume: bool = False, device: str | torch.device | None = None,
+                 progress: bool = True, max_steps_per_epoch: int | None = None, rollout_every: int = 0,
+                 rollout_episodes: int = 4, rollout_max_steps: int | None = None,
+                 rollout_execute: int = 1) -> TrainResult:
+    """Train; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
+
+    `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised; the LR
+    schedule's length is the saved one's).
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(out_dir) if out_dir is not None else None
+    if len(train_data) == 0:
+        raise ValueError("no training windows")
+    start_epoch, step, history = 0, 0, []
+    if resume:
+        if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():
+            raise FileNotFoundError(f"nothing to resume: {out}/{LAST}/{TRAINER_STATE_NAME} does not exist")
+        saved = DiffusionConfig.load(out / LAST / CONFIG_NAME)
+        saved.epochs = max(saved.epochs, config.epochs)
+        config = saved
+        try:
+            state = json.loads((out / LAST / TRAINER_STATE_NAME).read_text())
+            start_epoch, step, total = int(state["epoch"]), int(state["step"]), int(state["total_steps"])
+            sched_state, ema_step = state["scheduler"], int(state["ema_step"])
+        except (json.JSONDecodeError, KeyError, ValueError, TypeError) as exc:
+            raise CheckpointError(f"{out / LAST / TRAINER_STATE_NAME} is corrupt: {exc}") from exc
+        model = DiffusionModel(config, device=device)
+        _load_into(model, out / LAST / ONLINE_NAME)
+        ema = Ema(model, config.ema_power, config.ema_max_decay, step=ema_step)
+        _load_into(ema.model, out / LAST / WEIGHTS_NAME)
+        optimizer = make_optimizer(model, config)
+        # The scheduler's constructor writes lr into the groups, so the saved optimizer state is loaded after it.
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(config, total))
+        load_optimizer(optimizer, out / LAST)
+        _match_layouts(optimizer)
+        scheduler.load_state_dict(sched_state)
+        history = _read_log(out / LOG_NAME)[:start_epoch]
+    else:
+        torch.manual_seed(config.seed)
+        model = DiffusionModel(config, device=device)
+        model.set_normalization(train_data.action, train_data.state)
+        ema = Ema(model, config.ema_power, config.ema_max_decay)
+        optimizer = make_optimizer(model, config)
+        bs0 = min(config.batch_size, len(train_data))
+        spe = len(train_data) // bs0 if max_steps_per_epoch is None else min(len(train_data) // bs0,
+                                                                            max_steps_per_epoch)
+        total = spe * config.epochs
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(config, total))
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / LOG_NAME).write_text("")
+    n = len(train_data)
+    bs = min(config.batch_size, n)
+    steps_per_epoch = n // bs if max_steps_per_epoch is None else min(n // bs, max_steps_per_epoch)
+    for epoch in range(start_epoch, config.epochs):
+        # Per-epoch seeds: a resumed run draws exactly what the uninterrupted one would have.
+        gen = torch.Generator(device=model.device).manual_seed(config.seed * 100003 + epoch)
+        order = np.random.default_rng([config.seed, epoch]).permutation(n)
+        model.train()
+        t0 = time.time()
+        loss_sum = 0.0
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
+                   leave=False)
+        for i in bar:
+            images, state, text, actions = train_data.batch(order[i * bs:(i + 1) * bs])
+            loss = model.compute_loss(images, state, text, actions, generator=gen)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"training loss became {float(loss)} at step {step}; lower the lr")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+            optimizer.step()
+            scheduler.step()
+            ema.update(model)
+            loss_sum += float(loss.detach())
+            step += 1
+            bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
+        bar.close()
+        train_s = time.time() - t0
+        row: dict[str, Any] = {"epoch": epoch + 1, "step": step, "lr": optimizer.param_groups[0]["lr"],
+                               "train_loss": loss_sum / max(steps_per_epoch, 1),
+                               "val_loss": validation_loss(ema.model, val_data, bs),
+                               "epoch_s": train_s, "step_s": train_s / max(steps_per_epoch, 1)}
+        if rollout_every and (epoch + 1) % rollout_every == 0:
+            row.update(rollout_success(ema.model, train_data.sources, rollout_episodes, rollout_max_steps,
+                                       rollout_execute))
+        history.append(row)
+        if progress:
+            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
+        if out is not None:
+            with open(out / LOG_NAME, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            save_training_checkpoint(out / LAST, model, ema, optimizer, scheduler,
+                                     {"epoch": epoch + 1, "step": step, "total_steps": total})
+            plot_curves(history, out / PLOT_NAME)
+    if out is not None:
+        ema.model.save_pretrained(out / FINAL)
+    return TrainResult(ema.model.eval(), history, out)
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        if line.strip():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut by an interruption: keep the whole ones
+    return rows
+
+
+def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
+    """Train/val loss (log scale), learning rate and rollout success against epoch (matplotlib, Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [r["epoch"] for r in history]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for key in ("train_loss", "val_loss"):
+        axes[0].plot(ep, [r.get(key, float("nan")) for r in history], marker="o", ms=3, label=key)
+    axes[0].set_yscale("log")
+    axes[0].set_title("diffusion loss")
+    axes[1].plot(ep, [r["lr"] for r in history], marker="o", ms=3)
+    axes[1].set_title("learning rate")
+    roll = [(r["epoch"], r["rollout_success"]) for r in history if "rollout_success" in r]
+    if roll:
+        axes[2].plot(*zip(*roll), marker="o", ms=4)
+    axes[2].set_ylim(-0.05, 1.05)
+    axes[2].set_title("rollout success (val seeds)")
+    for ax in axes:
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+# ----------------------------------------------------------------------------- CLI
+def _parse_override(text: str) -> tuple[str, Any]:
+    if "=" not in text:
+        raise ValueError(f"--set expects key=value (a DiffusionConfig field), got {text!r}")
+    key, value = text.split("=", 1)
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="folders of demonstrations written by `rover-drake collect`")
+    parser.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, metrics.jsonl, curves.png)")
+    parser.add_argument("--preset", default="default", help="DiffusionConfig preset: default, paper, tiny")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a DiffusionConfig field, e.g. --set image_size=96 (repeatable)")
+    parser.add_argument("--epochs", type=int, help="number of epochs (default: the preset's)")
+    parser.add_argument("--batch-size", type=int)
+    parser.add_argument("--lr", type=float)
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for the validation loss")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
+    parser.add_argument("--rollout-every", type=int, default=0, metavar="K",
+                        help="every K epochs run closed-loop rollouts on validation seeds (0: never)")
+    parser.add_argument("--rollout-episodes", type=int, default=4, metavar="R", help="episodes per rollout check")
+    parser.add_argument("--rollout-max-steps", type=int, default=None, help="cap ticks per rollout episode")
+    parser.add_argument("--rollout-execute", choices=("first", "chunk"), default="first",
+                        help="re-plan every tick (first action, as RoVer does) or execute whole chunks")
+    parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+
+
+def config_from_args(args: argparse.Namespace) -> DiffusionConfig:
+    overrides = dict(_parse_override(s) for s in args.set)
+    for flag in ("epochs", "batch_size", "lr", "seed"):
+        if getattr(args, flag) is not None:
+            overrides[flag] = getattr(args, flag)
+    return DiffusionConfig.preset(args.preset, **overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(max(1, args.threads))
+    config = config_from_args(args)
+    if args.resume and (args.out / LAST / CONFIG_NAME).is_file():
+        config_for_data = DiffusionConfig.load(args.out / LAST / CONFIG_NAME)  # the saved image size wins
+    else:
+        config_for_data = config
+    data = load_demonstrations(args.data, config_for_data)
+    train, val = data.split_by_episode(args.val_fraction, seed=config_for_data.seed)
+    print(f"train-policy: {train.num_episodes} training episodes ({len(train)} windows), {val.num_episodes} "
+          f"validation episodes ({len(val)} windows), preset {config.preset_name}")
+    execute = 1 if args.rollout_execute == "first" else config_for_data.n_action_steps
+    result = train_policy(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
+                          rollout_every=args.rollout_every, rollout_episodes=args.rollout_episodes,
+                          rollout_max_steps=args.rollout_max_steps, rollout_execute=execute)
+    last = result.history[-1] if result.history else {}
+    print(f"train-policy: done; policy in {args.out / FINAL}; final "
+          + ", ".join(f"{k}={last[k]:.4g}" for k in ("train_loss", "val_loss", "rollout_success") if k in last))
+    return 0

@@ -1,0 +1,242 @@
+"""Diffusion Policy base: protocol and shapes, a known-answer overfit, rng determinism, checkpoints, bad inputs,
+and the training loop's windows and exact resume. One tiny model is trained once for the whole module."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rover_drake.policies import as_chunks, check_policy
+from rover_drake.policies.diffusion import DiffusionConfig, DiffusionModel, DiffusionPolicy
+from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
+from rover_drake.policies.diffusion.train import (HistoryRollout, train_policy, validation_loss,
+                                                  window_data_from_arrays)
+from rover_drake.prm.checkpoint import CheckpointError
+
+torch.set_num_threads(1)
+L = 10  # ticks per synthetic episode
+
+
+def synthetic_episodes(num=2, size=32, varying=True):
+    """Episodes told apart by instruction, image colour and state, with a different action at every tick
+    (`varying`) or one action per episode."""
+    eps = []
+    for e in range(num):
+        t = np.arange(L)
+        c = (0.6, -0.6, 0.3, -0.3)[e]
+        act = np.zeros((L, 7), np.float32)
+        act[:, 0], act[:, 1] = c, -c / 2
+        act[:, 2] = 0.2 * (1 if e % 2 else -1)
+        act[:, 6] = 1.0 if e % 2 else -1.0
+        if varying:
+            act[:, 0], act[:, 1] = c * np.cos(t / 4), c * np.sin(t / 4)
+        state = np.zeros((L, 8), np.float32)
+        state[:, 0], state[:, 1], state[:, 3], state[:, 6] = 0.05 * t, 0.1 * e, np.pi - 0.01, 1.0
+        img = np.zeros((L, size, size, 3), np.uint8)
+        img[..., e % 3] = 200
+        eps.append(dict(overhead=img, wrist=img[:, ::-1].copy(), state=state, action=act,
+                        instruction=f"do task number {e}", task="pick_place", condition="seen"))
+    return eps
+
+
+def history_obs(ep, t, to=2):
+    ticks = [max(t - to + 1 + i, 0) for i in range(to)]  # oldest first; the first tick repeated at the start
+    obs = {k: np.stack([ep[k][i] for i in ticks]) for k in ("overhead", "wrist", "state")}
+    obs["instruction"] = ep["instruction"]
+    return obs
+
+
+@pytest.fixture(scope="module")
+def untrained():
+    torch.manual_seed(0)
+    return DiffusionPolicy(DiffusionConfig.preset("tiny"), device="cpu")
+
+
+@pytest.fixture(scope="module")
+def overfit():
+    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 14 windows)."""
+    config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64)
+    data = window_data_from_arrays(synthetic_episodes(), config)
+    torch.manual_seed(0)
+    before = DiffusionModel(config, device="cpu")
+    before.set_normalization(data.action, data.state)
+    loss_before = validation_loss(before, data, 64)
+    result = train_policy(config, data, data.subset([0]), progress=False, device="cpu")
+    return result, data, loss_before
+
+
+def test_protocol_and_shapes(untrained):
+    pol = untrained
+    check_policy(pol)
+    assert pol.frame == "world" and pol.chunk_length == 4 and pol.n_obs_steps == 2
+    ep = synthetic_episodes(1, size=128)[0]  # the cameras' native size, resized inside
+    a = pol.predict_action(history_obs(ep, 3), 5, np.random.default_rng(0))
+    assert a.shape == (5, 4, 7) and a.dtype == np.float64
+    assert np.all(np.isfinite(a)) and np.abs(a).max() <= 1.0
+    assert as_chunks(a, 5, pol.chunk_length).shape == (5, 4, 7)
+    # The single-step form is the history with the observation repeated.
+    single = {"overhead": ep["overhead"][3], "wrist": ep["wrist"][3], "state": ep["state"][3],
+              "instruction": ep["instruction"]}
+    repeated = {k: np.stack([v, v]) for k, v in single.items() if k != "instruction"}
+    repeated["instruction"] = ep["instruction"]
+    np.testing.assert_array_equal(pol.predict_action(single, 3, np.random.default_rng(1)),
+                                  pol.predict_action(repeated, 3, np.random.default_rng(1)))
+
+
+def test_overfits_a_known_answer(overfit):
+    result, data, loss_before = overfit
+    loss_after = validation_loss(result.model, data, 64)
+    assert loss_after < loss_before / 10, (loss_before, loss_after)
+    pol = result.policy
+    # Known answer: every sampled chunk is (close to) one of the 14 training chunks. Matching the chunk of the
+    # very window it was conditioned on needs ~3x more steps than a one-core unit test can afford (measured:
+    # mean error to the own chunk 0.15 after 160 steps, 0.08 after 320), so that is only checked loosely.
+    _, _, _, actions = data.batch(np.arange(len(data)))
+    chunks = actions[:, 1:1 + pol.chunk_length].numpy()  # [W, Ta, 7], from index To-1
+    fresh = DiffusionModel(result.model.config, device="cpu")
+    fresh.load_state_dict({k: v for k, v in fresh.state_dict().items()} | {
+        k: v for k, v in result.model.state_dict().items() if k.startswith(("action_", "state_"))})
+
+    def errors(policy):
+        nearest, own = [], []
+        for e, ep in enumerate(synthetic_episodes()):
+            for t in range(0, L - 1, 2):
+                a = policy.predict_action(history_obs(ep, t), 4, np.random.default_rng(e * 100 + t))
+                target = ep["action"][np.clip(np.arange(t, t + policy.chunk_length), 0, L - 1)]
+                own.append(np.abs(a - target[None]).mean())
+                nearest += [np.abs(c[None] - chunks).mean(axis=(1, 2)).min() for c in a]
+        return np.mean(nearest), np.mean(own)
+
+    nearest, own = errors(pol)
+    nearest0, own0 = errors(DiffusionPolicy(fresh))  # untrained, same normalization: the chance level
+    assert nearest < 0.2 and nearest < 0.6 * nearest0, (nearest, nearest0)  # measured 0.126 vs 0.249
+    assert own < 0.35 and own < own0, (own, own0)
+
+
+def test_proposals_differ_and_same_seed_repeats(overfit):
+    pol = overfit[0].policy
+    obs = history_obs(synthetic_episodes()[0], 4)
+    a = pol.predict_action(obs, 6, np.random.default_rng(7))
+    b = pol.predict_action(obs, 6, np.random.default_rng(7))
+    np.testing.assert_array_equal(a, b)
+    flat = a.reshape(6, -1)
+    gaps = [np.abs(flat[i] - flat[j]).max() for i in range(6) for j in range(i + 1, 6)]
+    assert min(gaps) > 1e-6
+    assert not np.array_equal(a, pol.predict_action(obs, 6, np.random.default_rng(8)))
+
+
+def test_checkpoint_round_trip_and_clear_errors(overfit, tmp_path):
+    pol = overfit[0].policy
+    folder = pol.save_pretrained(tmp_path / "dp")
+    assert (folder / "model.safetensors").stat().st_size < 50e6
+    back = DiffusionPolicy.from_pretrained(folder, device="cpu")
+    obs = history_obs(synthetic_episodes()[1], 5)
+    np.testing.assert_array_equal(pol.predict_action(obs, 3, np.random.default_rng(3)),
+                                  back.predict_action(obs, 3, np.random.default_rng(3)))
+    torch.testing.assert_close(back.model.action_min, pol.model.action_min)  # normalization travels along
+
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["down_dims"] = [16, 32]
+    (tmp_path / "mismatch").mkdir()
+    (tmp_path / "mismatch" / "config.json").write_text(json.dumps(cfg))
+    (tmp_path / "mismatch" / "model.safetensors").write_bytes((folder / "model.safetensors").read_bytes())
+    with pytest.raises(CheckpointError, match="do not match config.json"):
+        DiffusionPolicy.from_pretrained(tmp_path / "mismatch")
+    raw = (folder / "model.safetensors").read_bytes()
+    (folder / "model.safetensors").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        DiffusionPolicy.from_pretrained(folder)
+    with pytest.raises(FileNotFoundError, match="checkpoint folder not found"):
+        DiffusionPolicy.from_pretrained(tmp_path / "nowhere")
+
+
+def _bad(obs, **change):
+    out = dict(obs)
+    out.update(change)
+    return out
+
+
+def test_bad_inputs_raise_clear_value_errors(untrained):
+    obs = history_obs(synthetic_episodes(1)[0], 2)
+    rng = np.random.default_rng(0)
+    cases = [
+        (_bad(obs, overhead=obs["overhead"].astype(np.float32)), "dtype float32"),
+        (_bad(obs, wrist=obs["wrist"][:1]), r"\[2, H, W, 3\]"),
+        (_bad(obs, overhead=obs["overhead"][..., :2]), "shape"),
+        (_bad(obs, state=obs["state"][0]), r"\[2, 8\]"),
+        (_bad(obs, overhead=obs["overhead"][0]), "single images or both histories"),
+        (_bad(obs, instruction=3), "must be a str"),
+        (_bad(obs, state=np.full((2, 8), np.nan, np.float32)), "NaN"),
+        ({k: v for k, v in obs.items() if k != "wrist"}, "missing"),
+    ]
+    for bad, message in cases:
+        with pytest.raises(ValueError, match=message):
+            untrained.predict_action(bad, 2, rng)
+    with pytest.raises(ValueError, match="n must be"):
+        untrained.predict_action(obs, 0, rng)
+    with pytest.raises(ValueError, match="numpy.random.Generator"):
+        untrained.predict_action(obs, 2, 0)
+
+
+def test_non_finite_proposals_are_repaired_or_raise():
+    chunk = np.array([[[0.5] * 7], [[np.nan] * 7], [[2.0] * 7]])  # [3, 1, 7]
+    out = finite_clipped(chunk)
+    np.testing.assert_allclose(out[1], 0.75)  # the mean of the clipped finite ones
+    assert out.max() == 1.0
+    with pytest.raises(FloatingPointError):
+        finite_clipped(np.full((2, 1, 7), np.inf))
+
+
+def test_windows_pad_with_the_first_obs_and_last_action():
+    config = DiffusionConfig.preset("tiny")  # To=2, horizon 8, Ta=4
+    data = window_data_from_arrays(synthetic_episodes(1, varying=True), config)
+    # starts from -(To-1) to L - horizon + Ta - 1
+    assert [s for _, s in data.windows] == list(range(-1, L - 8 + 3 + 1))
+    images, state, text, actions = data.batch([0, len(data) - 1])
+    ep = synthetic_episodes(1, varying=True)[0]
+    np.testing.assert_array_equal(state[0].numpy(), ep["state"][[0, 0]])
+    np.testing.assert_array_equal(actions[0].numpy(), ep["action"][[0, 0, 1, 2, 3, 4, 5, 6]])
+    np.testing.assert_array_equal(actions[1].numpy(), ep["action"][[5, 6, 7, 8, 9, 9, 9, 9]])
+    assert images["overhead"].shape == (2, 2, 32, 32, 3) and text == [ep["instruction"]] * 2
+    train, val = window_data_from_arrays(synthetic_episodes(4), config).split_by_episode(0.25, seed=0)
+    assert (train.num_episodes, val.num_episodes) == (3, 1)
+    assert not set(val.instructions) & set(train.instructions)
+
+
+def test_training_resume_is_exact(tmp_path):
+    config = DiffusionConfig.preset("tiny", epochs=2, batch_size=8, train_noise_samples=2)
+    data = window_data_from_arrays(synthetic_episodes(2), config)
+    train, val = data.split_by_episode(0.5, seed=0)
+    kw = dict(progress=False, device="cpu", max_steps_per_epoch=2)
+    full = train_policy(config, train, val, out_dir=tmp_path / "full", **kw)
+    train_policy(DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2), train, val,
+                 out_dir=tmp_path / "part", **kw)
+    resumed = train_policy(config, train, val, out_dir=tmp_path / "part", resume=True, **kw)
+    for (name, a), b in zip(full.model.state_dict().items(), resumed.model.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    rows = [json.loads(line) for line in (tmp_path / "part" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [1, 2]
+    assert {"train_loss", "val_loss", "lr", "epoch_s", "step_s"} <= set(rows[-1])
+    assert (tmp_path / "part" / "curves.png").is_file()
+    DiffusionPolicy.from_pretrained(tmp_path / "part" / "final", device="cpu")
+
+
+def test_history_rollout_keeps_history_and_chunks(untrained):
+    ep = synthetic_episodes(1)[0]
+    calls = []
+    real = untrained.predict_action
+
+    def spy(obs, n, rng):
+        calls.append(obs["state"].copy())
+        return real(obs, n, rng)
+
+    untrained.predict_action = spy
+    try:
+        fn = HistoryRollout(untrained, np.random.default_rng(0), execute=untrained.chunk_length)
+        acts = [fn({k: ep[k][t] for k in ("overhead", "wrist", "state", "instruction")}) for t in range(5)]
+    finally:
+        del untrained.predict_action
+    assert all(a.shape == (7,) for a in acts) and len(calls) == 2  # ticks 0 and 4 re-plan
+    np.testing.assert_array_equal(calls[0], ep["state"][[0, 0]])
+    np.testing.assert_array_equal(calls[1], ep["state"][[3, 4]])
