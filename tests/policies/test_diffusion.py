@@ -10,8 +10,7 @@ import torch
 from rover_drake.policies import as_chunks, check_policy
 from rover_drake.policies.diffusion import DiffusionConfig, DiffusionModel, DiffusionPolicy
 from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
-from rover_drake.policies.diffusion.train import (HistoryRollout, train_policy, validation_loss,
-                                                  window_data_from_arrays)
+from rover_drake.policies.diffusion.train import train_policy, validation_loss, window_data_from_arrays
 from rover_drake.prm.checkpoint import CheckpointError
 
 torch.set_num_threads(1)
@@ -222,8 +221,12 @@ def test_training_resume_is_exact(tmp_path):
     DiffusionPolicy.from_pretrained(tmp_path / "part" / "final", device="cpu")
 
 
-def test_history_rollout_keeps_history_and_chunks(untrained):
-    ep = synthetic_episodes(1)[0]
+def test_dp_runs_as_the_base_policy_of_the_loop_with_its_history(untrained):
+    """In the station's loop: PolicySystem hands the DP its two-step history; chunks run step by step."""
+    from rover_drake.rollout import run_episode
+    from rover_drake.systems.loop import build_loop
+    from rover_drake.tasks import get_task
+
     calls = []
     real = untrained.predict_action
 
@@ -233,10 +236,13 @@ def test_history_rollout_keeps_history_and_chunks(untrained):
 
     untrained.predict_action = spy
     try:
-        fn = HistoryRollout(untrained, np.random.default_rng(0), execute=untrained.chunk_length)
-        acts = [fn({k: ep[k][t] for k in ("overhead", "wrist", "state", "instruction")}) for t in range(5)]
+        task = get_task("push_button")
+        loop = build_loop(task, task.sample_scene(0, "seen"), policy=untrained, rover=False)
+        result = run_episode(loop, seed=0, max_steps=untrained.chunk_length + 1)
     finally:
         del untrained.predict_action
-    assert all(a.shape == (7,) for a in acts) and len(calls) == 2  # ticks 0 and 4 re-plan
-    np.testing.assert_array_equal(calls[0], ep["state"][[0, 0]])
-    np.testing.assert_array_equal(calls[1], ep["state"][[3, 4]])
+    assert result.steps == untrained.chunk_length + 1
+    assert len(calls) >= 2  # tick 0 and the tick after the first chunk re-plan
+    assert calls[0].shape == (2, 8)
+    np.testing.assert_array_equal(calls[0][0], calls[0][1])  # the first observation stands in for the missing one
+    assert not np.array_equal(calls[1][0], calls[1][1])  # later: the previous tick and this one

@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ACTION_DIM = 7  # [dx, dy, dz, drx, dry, drz, g], docs/interfaces.md
-STATE_DIM = 8  # [x, y, z, roll, pitch, yaw, open, closed]
+from rover_drake.interfaces import CAMERAS
+
 STATE_FEATURE_DIM = 11  # xyz, sin(rpy), cos(rpy), one-hot gripper: roll sits near +-pi and would wrap otherwise
-CAMERAS = ("overhead", "wrist")
 CAMERA_SIZE = 128  # the cameras' native resolution (docs/interfaces.md); other sizes are accepted and resized
 
 

@@ -28,7 +28,9 @@ from rover_drake.prm.checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointErr
                                         load_tensors, save_tensors)
 from rover_drake.prm.encoders import ByteTokenizer
 
-from .configuration_diffusion import ACTION_DIM, CAMERAS, STATE_DIM, STATE_FEATURE_DIM, DiffusionConfig
+from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
+
+from .configuration_diffusion import STATE_FEATURE_DIM, DiffusionConfig
 
 
 def default_device() -> torch.device:

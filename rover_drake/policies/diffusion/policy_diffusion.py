@@ -22,7 +22,9 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from .configuration_diffusion import ACTION_DIM, CAMERAS, STATE_DIM, DiffusionConfig
+from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
+
+from .configuration_diffusion import DiffusionConfig
 from .modeling_diffusion import DiffusionModel, resize_images
 
 

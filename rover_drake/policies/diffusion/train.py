@@ -16,26 +16,20 @@ per epoch: train/val loss, lr, seconds, and rollout success when run) and `curve
 (shuffling, augmentation, diffusion noise and timesteps) are seeded from (seed, epoch), so `--resume` draws
 exactly what the uninterrupted run would have.
 
-Rollouts (`--rollout-every K`): R closed-loop episodes on validation seeds (`rover_drake.tasks.seeds`, range
-"val") through `rover_drake.tasks.episode.run_episode`, cycling over the (task, condition) pairs of the training
-data. `run_episode` on its own would call `predict_action(obs, 1, rng)` on the single current observation and take
-the first action of the chunk; here the policy is wrapped in `HistoryRollout`, which keeps the To-step history
-(repeating the first observation at the start) and by default still re-plans every tick and executes the first
-action (as RoVer drives a chunked policy); `--rollout-execute chunk` executes whole chunks open loop instead (Chi
-et al.'s deployment). Either way it is a monitoring metric with few episodes, not an evaluation.
+Rollouts (`--rollout-every K`, wired by the command in `rover_drake/rollout/train_policy.py`): R closed-loop
+episodes of the EMA policy on validation seeds in the real station, through the same loop and PolicySystem (with
+its To-step history) that the evaluation uses. A monitoring metric with few episodes, not an evaluation.
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
@@ -43,7 +37,9 @@ import torch
 from rover_drake.prm.checkpoint import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
                                         check_state_dict, load_optimizer, load_tensors, save_optimizer, save_tensors)
 
-from .configuration_diffusion import CAMERAS, DiffusionConfig
+from rover_drake.interfaces import CAMERAS
+
+from .configuration_diffusion import DiffusionConfig
 from .modeling_diffusion import DiffusionModel, resize_images
 from .policy_diffusion import DiffusionPolicy
 
@@ -236,47 +232,6 @@ def validation_loss(model: DiffusionModel, data: WindowData, batch_size: int, se
     return total / len(data)
 
 
-class HistoryRollout:
-    """A callable obs -> action[7] for `run_episode`: keeps the To-step history and re-plans every
-    `execute` ticks (1: every tick, first action of each chunk; n_action_steps: whole chunks open loop)."""
-
-    def __init__(self, policy: DiffusionPolicy, rng: np.random.Generator, execute: int = 1):
-        self.policy, self.rng, self.execute = policy, rng, max(1, min(int(execute), policy.chunk_length))
-        self.history: deque = deque(maxlen=policy.n_obs_steps)
-        self.pending: list[np.ndarray] = []
-
-    def __call__(self, obs: dict) -> np.ndarray:
-        frame = {k: np.asarray(obs[k]) for k in (*CAMERAS, "state")}
-        if not self.history:
-            self.history.extend([frame] * self.policy.n_obs_steps)  # repeat the first observation
-        else:
-            self.history.append(frame)
-        if not self.pending:
-            hist = {k: np.stack([f[k] for f in self.history]) for k in frame}
-            hist["instruction"] = obs["instruction"]
-            chunk = self.policy.predict_action(hist, 1, self.rng)[0]  # [Ta, 7]
-            self.pending = list(chunk[: self.execute])
-        return self.pending.pop(0)
-
-
-def rollout_success(model: DiffusionModel, sources: Sequence[tuple[str, str]], episodes: int,
-                    max_steps: int | None = None, execute: int = 1, seed_offset: int = 0) -> dict[str, float]:
-    """Closed-loop success rate over `episodes` validation seeds, cycling over the (task, condition) pairs."""
-    from rover_drake.tasks.episode import run_episode
-    from rover_drake.tasks.seeds import seeds
-
-    pairs = sorted({s for s in sources if s[0]})
-    if not pairs:
-        raise ValueError("rollouts need the task and condition of the training episodes (meta.json)")
-    policy = DiffusionPolicy(model)
-    wins, t0 = 0, time.time()
-    for i, seed in enumerate(seeds("val", episodes, offset=seed_offset)):
-        task, cond = pairs[i % len(pairs)]
-        fn = HistoryRollout(policy, np.random.default_rng(seed), execute=execute)
-        wins += bool(run_episode(task, cond, seed, policy=fn, max_steps=max_steps).success)
-    return {"rollout_success": wins / episodes, "rollout_episodes": episodes, "rollout_s": time.time() - t0}
-
-
 # ----------------------------------------------------------------------------- checkpoints
 def save_training_checkpoint(folder: Path, model: DiffusionModel, ema: Ema, optimizer, scheduler,
                              state: dict[str, Any]) -> None:
@@ -319,9 +274,13 @@ class TrainResult:
 def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: WindowData,
                  out_dir: str | Path | None = None, resume: bool = False, device: str | torch.device | None = None,
                  progress: bool = True, max_steps_per_epoch: int | None = None, rollout_every: int = 0,
-                 rollout_episodes: int = 4, rollout_max_steps: int | None = None,
-                 rollout_execute: int = 1) -> TrainResult:
+                 rollout: Callable[[DiffusionPolicy, Sequence[tuple[str, str]]], dict] | None = None
+                 ) -> TrainResult:
     """Train; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
+
+    `rollout(policy, sources)`, called every `rollout_every` epochs with the EMA policy and the training data's
+    (task, condition) pairs, returns metrics to log (e.g. `rover_drake.rollout.checks.policy_success`, which
+    runs closed-loop episodes on validation seeds).
 
     `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised; the LR
     schedule's length is the saved one's).
@@ -401,9 +360,8 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
                                "train_loss": loss_sum / max(steps_per_epoch, 1),
                                "val_loss": validation_loss(ema.model, val_data, bs),
                                "epoch_s": train_s, "step_s": train_s / max(steps_per_epoch, 1)}
-        if rollout_every and (epoch + 1) % rollout_every == 0:
-            row.update(rollout_success(ema.model, train_data.sources, rollout_episodes, rollout_max_steps,
-                                       rollout_execute))
+        if rollout is not None and rollout_every and (epoch + 1) % rollout_every == 0:
+            row.update(rollout(DiffusionPolicy(ema.model), train_data.sources))
         history.append(row)
         if progress:
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
@@ -461,66 +419,3 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
     fig.savefig(tmp, dpi=100)
     plt.close(fig)
     tmp.replace(path)
-
-
-# ----------------------------------------------------------------------------- CLI
-def _parse_override(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise ValueError(f"--set expects key=value (a DiffusionConfig field), got {text!r}")
-    key, value = text.split("=", 1)
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, nargs="+", required=True,
-                        help="folders of demonstrations written by `rover-drake collect`")
-    parser.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, metrics.jsonl, curves.png)")
-    parser.add_argument("--preset", default="default", help="DiffusionConfig preset: default, paper, tiny")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a DiffusionConfig field, e.g. --set image_size=96 (repeatable)")
-    parser.add_argument("--epochs", type=int, help="number of epochs (default: the preset's)")
-    parser.add_argument("--batch-size", type=int)
-    parser.add_argument("--lr", type=float)
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for the validation loss")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
-    parser.add_argument("--rollout-every", type=int, default=0, metavar="K",
-                        help="every K epochs run closed-loop rollouts on validation seeds (0: never)")
-    parser.add_argument("--rollout-episodes", type=int, default=4, metavar="R", help="episodes per rollout check")
-    parser.add_argument("--rollout-max-steps", type=int, default=None, help="cap ticks per rollout episode")
-    parser.add_argument("--rollout-execute", choices=("first", "chunk"), default="first",
-                        help="re-plan every tick (first action, as RoVer does) or execute whole chunks")
-    parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-
-
-def config_from_args(args: argparse.Namespace) -> DiffusionConfig:
-    overrides = dict(_parse_override(s) for s in args.set)
-    for flag in ("epochs", "batch_size", "lr", "seed"):
-        if getattr(args, flag) is not None:
-            overrides[flag] = getattr(args, flag)
-    return DiffusionConfig.preset(args.preset, **overrides)
-
-
-def run(args: argparse.Namespace) -> int:
-    torch.set_num_threads(max(1, args.threads))
-    config = config_from_args(args)
-    if args.resume and (args.out / LAST / CONFIG_NAME).is_file():
-        config_for_data = DiffusionConfig.load(args.out / LAST / CONFIG_NAME)  # the saved image size wins
-    else:
-        config_for_data = config
-    data = load_demonstrations(args.data, config_for_data)
-    train, val = data.split_by_episode(args.val_fraction, seed=config_for_data.seed)
-    print(f"train-policy: {train.num_episodes} training episodes ({len(train)} windows), {val.num_episodes} "
-          f"validation episodes ({len(val)} windows), preset {config.preset_name}")
-    execute = 1 if args.rollout_execute == "first" else config_for_data.n_action_steps
-    result = train_policy(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
-                          rollout_every=args.rollout_every, rollout_episodes=args.rollout_episodes,
-                          rollout_max_steps=args.rollout_max_steps, rollout_execute=execute)
-    last = result.history[-1] if result.history else {}
-    print(f"train-policy: done; policy in {args.out / FINAL}; final "
-          + ", ".join(f"{k}={last[k]:.4g}" for k in ("train_loss", "val_loss", "rollout_success") if k in last))
-    return 0
