@@ -85,9 +85,76 @@ def box_collision(name: str, size: tuple[float, float, float], pose: str, mu: fl
       </collision>"""
 
 
+def _proximity(mu: float) -> str:
+    return f"""
+        <drake:proximity_properties>
+          <drake:mu_dynamic>{mu}</drake:mu_dynamic>
+          <drake:mu_static>{mu}</drake:mu_static>
+          <drake:hunt_crossley_dissipation>3.0</drake:hunt_crossley_dissipation>
+        </drake:proximity_properties>"""
+
+
+# The arm links collide through capsules (smooth, convex, cheap for the point contact the station uses: the plant's
+# "hydroelastic_with_fallback" model falls back to point contact, since no geometry here is hydroelastic) fitted to
+# the visual cylinders: a capsule of radius r and cylinder length L - 2 r spans the same L along its axis. Links
+# shorter than their diameter (the base, the shoulder's body, the wrist's stubs) keep a cylinder.
+LINK_MU = 0.5
+
+
+def capsule_collision(name: str, r: float, length: float, pose: str, mu: float = LINK_MU) -> str:
+    """A capsule covering the cylinder (r, length) at `pose`: its straight part is length - 2 r long."""
+    straight = length - 2 * r
+    if straight < 0:
+        raise ValueError(f"{name}: a {length} m cylinder is shorter than its diameter; use cyl_collision")
+    return f"""
+      <collision name="{name}">
+        <pose>{pose}</pose>
+        <geometry><capsule><radius>{r}</radius><length>{straight:.6g}</length></capsule></geometry>{_proximity(mu)}
+      </collision>"""
+
+
+def cyl_collision(name: str, r: float, length: float, pose: str, mu: float = LINK_MU) -> str:
+    return f"""
+      <collision name="{name}">
+        <pose>{pose}</pose>
+        <geometry><cylinder><radius>{r}</radius><length>{length}</length></cylinder></geometry>{_proximity(mu)}
+      </collision>"""
+
+
+# Pairs of the arm's own links that never collide with each other. Drake already filters the links a joint
+# connects (and bodies welded together, e.g. the base onto the torso); these groups add the near neighbours whose
+# capsules meet at the joints: the base, shoulder and upper arm around the shoulder's pitch housing, and the
+# spherical wrist (wrist1..wrist3 and the hand, whose housings and flange sit within a few cm of each other when
+# j5 bends). The gripper and its fingers keep colliding with the forearm and upper arm, and the fingers with each
+# other, as before.
+COLLISION_FILTER_GROUPS = """
+    <drake:collision_filter_group name="shoulder_links">
+      <drake:member>base</drake:member>
+      <drake:member>shoulder</drake:member>
+      <drake:member>upper_arm</drake:member>
+      <drake:ignored_collision_filter_group>shoulder_links</drake:ignored_collision_filter_group>
+    </drake:collision_filter_group>
+    <drake:collision_filter_group name="wrist_links">
+      <drake:member>wrist1</drake:member>
+      <drake:member>wrist2</drake:member>
+      <drake:member>wrist3</drake:member>
+      <drake:ignored_collision_filter_group>wrist_links</drake:ignored_collision_filter_group>
+    </drake:collision_filter_group>
+    <drake:collision_filter_group name="hand_links">
+      <drake:member>gripper</drake:member>
+      <drake:member>left_finger</drake:member>
+      <drake:member>right_finger</drake:member>
+      <drake:ignored_collision_filter_group>wrist_links</drake:ignored_collision_filter_group>
+    </drake:collision_filter_group>"""
+
+
 # The housing of a pitch joint: a dark cylinder lying along y.
 def pitch_housing(name: str, r: float, length: float, z: float) -> str:
     return cyl_visual(name, r, length, f"0 0 {z} 1.5708 0 0", DARK)
+
+
+def pitch_housing_collision(name: str, r: float, length: float, z: float) -> str:
+    return capsule_collision(name, r, length, f"0 0 {z} 1.5708 0 0")
 
 
 def revolute(name: str, parent: str, child: str, axis: str, lower: float, upper: float, effort: float,
@@ -167,23 +234,29 @@ def arm_sdf() -> str:
     <link name="base">{inertial(2.0, 0.04, cylinder_inertia(2.0, 0.075, 0.08))}
       {cyl_visual("base", 0.075, 0.08, "0 0 0.04 0 0 0", DARK)}
       {cyl_visual("ring", 0.077, 0.012, "0 0 0.074 0 0 0", BLUE)}
+      {cyl_collision("base_collision", 0.075, 0.08, "0 0 0.04 0 0 0")}
     </link>""")
     links.append(f"""
     <link name="shoulder">
       <pose relative_to="base">0 0 0.08 0 0 0</pose>{inertial(3.0, 0.07, cylinder_inertia(3.0, 0.065, 0.16))}
       {cyl_visual("body", 0.065, 0.14, "0 0 0.07 0 0 0", WHITE)}
       {pitch_housing("housing", 0.066, 0.16, 0.16)}
+      {cyl_collision("body_collision", 0.065, 0.14, "0 0 0.07 0 0 0")}
+      {pitch_housing_collision("housing_collision", 0.066, 0.16, 0.16)}
     </link>""")
     links.append(f"""
     <link name="upper_arm">
       <pose relative_to="shoulder">0 0 0.16 0 0 0</pose>{inertial(4.0, 0.2, cylinder_inertia(4.0, 0.05, 0.40))}
       {cyl_visual("body", 0.05, 0.40, "0 0 0.2 0 0 0", WHITE)}
       {pitch_housing("housing", 0.056, 0.14, 0.40)}
+      {capsule_collision("body_collision", 0.05, 0.40, "0 0 0.2 0 0 0")}
+      {pitch_housing_collision("housing_collision", 0.056, 0.14, 0.40)}
     </link>""")
     links.append(f"""
     <link name="forearm">
       <pose relative_to="upper_arm">0 0 0.40 0 0 0</pose>{inertial(2.0, 0.1, cylinder_inertia(2.0, 0.04, 0.20))}
       {cyl_visual("body", 0.04, 0.20, "0 0 0.1 0 0 0", WHITE)}
+      {capsule_collision("body_collision", 0.04, 0.20, "0 0 0.1 0 0 0")}
     </link>""")
     links.append(f"""
     <link name="wrist1">
@@ -191,16 +264,20 @@ def arm_sdf() -> str:
       {cyl_visual("body", 0.04, 0.16, "0 0 0.08 0 0 0", WHITE)}
       {cyl_visual("ring", 0.042, 0.012, "0 0 0.006 0 0 0", BLUE)}
       {pitch_housing("housing", 0.045, 0.10, 0.18)}
+      {capsule_collision("body_collision", 0.04, 0.16, "0 0 0.08 0 0 0")}
+      {pitch_housing_collision("housing_collision", 0.045, 0.10, 0.18)}
     </link>""")
     links.append(f"""
     <link name="wrist2">
       <pose relative_to="wrist1">0 0 0.18 0 0 0</pose>{inertial(1.0, 0.04, cylinder_inertia(1.0, 0.04, 0.08))}
       {cyl_visual("body", 0.038, 0.06, "0 0 0.05 0 0 0", WHITE)}
+      {cyl_collision("body_collision", 0.038, 0.06, "0 0 0.05 0 0 0")}
     </link>""")
     links.append(f"""
     <link name="wrist3">
       <pose relative_to="wrist2">0 0 0.08 0 0 0</pose>{inertial(0.3, 0.015, cylinder_inertia(0.3, 0.04, 0.03))}
       {cyl_visual("flange", 0.04, 0.03, "0 0 0.015 0 0 0", DARK)}
+      {cyl_collision("flange_collision", 0.04, 0.03, "0 0 0.015 0 0 0")}
     </link>""")
     palm = (0.14, 0.05, 0.05)
     links.append(f"""
@@ -229,7 +306,8 @@ def arm_sdf() -> str:
       <parent>wrist3</parent>
       <child>gripper</child>
     </joint>"""
-    body = "".join(links) + "".join(joints) + weld + finger("left", 1) + finger("right", -1)
+    body = ("".join(links) + "".join(joints) + weld + finger("left", 1) + finger("right", -1)
+            + COLLISION_FILTER_GROUPS)
     return f"""<?xml version="1.0"?>
 <!-- Generated by make_arm_sdf.py; edit that file, not this one. -->
 <sdf version="1.9" xmlns:drake="http://drake.mit.edu">

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.geometry import (
+    CollisionFilterDeclaration,
     LightParameter,
     MakeRenderEngineVtk,
     Meshcat,
@@ -78,6 +79,20 @@ def _instance_indices(plant: MultibodyPlant, instance, joint_names):
     return q_idx, v_idx
 
 
+def _filter_torso_shoulders(plant: MultibodyPlant, scene_graph: SceneGraph, arms: dict) -> None:
+    """No contact between the torso and each arm's base and shoulder (they meet at the mount).
+
+    The arm's own near neighbours are filtered in arm.sdf's collision filter groups; the torso is another model
+    instance, so its pairs are declared here. The upper arm and everything beyond it still collide with the torso.
+    """
+    torso = plant.GetBodyByName("torso", plant.GetModelInstanceByName("torso"))
+    torso_geometries = plant.CollectRegisteredGeometries([torso])
+    for instance in arms.values():
+        mount = plant.CollectRegisteredGeometries([plant.GetBodyByName(n, instance) for n in ("base", "shoulder")])
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeBetween(torso_geometries, mount))
+
+
 def render_engine_params() -> RenderEngineVtkParams:
     """VTK with a soft camera headlight plus a key light from above the table, so shapes read in 3-D."""
     return RenderEngineVtkParams(lights=[
@@ -115,6 +130,7 @@ def build_station(scenario: Scenario | None = None, meshcat: Meshcat | None = No
     ProcessModelDirectives(ModelDirectives(
         directives=robot_directives() + list(scenario.scene_directives) + list(scenario.directives)), plant, parser)
     arms = {side: plant.GetModelInstanceByName(side) for side in ARMS}
+    _filter_torso_shoulders(plant, scene_graph, arms)
     if scenario.arm_gravity_compensation:
         for instance in arms.values():
             plant.set_gravity_enabled(instance, False)
