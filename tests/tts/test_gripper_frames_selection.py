@@ -68,15 +68,19 @@ def test_local_world_round_trip_and_convention():
     e[0] = 1.0
     assert np.allclose(local_to_world(e, R)[:3], R[:, 0])
     # Rotation convention: R_WE exp(r_E) == exp(R_WE r_E) R_WE.
-    from scipy.spatial.transform import Rotation
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+
+    def exp(r):  # a rotation vector's matrix, via Drake's angle-axis
+        angle = np.linalg.norm(r)
+        return RotationMatrix(AngleAxis(angle, r / angle)).matrix()
 
     r_e = np.array([0.1, -0.05, 0.08])
     e = np.zeros(7)
     e[3:6] = r_e
     r_w = local_to_world(e, R)[3:6]
-    lhs = R @ Rotation.from_rotvec(r_e).as_matrix()
-    rhs = Rotation.from_rotvec(r_w).as_matrix() @ R
-    assert np.allclose(lhs, rhs)
+    assert np.allclose(R @ exp(r_e), exp(r_w) @ R)
+    assert not np.allclose(R @ exp(r_e), exp(r_e) @ R)  # the check tells the frames apart
 
 
 def test_frame_conversion_rejects_bad_shapes():
