@@ -7,6 +7,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from rover_drake.station.lifetime import weak_callback
+
 from rover_drake.station.action import (
     ACTION_DIM,
     apply_action,
@@ -42,6 +44,8 @@ class EndEffectorTarget(LeafSystem):
     depend on this tick's action).
     """
 
+    __slots__ = ()  # collectable: see rover_drake.station.lifetime
+
     def __init__(self, tcp_body_index, X_BT: RigidTransform, X_WT_initial: RigidTransform, control_period: float,
                  max_lead_distance: float, max_lead_angle: float, finger_open: float, finger_closed: float,
                  initially_closed: bool = False, label: str = "arm"):
@@ -61,17 +65,18 @@ class EndEffectorTarget(LeafSystem):
         x0[_R] = X_WT_initial.rotation().matrix().reshape(-1)
         x0[_CLOSED] = 1.0 if initially_closed else 0.0
         self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, weak_callback(self._update))
         # At Simulator initialization, anchor on the arm's actual pose (a task may have moved the joints).
-        self.DeclareInitializationDiscreteUpdateEvent(self._anchor_on_measured)
+        self.DeclareInitializationDiscreteUpdateEvent(weak_callback(self._anchor_on_measured))
 
         deps = {self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()}
         self.DeclareAbstractOutputPort("X_WE_desired", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc_pose, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("finger_desired_state", 10, self._calc_fingers, prerequisites_of_calc=deps)
+                                       weak_callback(self._calc_pose), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("finger_desired_state", 10, weak_callback(self._calc_fingers),
+                                     prerequisites_of_calc=deps)
         # The one-hot is the last command already applied ("closed = last command was close"), so an observation
         # built from it has no direct feedthrough from this tick's action (no algebraic loop through a policy).
-        self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot,
+        self.DeclareVectorOutputPort("gripper_onehot", 2, weak_callback(self._calc_onehot),
                                      prerequisites_of_calc={self.xd_ticket()})
 
     # -- the tick ---------------------------------------------------------------------------------------------
