@@ -132,9 +132,41 @@ def bench_sim(sim_seconds: float = 5.0, render_repeats: int = 30, width: int | N
             "platform": platform.platform(),
             "processor": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(),
-            "drake": getattr(pydrake, "__version__", "unknown"),
+            "cpu_model": _cpu_model(),
+            "torch_cpu_capability": _torch_cpu_capability(),
+            "drake": getattr(pydrake, "__version__", None) or _dist_version("drake"),
         },
     }
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (as `lscpu` prints it), from /proc/cpuinfo; "unknown" elsewhere."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+def _torch_cpu_capability() -> str:
+    try:
+        import torch
+
+        return str(torch.backends.cpu.get_cpu_capability())
+    except Exception:  # torch missing or too old to say
+        return "unknown"
+
+
+def _dist_version(name: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def format_report(report: dict[str, Any]) -> str:
