@@ -9,6 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.interfaces import CAMERAS, STATE_DIM, make_observation
 
 
@@ -40,6 +41,8 @@ class ObservationSystem(LeafSystem):
     scene, handed to scripted experts inside `privileged`).
     """
 
+    __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
+
     def __init__(self, cameras: bool = True, privileged: bool = False,
                  privileged_fn: Callable[[Any, Any], dict] = default_privileged) -> None:
         super().__init__()
@@ -50,7 +53,7 @@ class ObservationSystem(LeafSystem):
         self._privileged_fn = privileged_fn
         self._instruction = self.DeclareAbstractParameter(AbstractValue.Make(""))
         self._scene = self.DeclareAbstractParameter(AbstractValue.Make(None))
-        self.DeclareAbstractOutputPort("observation", lambda: AbstractValue.Make({}), self._calc)
+        self.DeclareAbstractOutputPort("observation", lambda: AbstractValue.Make({}), weak_callback(self._calc))
 
     @property
     def has_cameras(self) -> bool:

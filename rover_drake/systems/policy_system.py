@@ -10,6 +10,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.interfaces import CAMERAS, OBS_STATE
 from rover_drake.policies.base import as_chunks, check_policy
 from rover_drake.systems.clock import Stopwatch, check_control_period, tick_index
@@ -41,6 +42,8 @@ class PolicySystem(LeafSystem):
     each tick by an update event, and at an episode's start the first observation stands in for the missing ones.
     """
 
+    __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
+
     def __init__(self, policy: Any, num_proposals: int = 8, control_period: float = 0.1, seed: int = 0) -> None:
         super().__init__()
         check_policy(policy)
@@ -57,10 +60,10 @@ class PolicySystem(LeafSystem):
         self._history = None
         if self._steps > 1:
             self._history = self.DeclareAbstractState(AbstractValue.Make(_History()))
-            self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._store)
-            self.DeclarePerStepUnrestrictedUpdateEvent(self._store)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, weak_callback(self._store))
+            self.DeclarePerStepUnrestrictedUpdateEvent(weak_callback(self._store))
         self.DeclareAbstractOutputPort("proposals", lambda: AbstractValue.Make(Proposals(np.zeros((0, 1, 7)))),
-                                       self._calc)
+                                       weak_callback(self._calc))
 
     def set_seed(self, context, seed: int) -> None:
         context.get_mutable_numeric_parameter(self._seed).SetAtIndex(0, float(check_seed(seed)))

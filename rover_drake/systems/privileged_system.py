@@ -8,6 +8,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from rover_drake.station.lifetime import weak_callback
+
 
 class PrivilegedObservation(LeafSystem):
     """Computes `task.privileged(plant, plant_context, scene, gripper_width)` plus `"scene"` from the plant state.
@@ -20,6 +22,8 @@ class PrivilegedObservation(LeafSystem):
     so the system holds no per-episode state.
     """
 
+    __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
+
     def __init__(self, task: Any, plant, arm: str = "right",
                  finger_joints: tuple[str, ...] = ("left_finger_joint", "right_finger_joint")) -> None:
         super().__init__()
@@ -30,15 +34,16 @@ class PrivilegedObservation(LeafSystem):
         n = plant.num_multibody_states()
         self._state = self.DeclareVectorInputPort("plant_state", n)
         instance = plant.GetModelInstanceByName(arm)
-        self._fingers = [plant.GetJointByName(name, instance) for name in finger_joints]
+        # positions in the state vector, not Joint objects (a Joint holds the plant from C++)
+        self._fingers = [plant.GetJointByName(name, instance).position_start() for name in finger_joints]
         self._scene = self.DeclareAbstractParameter(AbstractValue.Make(None))
         self._scratch = self.DeclareCacheEntry(
             "scratch plant context",
-            ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
+            ValueProducer(allocate=AbstractValue.Make(plant.CreateDefaultContext()).Clone,
                           calc=lambda context, value: None),
             prerequisites_of_calc={self.nothing_ticket()},
-        )
-        self.DeclareAbstractOutputPort("privileged", lambda: AbstractValue.Make({}), self._calc)
+        ).cache_index()  # the index: a stored CacheEntry would hold the system from C++
+        self.DeclareAbstractOutputPort("privileged", lambda: AbstractValue.Make({}), weak_callback(self._calc))
 
     def set_scene(self, context, scene: Any) -> None:
         context.get_mutable_abstract_parameter(self._scene).set_value(scene)
@@ -48,9 +53,11 @@ class PrivilegedObservation(LeafSystem):
         if scene is None:
             raise ValueError("PrivilegedObservation has no scene; call set_scene(context, scene) first")
         # The scratch context is mutable storage, not a value: fetch it without triggering a recompute.
-        plant_context = self._scratch.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
-        self._plant.SetPositionsAndVelocities(plant_context, np.asarray(self._state.Eval(context)))
-        width = float(sum(j.GetOnePosition(plant_context) for j in self._fingers))
+        scratch = self.get_cache_entry(self._scratch).get_mutable_cache_entry_value(context)
+        plant_context = scratch.GetMutableValueOrThrow()
+        x = np.asarray(self._state.Eval(context))
+        self._plant.SetPositionsAndVelocities(plant_context, x)
+        width = float(sum(x[i] for i in self._fingers))  # the fingers' q (the state starts with q)
         out = dict(self._task.privileged(self._plant, plant_context, scene, width))
         out["scene"] = scene
         output.set_value(out)

@@ -8,6 +8,7 @@ from typing import Any
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.systems.clock import check_control_period, tick_index
 from rover_drake.systems.values import PrmHandle
 
@@ -22,6 +23,8 @@ class PrmSystem(LeafSystem):
     output is computed only when pulled: a loop without RoVer never encodes.
     """
 
+    __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
+
     def __init__(self, prm: Any, control_period: float = 0.1) -> None:
         super().__init__()
         for name in ("pre_encode", "score"):
@@ -31,7 +34,7 @@ class PrmSystem(LeafSystem):
         self._prm = prm
         self._dt = check_control_period(control_period)
         self._obs = self.DeclareAbstractInputPort("observation", AbstractValue.Make({}))
-        self.DeclareAbstractOutputPort("prm", lambda: AbstractValue.Make(PrmHandle()), self._calc,
+        self.DeclareAbstractOutputPort("prm", lambda: AbstractValue.Make(PrmHandle()), weak_callback(self._calc),
                                        prerequisites_of_calc={self._obs.ticket(), self.time_ticket()})
 
     @property

@@ -10,6 +10,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.interfaces import ACTION_DIM, POSE_DIM, STATE_DIM
 from rover_drake.systems.clock import check_control_period, tick_index
 from rover_drake.systems.seeding import SELECTOR_STREAM, check_seed, tick_rng
@@ -78,6 +79,8 @@ class RoVerSelector(LeafSystem):
     such proposals are dropped, such scores ignored, and the fallbacks are counted in the diagnostics.
     """
 
+    __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
+
     def __init__(
         self,
         config: TtsConfig | None = None,
@@ -98,21 +101,21 @@ class RoVerSelector(LeafSystem):
         self._seed = self.DeclareNumericParameter(BasicVector([float(check_seed(seed))]))
         initial = hold_action(np.r_[np.zeros(6), 0.0, 1.0] if initial_gripper_closed else None)
         self._held = self.DeclareAbstractState(AbstractValue.Make(_Held(action=initial)))
-        self._selection = self.DeclareCacheEntry(
-            "selection", _value_producer(self._calc_selection),
-        )
-        self.DeclareVectorOutputPort("action", ACTION_DIM, self._calc_action)
+        # the index, not the CacheEntry: a stored CacheEntry would hold the system from C++
+        self._selection = self.DeclareCacheEntry("selection", _value_producer(weak_callback(self._calc_selection))
+                                                 ).cache_index()
+        self.DeclareVectorOutputPort("action", ACTION_DIM, weak_callback(self._calc_action))
         self.DeclareAbstractOutputPort("diagnostics", lambda: AbstractValue.Make(Diagnostics()),
-                                       self._calc_diagnostics)
+                                       weak_callback(self._calc_diagnostics))
         # The last executed gripper command as a one-hot [open, closed]: depends on the held state only, so it can
         # feed the observation without an algebraic loop.
-        self.DeclareVectorOutputPort("gripper_onehot", 2, self._calc_onehot,
+        self.DeclareVectorOutputPort("gripper_onehot", 2, weak_callback(self._calc_onehot),
                                      prerequisites_of_calc={self.abstract_state_ticket(self._held_index())})
         # The periodic event makes the simulator stop at every tick; the per-step event stores the tick's selection
         # at the first simulator step that reaches the tick, whichever system's event brought it there (other
         # systems' periods put their events a few ulps before k * dt), so it is computed once per tick.
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclarePerStepUnrestrictedUpdateEvent(self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, weak_callback(self._update))
+        self.DeclarePerStepUnrestrictedUpdateEvent(weak_callback(self._update))
 
     def _held_index(self):
         from pydrake.systems.framework import AbstractStateIndex
@@ -132,7 +135,7 @@ class RoVerSelector(LeafSystem):
         held = context.get_abstract_state(self._held).get_value()
         if held.tick >= tick_index(context.get_time(), self._dt):
             return held
-        return self._selection.Eval(context).held
+        return self.get_cache_entry(self._selection).Eval(context).held
 
     def _calc_action(self, context, output) -> None:
         output.SetFromVector(self._current(context).action)
@@ -152,7 +155,7 @@ class RoVerSelector(LeafSystem):
         held = context.get_abstract_state(self._held).get_value()
         if held.tick >= tick_index(context.get_time(), self._dt):
             return EventStatus.DidNothing()
-        state.get_mutable_abstract_state(self._held).set_value(_freeze(copy.deepcopy(self._selection.Eval(context).held)))
+        state.get_mutable_abstract_state(self._held).set_value(_freeze(copy.deepcopy(self.get_cache_entry(self._selection).Eval(context).held)))
         return EventStatus.Succeeded()
 
     def _calc_selection(self, context, value) -> None:
