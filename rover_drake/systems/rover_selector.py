@@ -17,7 +17,7 @@ from rover_drake.systems.seeding import SELECTOR_STREAM, check_seed, tick_rng
 from rover_drake.systems.values import COUNTER_KEYS, Diagnostics, PrmHandle, Proposals
 from rover_drake.tts import FALLBACK_HOLD, FALLBACK_NONE, TtsConfig, rover_select
 from rover_drake.tts.frames import local_to_world, state_rotation
-from rover_drake.tts.rover import TtsResult, hold_action
+from rover_drake.tts.rover import TtsResult, clip_pose, hold_action
 
 
 @dataclass
@@ -222,6 +222,9 @@ def _continue_chunk(prev: _Held, k: int, arm: np.ndarray) -> _Held:
     if not np.all(np.isfinite(step)):
         step, fallback = hold_action(arm), FALLBACK_HOLD
         counts["hold"] += 1
+    step, clipped = clip_pose(step[None])  # a later step, or a rotated local one, may leave [-1, 1]
+    step = step[0]
+    counts["clipped"] += clipped
     diag = Diagnostics(tick=k, source="chunk", candidates=step[None], chosen=0,
                        chosen_parent=prev.diagnostics.chosen_parent, action=step, fallback=fallback,
                        counters=dict(counts))

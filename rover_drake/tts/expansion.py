@@ -26,14 +26,28 @@ def split_budget(num_expansions: int, num_proposals: int) -> np.ndarray:
     return counts
 
 
+def _unit_or_none(u: np.ndarray) -> np.ndarray | None:
+    """u / |u|, or None when u cannot orient a cone (non-finite, or zero). Scaled by max |u_i| first, so that a
+    huge but finite direction (1e300) does not overflow the norm."""
+    u = np.asarray(u, dtype=np.float64)
+    if not np.all(np.isfinite(u)):
+        return None
+    top = float(np.max(np.abs(u))) if u.size else 0.0
+    if top < 1e-300:
+        return None
+    v = u / top
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-12 else None
+
+
 def _unit(u: np.ndarray, name: str) -> np.ndarray:
     u = np.asarray(u, dtype=np.float64)
     if u.shape != (POSE_DIM,):
         raise ValueError(f"{name} must have shape ({POSE_DIM},), got {u.shape}")
-    n = np.linalg.norm(u)
-    if not np.isfinite(n) or n < 1e-12:
+    unit = _unit_or_none(u)
+    if unit is None:
         raise ValueError(f"{name} must be a finite non-zero direction, got {u}")
-    return u / n
+    return unit
 
 
 def cone_sample(u: np.ndarray, k: int, alpha: float, sigma: float, rng: np.random.Generator) -> np.ndarray:
@@ -110,7 +124,7 @@ def expand_proposals(
     for j, k in enumerate(counts):
         if k == 0:
             continue
-        usable = mode == "dg" and np.all(np.isfinite(directions[j])) and np.linalg.norm(directions[j]) > 1e-12
+        usable = mode == "dg" and _unit_or_none(directions[j]) is not None
         if mode == "dg" and not usable:
             bad_dirs += 1
         if usable:

@@ -174,7 +174,7 @@ def test_chunked_policy_executes_the_chosen_chunk():
     diag = _diag(sim, sel)
     chunk = pol.calls[1][1][diag.chosen_parent]
     assert diag.source == "chunk"
-    assert np.array_equal(st.log[4][1], chunk[1]) and np.array_equal(st.log[5][1], chunk[2])
+    assert np.array_equal(st.log[4][1], _in_range(chunk[1])) and np.array_equal(st.log[5][1], _in_range(chunk[2]))
 
 
 def test_chunked_policy_reselects_every_step_when_asked():
