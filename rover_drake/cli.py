@@ -17,6 +17,7 @@ COMMANDS = {
     "train-policy": ("rover_drake.rollout.train_policy", "train the Diffusion Policy base on demonstrations"),
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
+    "soak": ("rover_drake.rollout.soak", "RoVer episodes back to back: resident-memory growth per episode"),
 }
 BENCHES = {
     "sim": ("rover_drake.bench.sim", "station speed: wall s per sim s, render ms"),
