@@ -31,6 +31,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--refine", type=int, default=0, help="extra refinement rounds around the current best")
+    p.add_argument("--policy", choices=("dp", "scripted"), default=None,
+                   help="base policy: the shipped Diffusion Policy (default where it exists) or the scripted expert "
+                        "plus pose noise")
+    p.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy checkpoint folder (--policy dp)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="pose-noise std of the scripted base policy")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: task time limit)")
     p.add_argument("--meshcat", action="store_true", help="live 3-D view in Meshcat (runs at real time)")
@@ -50,7 +54,8 @@ def main(argv=None) -> int:
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import LoopSettings, make_loop
 
-    settings = LoopSettings(task=args.task, condition=args.condition, pose_noise=args.pose_noise,
+    settings = LoopSettings(task=args.task, condition=args.condition, policy=args.policy,
+                            policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
                             rover=not args.no_rover, N=args.N, M=args.M, mode=args.mode, alpha_deg=args.alpha,
                             expansion_sigma=args.expansion_sigma, refine_rounds=args.refine)
     meshcat = None

@@ -1,6 +1,7 @@
 """`rover-drake bench loop`: the closed loop's tick breakdown and real-time factor, RoVer against the base policy.
 
-Setting: the pick-and-place scene, both 128x128 cameras, 10 Hz, the scripted noisy base policy, the small PRM
+Setting: the pick-and-place scene, both 128x128 cameras, 10 Hz, the base policy (`--policy dp|scripted`; the
+shipped Diffusion Policy where it exists, else the scripted expert plus pose noise), the small PRM
 (the shipped checkpoint when present; speed does not depend on the weights), N=8 proposals and M=24
 direction-guided expansions. The same run then drives the base policy alone (N=1, M=0, no PRM) over the same
 number of ticks, and reports the ratios. Both runs start with a short warm-up episode that is not timed.
@@ -21,7 +22,7 @@ from rover_drake.rollout.episode import TIMING_KEYS
 
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
-               threads: int | None = 1, warmup_steps: int = 3) -> dict[str, Any]:
+               threads: int | None = 1, warmup_steps: int = 3, policy: str | None = None) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -32,7 +33,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         raise ValueError(f"steps must be >= 1, got {steps}")
     if threads is not None:
         torch.set_num_threads(int(threads))
-    settings = LoopSettings(task=task, pose_noise=0.3, N=N, M=M, mode=mode)
+    settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode)
     prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
@@ -54,7 +55,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
             "tick_total_rover_over_base": rv["tick_ms"]["total"] / max(base["tick_ms"]["total"], 1e-9),
         },
         "target": {"real_time_factor_at_least": 1.0, "met": bool(rv["real_time_factor"] >= 1.0)},
-        "setting": {"task": task, "seed": seed, "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
+        "setting": {"task": task, "policy": settings.policy, "seed": seed, "steps": steps, "N": N, "M": M,
+                    "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
                     "device": str(getattr(prm, "device", "cpu"))},
@@ -69,6 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--N", type=int, default=8)
     parser.add_argument("--M", type=int, default=24)
     parser.add_argument("--mode", choices=("dg", "random"), default="dg")
+    parser.add_argument("--policy", choices=("dp", "scripted"), default=None,
+                        help="base policy (default: the shipped Diffusion Policy where it exists)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch CPU threads (default 1: the loop is sequential, and with 2 OpenMP threads on a "
                              "busy 2-core machine the PRM slows down many times over)")
@@ -76,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
-                        threads=args.threads)
+                        threads=args.threads, policy=args.policy)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

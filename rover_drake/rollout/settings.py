@@ -6,11 +6,13 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
-POLICIES = ("scripted",)
+POLICIES = ("dp", "scripted")
+DP_CHECKPOINT = "dp"  # models/checkpoints/dp: the shipped Diffusion Policy
 MODES = ("dg", "random")
 
 
@@ -20,7 +22,9 @@ class LoopSettings:
 
     Attributes:
         task, condition: which scenes (`rover_drake.tasks`).
-        policy: the base policy: "scripted" (the task's expert plus Gaussian pose noise).
+        policy: the base policy: "dp" (the shipped Diffusion Policy, `policy_checkpoint` to use another) or
+            "scripted" (the task's expert plus Gaussian pose noise); None: "dp" where its checkpoint exists.
+        policy_checkpoint: a Diffusion Policy checkpoint folder (policy "dp"); None: models/checkpoints/dp.
         pose_noise: the scripted policy's pose-noise std, normalized action units.
         rover: False runs the base policy alone (its first proposal, no PRM).
         N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle
@@ -34,7 +38,8 @@ class LoopSettings:
 
     task: str = "pick_place"
     condition: str = "seen"
-    policy: str = "scripted"
+    policy: str | None = None
+    policy_checkpoint: str | None = None
     pose_noise: float = 0.3
     rover: bool = True
     N: int = 8
@@ -51,6 +56,8 @@ class LoopSettings:
         from rover_drake.tasks import get_task
 
         get_task(self.task).check_condition(self.condition)
+        if self.policy is None:  # frozen dataclass: resolve the default once, so the settings say what ran
+            object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
         if self.mode not in MODES:
@@ -59,8 +66,43 @@ class LoopSettings:
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
 
 
+def dp_checkpoint(settings: "LoopSettings | None" = None):
+    """The Diffusion Policy checkpoint folder the settings name (default: the shipped one), or None if absent."""
+    from pathlib import Path
+
+    from rover_drake.paths import checkpoints_dir
+
+    if settings is not None and settings.policy_checkpoint:
+        return Path(settings.policy_checkpoint)
+    try:
+        folder = checkpoints_dir() / DP_CHECKPOINT
+    except FileNotFoundError:
+        return None
+    return folder if (folder / "model.safetensors").is_file() else None
+
+
+@functools.lru_cache(maxsize=2)
+def _load_dp(folder: str):
+    """One loaded Diffusion Policy per folder and process: it keeps no episode state (the history is in the
+    PolicySystem's Context), so every loop a worker builds can share it."""
+    from rover_drake.policies.diffusion import DiffusionPolicy
+
+    return DiffusionPolicy.from_pretrained(folder)
+
+
+def default_policy_kind() -> str:
+    """"dp" where the shipped Diffusion Policy exists, else "scripted"."""
+    return "dp" if dp_checkpoint() is not None else "scripted"
+
+
 def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
     """The base policy the settings name, and a sentence saying what it is."""
+    if settings.policy == "dp":
+        folder = dp_checkpoint(settings)
+        if folder is None:
+            raise FileNotFoundError("policy 'dp' needs a Diffusion Policy checkpoint: none at models/checkpoints/dp; "
+                                    "train one (rover-drake train-policy) and pass policy_checkpoint / --policy-checkpoint")
+        return _load_dp(str(folder)), f"the Diffusion Policy {folder}"
     from rover_drake.policies import ScriptedNoisyPolicy
 
     return (ScriptedNoisyPolicy(task, pose_noise=settings.pose_noise),
