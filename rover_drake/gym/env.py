@@ -47,6 +47,10 @@ OBSERVATION_PORT = "observation"
 RENDER_PORT = "overhead.rgb_image"
 RENDER_MODES = ("rgb_array",)
 GYM_OBS_KEYS = (*CAMERAS, OBS_STATE)  # what the gym observation holds; the rest of the dict is in `info`
+# Bounds of the state [x, y, z, roll, pitch, yaw, open, closed]: world positions within 5 m of the origin (the
+# robot reaches about 1 m), RollPitchYaw's ranges, the one-hot gripper.
+STATE_LOW = np.array([-5.0, -5.0, -5.0, -np.pi, -np.pi / 2, -np.pi, 0.0, 0.0], dtype=np.float32)
+STATE_HIGH = np.array([5.0, 5.0, 5.0, np.pi, np.pi / 2, np.pi, 1.0, 1.0], dtype=np.float32)
 
 
 def _structure_key(scene) -> tuple:
@@ -150,7 +154,7 @@ class RoverGymEnv(DrakeGymEnv):
         for cam in CAMERAS:
             cfg = self._scenario.cameras[cam]
             spaces[cam] = gym.spaces.Box(0, 255, shape=(int(cfg.height), int(cfg.width), 3), dtype=np.uint8)
-        spaces[OBS_STATE] = gym.spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)
+        spaces[OBS_STATE] = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
         super().__init__(
             simulator=self._make_simulator,
             time_step=self.control_period,
