@@ -212,13 +212,10 @@ class RoverGymEnv(DrakeGymEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Starts the episode of scene seed `seed` (`task.sample_scene(seed, condition)`, exactly); `seed=None`
         draws the next scene seed from the env's `np_random` within the `seed_range` (default "train")."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be None or a non-negative integer scene seed, got {seed!r}")
         gym.Env.reset(self, seed=seed)  # seeds np_random (DrakeGymEnv.reset below does the same again)
-        if seed is None:
-            scene_seed = int(self.np_random.integers(*self._seed_range))
-        else:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise ValueError(f"seed must be a non-negative integer scene seed, got {seed!r}")
-            scene_seed = int(seed)
+        scene_seed = int(self.np_random.integers(*self._seed_range)) if seed is None else int(seed)
         self._next_scene = self.task.sample_scene(scene_seed, self.condition)
         self.scene, self.scene_seed = self._next_scene, scene_seed
         self._steps = 0
