@@ -212,6 +212,8 @@ class RoverGymEnv(DrakeGymEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Starts the episode of scene seed `seed` (`task.sample_scene(seed, condition)`, exactly); `seed=None`
         draws the next scene seed from the env's `np_random` within the `seed_range` (default "train")."""
+        if options:
+            raise ValueError(f"reset() takes no options (got {sorted(options)}); the scene comes from `seed`")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be None or a non-negative integer scene seed, got {seed!r}")
         gym.Env.reset(self, seed=seed)  # seeds np_random (DrakeGymEnv.reset below does the same again)

@@ -134,6 +134,8 @@ def test_bad_names_give_clear_errors():
         make_env("pick_place", render_mode="human")
     with pytest.raises(ValueError, match="seed"):
         make_env("pick_place").reset(seed=-1)
+    with pytest.raises(ValueError, match="options"):
+        make_env("pick_place").reset(seed=0, options={"scene": 1})
 
 
 def test_registered_ids_take_the_condition():
