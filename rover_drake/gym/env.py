@@ -38,7 +38,6 @@ from rover_drake.interfaces import (
     OBS_PRIVILEGED,
     OBS_STATE,
     OBS_TIME,
-    STATE_DIM,
     make_observation,
 )
 
@@ -155,6 +154,8 @@ class RoverGymEnv(DrakeGymEnv):
             cfg = self._scenario.cameras[cam]
             spaces[cam] = gym.spaces.Box(0, 255, shape=(int(cfg.height), int(cfg.width), 3), dtype=np.uint8)
         spaces[OBS_STATE] = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
+        # DrakeGymEnv writes its render modes into `self.metadata`: give it this instance's dict, not the class's.
+        self.metadata = {"render_modes": list(RENDER_MODES), "render_fps": round(1.0 / self.control_period)}
         super().__init__(
             simulator=self._make_simulator,
             time_step=self.control_period,
