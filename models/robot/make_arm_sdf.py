@@ -19,6 +19,8 @@ from __future__ import annotations
 from pathlib import Path
 
 # Colours (RGBA): Dobot-like white links, dark joint housings, a blue accent ring, orange finger pads.
+# The accent rings stop 1 mm short of their link's faces: coplanar faces z-fight in VTK, and then two contexts of
+# one diagram rendered a few pixels differently.
 WHITE = "0.92 0.92 0.90 1"
 DARK = "0.18 0.19 0.21 1"
 BLUE = "0.10 0.35 0.80 1"
@@ -233,7 +235,7 @@ def arm_sdf() -> str:
     links.append(f"""
     <link name="base">{inertial(2.0, 0.04, cylinder_inertia(2.0, 0.075, 0.08))}
       {cyl_visual("base", 0.075, 0.08, "0 0 0.04 0 0 0", DARK)}
-      {cyl_visual("ring", 0.077, 0.012, "0 0 0.074 0 0 0", BLUE)}
+      {cyl_visual("ring", 0.077, 0.010, "0 0 0.074 0 0 0", BLUE)}
       {cyl_collision("base_collision", 0.075, 0.08, "0 0 0.04 0 0 0")}
     </link>""")
     links.append(f"""
@@ -262,7 +264,7 @@ def arm_sdf() -> str:
     <link name="wrist1">
       <pose relative_to="forearm">0 0 0.20 0 0 0</pose>{inertial(1.5, 0.09, cylinder_inertia(1.5, 0.04, 0.18))}
       {cyl_visual("body", 0.04, 0.16, "0 0 0.08 0 0 0", WHITE)}
-      {cyl_visual("ring", 0.042, 0.012, "0 0 0.006 0 0 0", BLUE)}
+      {cyl_visual("ring", 0.042, 0.010, "0 0 0.007 0 0 0", BLUE)}
       {pitch_housing("housing", 0.045, 0.10, 0.18)}
       {capsule_collision("body_collision", 0.04, 0.16, "0 0 0.08 0 0 0")}
       {pitch_housing_collision("housing_collision", 0.045, 0.10, 0.18)}

@@ -63,10 +63,10 @@ def test_reset_gives_the_seeds_scene_exactly(env):
     ref = loop.diagram.GetOutputPort("observation").Eval(loop.create_context(3))
     np.testing.assert_array_equal(first[OBS_STATE], ref[OBS_STATE])
     for cam in CAMERAS:
-        # Two built diagrams (or two render-engine clones) of one scene can differ in a handful of pixels: VTK
-        # z-fighting where the robot's coplanar visuals meet. Within one env the reused Context renders exactly.
+        # Exactly: the robot's accent rings no longer share faces with their links (coplanar faces z-fought in
+        # VTK, and two builds of one scene then differed in ~11-50 pixels).
         differ = np.any(first[cam] != ref[cam], axis=-1)
-        assert differ.mean() < 0.002, f"{cam}: {int(differ.sum())} pixels differ from the loop's tick-0 image"
+        assert not differ.any(), f"{cam}: {int(differ.sum())} pixels differ from the loop's tick-0 image"
 
 
 def test_info_arrives_with_the_instruction(env):
