@@ -17,6 +17,7 @@ COMMANDS = {
     "train-policy": ("rover_drake.rollout.train_policy", "train the Diffusion Policy base on demonstrations"),
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
+    "analyze-actions": ("rover_drake.eval.action_analysis", "the policy-expert action gap (paper Appendix A.2)"),
     "soak": ("rover_drake.rollout.soak", "RoVer episodes back to back: resident-memory growth per episode"),
 }
 BENCHES = {

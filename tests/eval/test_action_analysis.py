@@ -1,0 +1,58 @@
+"""analyze-actions: deviations of a policy from the expert, their statistics, plots and the sigma_base check."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rover_drake.data import EpisodeDataset
+from rover_drake.data.writer import open_dataset, write_episode
+from rover_drake.eval.action_analysis import (RecordedExpertNoise, analyze, policy_observation, summarize)
+
+HW = (6, 8)
+
+
+def _dataset(root, episodes=3, T=12):
+    root = open_dataset(root, {"task": "pick_place", "condition": "seen", "seed": 50000, "image_size": list(HW)})
+    rng = np.random.default_rng(0)
+    for i in range(episodes):
+        arrays = {"overhead": rng.integers(0, 255, (T, *HW, 3), dtype=np.uint8),
+                  "wrist": rng.integers(0, 255, (T, *HW, 3), dtype=np.uint8),
+                  "state": rng.normal(size=(T, 8)).astype(np.float32),
+                  "action": rng.uniform(-0.5, 0.5, (T, 7)).astype(np.float32), "time": np.arange(T) * 0.1}
+        meta = {"task": "pick_place", "condition": "seen", "seed": 50000 + i, "instruction": "put it there",
+                "steps": T, "success": True, "image_size": list(HW)}
+        write_episode(root, i, meta, arrays)
+    return root
+
+
+def test_scripted_noise_gives_its_own_spread_and_no_bias(tmp_path):
+    root = _dataset(tmp_path / "d")
+    r = analyze(RecordedExpertNoise(0.1), [root], tmp_path / "out", n=64, stride=1, label="noise 0.1",
+                progress=False)
+    for name, s in r["per_dimension"].items():
+        assert abs(s["mean"]) < 0.02 and s["std"] == pytest.approx(0.1, rel=0.1), name
+    # |N(0, 0.1^2 I3)| has median 0.1 * sqrt(chi2_3 median) = 0.154
+    assert r["gap_xyz"]["median"] == pytest.approx(0.154, rel=0.08)
+    assert r["recommended_sigma_base"] == pytest.approx(0.1 / 0.17 * r["gap_xyz"]["median"], rel=1e-3)
+    assert json.loads((tmp_path / "out" / "analysis.json").read_text())["proposals"] == 3 * 12 * 64
+    for name in ("deviation_histograms.png", "deviation_scatter.png", "gap_distribution.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 5000
+
+
+def test_history_is_stacked_oldest_first_with_the_first_tick_repeated(tmp_path):
+    ep = next(iter(EpisodeDataset(_dataset(tmp_path / "d"))))
+    a = ep.arrays()
+    o0 = policy_observation(a, 0, "x", 2)
+    o5 = policy_observation(a, 5, "x", 2)
+    assert o0["state"].shape == (2, 8) and np.array_equal(o0["state"][0], o0["state"][1])
+    assert np.array_equal(o5["state"], a["state"][[4, 5]]) and o5["overhead"].shape == (2, *HW, 3)
+    assert policy_observation(a, 5, "x", 1)["state"].shape == (8,)
+
+
+def test_summary_of_a_known_deviation():
+    d = np.zeros((4, 6))
+    d[:, 0] = [0.3, 0.3, 0.3, 0.3]
+    r = summarize(d)
+    assert r["gap_xyz"]["median"] == pytest.approx(0.3) and r["per_dimension"]["dx"]["mean"] == pytest.approx(0.3)
+    assert r["sigma_base_0.1_holds"] is True
