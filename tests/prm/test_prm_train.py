@@ -132,3 +132,34 @@ def test_demonstrations_and_cli(tmp_path):
                "--val-fraction", "0.34", "--out", str(out), "--set", "batch_size=8"])
     assert rc == 0 and (out / "final" / "model.safetensors").is_file()
     assert main(["train-prm", "--synthetic", "--preset", "tiny", "--out", str(out), "--set", "hidden_sise=3"]) == 2
+
+
+def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradients(tiny_config):
+    """Training runs each observation's prefix once and its K candidates on the suffix path (share_prefix):
+    the same loss and the same gradient for every parameter as the full per-candidate forward, fp32."""
+    from prm_helpers import sharpen
+
+    from rover_drake.prm.losses import total_loss
+    from rover_drake.prm.sampling import direction_targets, rmse_to_expert, sample_anchor_tuples
+
+    torch.manual_seed(0)
+    model = sharpen(RoVerPrm(tiny_config, device="cpu")).eval()  # eval: no dropout, so both paths are one function
+    obs = [make_obs(tiny_config, seed=s) for s in range(3)]
+    batch = {k: np.stack([o[k] for o in obs]) for k in ("overhead", "wrist", "state")}
+    batch["instruction"] = [o["instruction"] for o in obs]
+    expert = torch.tensor(np.random.default_rng(0).uniform(-0.5, 0.5, (3, 7)), dtype=torch.float32)
+    tup = sample_anchor_tuples(expert, generator=torch.Generator().manual_seed(0))
+    grads, losses = [], []
+    for share in (False, True):
+        model.zero_grad(set_to_none=True)
+        r, d = model(batch, tup.actions, share_prefix=share)
+        loss = total_loss(r, d, rmse_to_expert(expert, tup.actions), direction_targets(expert, tup.actions),
+                          1.0, 1.0)["loss"]
+        loss.backward()
+        losses.append(float(loss))
+        grads.append({n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None})
+    assert abs(losses[0] - losses[1]) < 1e-5 and losses[0] > 0
+    assert grads[0].keys() == grads[1].keys() and len(grads[0]) > 20
+    worst = max(float((grads[0][n] - grads[1][n]).abs().max()) for n in grads[0])
+    assert worst < 1e-5, worst
+    assert max(float(g.abs().max()) for g in grads[0].values()) > 1e-3  # the gradients are not all ~0
