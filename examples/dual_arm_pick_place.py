@@ -46,13 +46,13 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    import numpy as np
     import torch
 
     torch.set_num_threads(args.threads)
 
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import LoopSettings, make_loop
+    from rover_drake.rollout.video import CameraRecorder, write_video
 
     settings = LoopSettings(task=args.task, condition=args.condition, policy=args.policy,
                             policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
@@ -67,12 +67,7 @@ def main(argv=None) -> int:
     scene = loop.scene
     print(f"base policy: {notes['policy']}; PRM: {notes['prm']}", file=sys.stderr)
 
-    frames = []
-
-    def record(k, loop, context):
-        images = [np.asarray(loop.diagram.GetOutputPort(f"{c}.rgb_image").Eval(context).data)[:, :, :3]
-                  for c in ("overhead", "wrist")]
-        frames.append(np.concatenate(images, axis=1))
+    record = CameraRecorder()
 
     if args.html:
         meshcat.StartRecording(frames_per_second=1.0 / loop.control_period * 3)
@@ -84,8 +79,8 @@ def main(argv=None) -> int:
         args.html.write_text(meshcat.StaticHtml())
         print(f"wrote {args.html}", file=sys.stderr)
     if args.video:
-        write_video(args.video, frames, fps=1.0 / loop.control_period)
-        print(f"wrote {args.video} ({len(frames)} frames)", file=sys.stderr)
+        write_video(args.video, record.frames, fps=1.0 / loop.control_period)
+        print(f"wrote {args.video} ({len(record.frames)} frames)", file=sys.stderr)
 
     out = {"task": args.task, "condition": args.condition, "seed": args.seed, "instruction": scene.instruction,
            **summary.as_dict()}
@@ -93,24 +88,6 @@ def main(argv=None) -> int:
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat stays up until you press Enter ...")
     return 0
-
-
-def write_video(path: Path, frames, fps: float, scale: int = 3) -> None:
-    """Both cameras side by side as an MP4 (OpenCV, mp4v), each pixel scaled up `scale` times."""
-    import cv2
-
-    if not frames:
-        raise ValueError("no frames to write")
-    h, w = frames[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w * scale, h * scale))
-    if not writer.isOpened():
-        raise ValueError(f"OpenCV cannot write an MP4 to {path}")
-    try:
-        for f in frames:
-            big = cv2.resize(f, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
-            writer.write(cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
 
 
 if __name__ == "__main__":

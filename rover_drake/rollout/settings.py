@@ -34,6 +34,9 @@ class LoopSettings:
         prm: a PRM checkpoint folder; None: the shipped default (or an untrained PRM, said so in the notes).
         reselect_every_step: re-select inside a chosen chunk at every tick.
         cameras: False leaves the images out (scripted policies without RoVer only).
+        privileged: carry the privileged observation (scene, object poses) in `obs["privileged"]` even for a
+            learned policy, which ignores it; the evaluation's oracle and ranking statistics read the scripted
+            expert's action from it.
     """
 
     task: str = "pick_place"
@@ -51,6 +54,7 @@ class LoopSettings:
     prm: str | None = None
     reselect_every_step: bool = False
     cameras: bool = True
+    privileged: bool = False
 
     def __post_init__(self) -> None:
         from rover_drake.tasks import get_task
@@ -157,5 +161,5 @@ def make_loop(settings: LoopSettings, scene_seed: int, *, prm: Any = None, polic
         config = tts_config(settings, prm)
     loop = build_loop(task, scene, policy=policy, prm=prm if settings.rover else None, config=config,
                       rover=settings.rover, meshcat=meshcat, reselect_every_step=settings.reselect_every_step,
-                      cameras=settings.cameras)
+                      cameras=settings.cameras, privileged=settings.privileged)
     return loop, notes

@@ -75,6 +75,7 @@ def build_loop(
     meshcat: Any = None,
     reselect_every_step: bool = False,
     cameras: bool = True,
+    privileged: bool = False,
 ) -> RoVerLoop:
     """Wires the station, ObservationSystem, PolicySystem, PrmSystem and RoVerSelector into one Diagram.
 
@@ -89,6 +90,10 @@ def build_loop(
         scenario: the station Scenario (default: the packaged one); copied, never modified.
         meshcat: a Meshcat to visualize in.
         cameras: False leaves the images out of the observation (scripted policies only; much faster).
+        privileged: True adds the PrivilegedObservation (`obs["privileged"]`: the scene and the task's privileged
+            state) to the observation even for a learned policy, so that an evaluation can compute the scripted
+            expert's action at every tick (the oracle selector, the PRM ranking statistics). Learned policies and
+            the PRM ignore that entry. Scripted experts (policies with `expert`) always get it.
     """
     from rover_drake.station import build_station, get_plant, load_scenario
 
@@ -118,7 +123,7 @@ def build_loop(
     station = builder.AddNamedSystem("station", build_station(scenario, meshcat=meshcat))
     plant = get_plant(station)
 
-    needs_privileged = hasattr(policy, "expert")
+    needs_privileged = hasattr(policy, "expert") or bool(privileged)
     obs = builder.AddNamedSystem("observation", ObservationSystem(cameras=cameras, privileged=needs_privileged))
     pol = builder.AddNamedSystem("policy", PolicySystem(policy, num_proposals=config.num_proposals,
                                                         control_period=dt))
