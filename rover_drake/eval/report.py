@@ -1,4 +1,11 @@
-"""Evaluation reports: success rate per (condition, method) with a Wilson interval, as JSON, Markdown and a bar plot."""
+"""Evaluation reports from the result rows: `summary.json` (success rate per task, condition, method and budget with
+a 95% Wilson interval), `report.md` (the paper's real-robot table, per budget), `ranking.json` and the plots
+`success.png`, `success_vs_k.png` (several budgets only) and `ranking.png`.
+
+Averages ("Avg.") are the mean of the per-task-condition success rates, as in the paper's table; the interval
+of an average is the Wilson interval of the pooled episodes (every cell has the same episodes, so the pooled rate
+equals the mean).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,12 @@ import json
 import math
 from collections import defaultdict
 from pathlib import Path
+
+METHOD_ORDER = ("base", "rover_random", "rover_dg", "oracle", "consensus")
+METHOD_LABELS = {"base": "base", "rover_random": "RoVer random", "rover_dg": "RoVer DG", "oracle": "oracle",
+                 "consensus": "consensus"}
+SUMMARY_KEYS = ("task", "condition", "method", "policy", "N", "M", "episodes", "successes", "success_rate",
+                "ci_low", "ci_high")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -19,74 +32,261 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def summarize(rows: list[dict]) -> dict:
-    """{condition: {method: {"n", "successes", "rate", "ci95", "mean_steps", "mean_tick_ms"}}}."""
+def _order(methods) -> list[str]:
+    return sorted(set(methods), key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else 99, m))
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """One row per (task, condition, method, policy, N, M): `SUMMARY_KEYS`, rates in [0, 1]."""
     groups = defaultdict(list)
     for r in rows:
-        groups[(r["condition"], r["method"])].append(r)
-    out: dict = defaultdict(dict)
-    for (cond, method), rs in sorted(groups.items()):
-        n = len(rs)
+        groups[(r["task"], r["condition"], r["method"], r.get("policy"), int(r["N"]), int(r["M"]))].append(r)
+    out = []
+    for (task, cond, method, policy, n, m), rs in groups.items():
         k = sum(bool(r["success"]) for r in rs)
-        ticks = [r.get("tick_ms", {}).get("total", 0.0) for r in rs]
-        out[cond][method] = {"n": n, "successes": k, "rate": k / n, "ci95": list(wilson_interval(k, n)),
-                          "mean_steps": sum(r["steps"] for r in rs) / n, "mean_tick_ms": sum(ticks) / n}
-    return dict(out)
+        lo, hi = wilson_interval(k, len(rs))
+        out.append({"task": task, "condition": cond, "method": method, "policy": policy, "N": n, "M": m,
+                    "episodes": len(rs), "successes": k, "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi})
+    rank = {m: i for i, m in enumerate(METHOD_ORDER)}
+    out.sort(key=lambda s: (s["task"], s["condition"], s["N"] + s["M"], rank.get(s["method"], 99), s["method"]))
+    return out
 
 
-METHOD_ORDER = ("base", "rover_dg", "rover_random")
+def budgets(summary: list[dict]) -> list[tuple[int, int]]:
+    """The (N, M) budgets of the RoVer-style methods, by K; [(1, 0)] when only base ran."""
+    found = sorted({(s["N"], s["M"]) for s in summary if s["method"] != "base"}, key=lambda b: (b[0] + b[1], b))
+    return found or [(1, 0)]
 
 
-def _methods(summary: dict) -> list[str]:
-    found = {m for c in summary.values() for m in c}
-    return sorted(found, key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER), m))
+def _cells(summary: list[dict]) -> list[tuple[str, str]]:
+    seen: list[tuple[str, str]] = []
+    for s in summary:
+        if (s["task"], s["condition"]) not in seen:
+            seen.append((s["task"], s["condition"]))
+    return seen
 
 
-def markdown_table(summary: dict) -> str:
-    methods = _methods(summary)
-    lines = ["| condition | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
-    for cond, by_method in summary.items():
-        cells = []
-        for m in methods:
-            s = by_method.get(m)
-            cells.append("-" if s is None else f"{100 * s['rate']:.0f}% ({s['successes']}/{s['n']})")
-        lines.append(f"| {cond} | " + " | ".join(cells) + " |")
+def _at(summary: list[dict], budget: tuple[int, int]) -> dict:
+    """{(task, condition, method): summary row} at one budget, base at its own (1, 0)."""
+    return {(s["task"], s["condition"], s["method"]): s for s in summary
+            if (s["method"] == "base" and (s["N"], s["M"]) == (1, 0)) or (s["N"], s["M"]) == tuple(budget)}
+
+
+def average(entries: list[dict]) -> dict | None:
+    """The "Avg." of some summary rows: mean rate over them, pooled counts and the pooled Wilson interval."""
+    if not entries:
+        return None
+    k = sum(e["successes"] for e in entries)
+    n = sum(e["episodes"] for e in entries)
+    lo, hi = wilson_interval(k, n)
+    return {"success_rate": sum(e["success_rate"] for e in entries) / len(entries), "successes": k, "episodes": n,
+            "ci_low": lo, "ci_high": hi, "cells": len(entries)}
+
+
+def _cell(s: dict | None) -> str:
+    if s is None:
+        return "-"
+    return (f"{100 * s['success_rate']:.1f}% [{100 * s['ci_low']:.0f}, {100 * s['ci_high']:.0f}] "
+            f"({s['successes']}/{s['episodes']})")
+
+
+def markdown_tables(summary: list[dict]) -> str:
+    """Per budget: rows = task-conditions and an "Avg." row, one column per method; then the paper's layout
+    (rows = methods, columns = task-conditions and Avg.)."""
+    methods = _order(s["method"] for s in summary)
+    cells = _cells(summary)
+    lines = []
+    for budget in budgets(summary):
+        at = _at(summary, budget)
+        n, m = budget
+        lines += [f"## K = {n + m} (N = {n}, M = {m}; base: N = 1, M = 0)", "",
+                  "Success rate, 95% Wilson interval, (successes/episodes).", "",
+                  "| task / condition | " + " | ".join(METHOD_LABELS.get(x, x) for x in methods) + " |",
+                  "|---|" + "---|" * len(methods)]
+        for task, cond in cells:
+            lines.append(f"| {task} / {cond} | " + " | ".join(_cell(at.get((task, cond, x))) for x in methods) + " |")
+        avgs = {x: average([at[(t, c, x)] for t, c in cells if (t, c, x) in at]) for x in methods}
+        lines.append("| **Avg.** | " + " | ".join(_cell(avgs[x]) for x in methods) + " |")
+        lines += ["", "Paper layout (real-robot table), success %:", "",
+                  "| Method | " + " | ".join(f"{t} {c}" for t, c in cells) + " | Avg. |",
+                  "|---|" + "---|" * (len(cells) + 1)]
+        for x in methods:
+            vals = [at.get((t, c, x)) for t, c in cells]
+            row = [("-" if v is None else f"{100 * v['success_rate']:.0f}%") for v in vals]
+            avg = "-" if avgs[x] is None else f"{100 * avgs[x]['success_rate']:.1f}%"
+            lines.append(f"| {METHOD_LABELS.get(x, x)} | " + " | ".join(row) + f" | {avg} |")
+        lines.append("")
     return "\n".join(lines) + "\n"
 
 
-def write_report(rows: list[dict], out_dir: Path) -> dict:
-    """Writes summary.json, report.md and success.png (matplotlib, Agg) into out_dir."""
+def ranking_summary(rows: list[dict]) -> list[dict]:
+    """PRM ranking quality on the policy's own candidates, per (task, method, N, M) over the PRM methods' rows:
+    `top1_oracle` (fraction of selection ticks where the PRM's choice is the candidate nearest to the expert, i.e.
+    the oracle's choice), mean `spearman` (PRM reward vs. minus the distance to the expert), and the mean
+    distance to the expert of the chosen / nearest / first candidate; tick-weighted over episodes."""
+    groups = defaultdict(list)
+    for r in rows:
+        if r.get("ranking") and r["ranking"].get("ticks"):
+            groups[(r["task"], r["method"], int(r["N"]), int(r["M"]))].append(r["ranking"])
+    out = []
+    for (task, method, n, m), rs in sorted(groups.items()):
+        entry = {"task": task, "method": method, "N": n, "M": m, "episodes": len(rs),
+                 "ticks": sum(x["ticks"] for x in rs)}
+        for key in ("top1_oracle", "spearman", "chosen_dist", "oracle_dist", "first_dist"):
+            pairs = [(x[key], x["ticks"]) for x in rs if x.get(key) is not None]
+            w = sum(t for _, t in pairs)
+            entry[key] = sum(v * t for v, t in pairs) / w if w else None
+        entry["chance_top1"] = 1.0 / (n + m)
+        out.append(entry)
+    return out
+
+
+def _ranking_markdown(ranking: list[dict]) -> str:
+    if not ranking:
+        return ""
+    lines = ["## PRM ranking on the policy's candidates", "",
+             "Per selection tick: is the PRM's choice the candidate nearest to the scripted expert (top-1 = oracle; "
+             "chance 1/K), and the Spearman correlation of PRM reward with minus the distance to the expert; "
+             "distances in normalized 6-D pose units.", "",
+             "| task | method | K | ticks | top-1 = oracle | chance | Spearman | dist chosen | dist oracle | "
+             "dist first proposal |", "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def f(v, d=3):
+        return "-" if v is None else f"{v:.{d}f}"
+
+    for e in ranking:
+        lines.append(f"| {e['task']} | {METHOD_LABELS.get(e['method'], e['method'])} | {e['N'] + e['M']} | "
+                     f"{e['ticks']} | {f(e['top1_oracle'])} | {f(e['chance_top1'])} | {f(e['spearman'])} | "
+                     f"{f(e['chosen_dist'])} | {f(e['oracle_dist'])} | {f(e['first_dist'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(rows: list[dict], out_dir, methods=None) -> list[dict]:
+    """Writes summary.json, ranking.json, report.md and the plots into out_dir; returns the summary."""
     out_dir = Path(out_dir)
+    if methods is not None:
+        rows = [r for r in rows if r["method"] in methods]
     summary = summarize(rows)
+    ranking = ranking_summary(rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out_dir / "report.md").write_text(markdown_table(summary))
+    (out_dir / "ranking.json").write_text(json.dumps(ranking, indent=2))
+    policies = sorted({str(r.get("policy")) for r in rows})
+    head = [f"# Evaluation: policy {', '.join(policies) or '-'}", "",
+            f"{len(rows)} episodes; seeds per cell: {max((s['episodes'] for s in summary), default=0)}.", ""]
+    (out_dir / "report.md").write_text("\n".join(head) + "\n" + markdown_tables(summary) + "\n"
+                                       + _ranking_markdown(ranking))
     if summary:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        conds = list(summary)
-        methods = _methods(summary)
-        width = 0.8 / max(len(methods), 1)
-        fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(conds), 3.2))
-        for i, method in enumerate(methods):
-            xs, ys, lo, hi = [], [], [], []
-            for j, c in enumerate(conds):
-                s = summary[c].get(method)
-                if s is None:
-                    continue
-                xs.append(j + (i - (len(methods) - 1) / 2) * width)
-                ys.append(100 * s["rate"])
-                lo.append(100 * (s["rate"] - s["ci95"][0]))
-                hi.append(100 * (s["ci95"][1] - s["rate"]))
-            ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=method)
-        ax.set_xticks(range(len(conds)), conds)
-        ax.set_ylabel("success (%)")
-        ax.set_ylim(0, 105)
-        ax.legend(fontsize=8)
-        ax.set_title(f"{rows[0]['task']}: success per method (95% Wilson CI)")
-        fig.tight_layout()
-        fig.savefig(out_dir / "success.png", dpi=120)
-        plt.close(fig)
+        _plot_success(summary, out_dir / "success.png")
+        if len(budgets(summary)) > 1:
+            _plot_vs_k(summary, out_dir / "success_vs_k.png")
+    if ranking:
+        _plot_ranking(ranking, out_dir / "ranking.png")
     return summary
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _plot_success(summary: list[dict], path: Path) -> None:
+    """Bars per task-condition and method at the largest budget, with Wilson intervals."""
+    plt = _plt()
+    budget = budgets(summary)[-1]
+    at = _at(summary, budget)
+    cells = _cells(summary)
+    methods = _order(s["method"] for s in summary)
+    width = 0.8 / max(len(methods), 1)
+    fig, ax = plt.subplots(figsize=(2.0 + 1.4 * len(cells), 3.4))
+    for i, x in enumerate(methods):
+        xs, ys, lo, hi = [], [], [], []
+        for j, (t, c) in enumerate(cells):
+            s = at.get((t, c, x))
+            if s is None:
+                continue
+            xs.append(j + (i - (len(methods) - 1) / 2) * width)
+            ys.append(100 * s["success_rate"])
+            lo.append(100 * (s["success_rate"] - s["ci_low"]))
+            hi.append(100 * (s["ci_high"] - s["success_rate"]))
+        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=METHOD_LABELS.get(x, x))
+    ax.set_xticks(range(len(cells)), [f"{t}\n{c}" for t, c in cells], fontsize=7)
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, ncol=min(len(methods), 5))
+    ax.set_title(f"success per task-condition, K = {sum(budget)} (95% Wilson)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_vs_k(summary: list[dict], path: Path) -> None:
+    """Average success over task-conditions against K: DG vs random (and consensus), oracle and base as
+    references; pooled Wilson intervals."""
+    plt = _plt()
+    cells = _cells(summary)
+    bs = [b for b in budgets(summary) if b != (1, 0)]
+    fig, ax = plt.subplots(figsize=(4.8, 3.4))
+    styles = {"rover_dg": ("tab:blue", "-o"), "rover_random": ("tab:red", "-s"), "oracle": ("0.3", "--^"),
+              "consensus": ("tab:green", ":d")}
+    for x in _order(s["method"] for s in summary):
+        if x == "base":
+            continue
+        ks, ys, lo, hi = [], [], [], []
+        for b in bs:
+            at = _at(summary, b)
+            avg = average([at[(t, c, x)] for t, c in cells if (t, c, x) in at])
+            if avg is None:
+                continue
+            ks.append(sum(b))
+            ys.append(100 * avg["success_rate"])
+            lo.append(100 * (avg["success_rate"] - avg["ci_low"]))
+            hi.append(100 * (avg["ci_high"] - avg["success_rate"]))
+        color, fmt = styles.get(x, (None, "-"))
+        ax.errorbar(ks, ys, yerr=[lo, hi], fmt=fmt, color=color, capsize=2, label=METHOD_LABELS.get(x, x))
+    base = average([s for s in summary if s["method"] == "base"])
+    if base is not None:
+        ax.axhline(100 * base["success_rate"], color="k", lw=1, ls="-.", label="base (K = 1)")
+        ax.axhspan(100 * base["ci_low"], 100 * base["ci_high"], color="k", alpha=0.08)
+    ax.set_xscale("log", base=2)
+    ks_all = [sum(b) for b in bs]
+    ax.set_xticks(ks_all, [str(k) for k in ks_all])
+    ax.set_xlabel("K = N + M candidates per tick (N = K/4)")
+    ax.set_ylabel("avg. success over task-conditions (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_ranking(ranking: list[dict], path: Path) -> None:
+    """Per task at the largest budget: PRM top-1 = oracle (with chance 1/K) and mean Spearman."""
+    plt = _plt()
+    top = max(e["N"] + e["M"] for e in ranking)
+    es = [e for e in ranking if e["N"] + e["M"] == top]
+    tasks = sorted({e["task"] for e in es})
+    methods = _order(e["method"] for e in es)
+    width = 0.8 / max(len(methods), 1)
+    fig, axes = plt.subplots(1, 2, figsize=(2.5 + 2.0 * len(tasks), 3.2))
+    for ax, key, title in ((axes[0], "top1_oracle", "PRM choice = oracle choice"),
+                           (axes[1], "spearman", "Spearman(reward, -dist to expert)")):
+        for i, x in enumerate(methods):
+            vals = [next((e[key] for e in es if e["task"] == t and e["method"] == x), None) for t in tasks]
+            xs = [j + (i - (len(methods) - 1) / 2) * width for j in range(len(tasks))]
+            ax.bar(xs, [0.0 if v is None else v for v in vals], width, label=METHOD_LABELS.get(x, x))
+        if key == "top1_oracle":
+            ax.axhline(1.0 / top, color="k", ls="--", lw=1, label="chance 1/K")
+            ax.set_ylim(0, 1)
+        else:
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.set_ylim(-1, 1)
+        ax.set_xticks(range(len(tasks)), tasks, fontsize=8)
+        ax.set_title(f"{title}, K = {top}", fontsize=8)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,181 +1,432 @@
-"""Evaluation: the same seeded scenes run under several methods (the base policy alone, RoVer direction-guided,
-RoVer with random expansion), in worker processes, one JSON line per finished episode.
+"""Evaluation: the same seeded scenes of every task-condition under several methods, one JSON line per finished
+episode, in local worker processes or as Ray tasks.
 
-Resumable: `results.jsonl` is appended one whole line per episode, and a rerun skips every (method, task,
-condition, seed) already there. Threads give no speed-up with Python systems in the loop, so parallel rollouts use processes.
+Methods (`METHODS`):
+    base          the policy's first proposal alone (N = 1, M = 0, no PRM), as the paper executes the base policy.
+    rover_dg      RoVer, direction-guided expansion (Algorithm 1), N proposals + M cone expansions, PRM argmax.
+    rover_random  RoVer with Gaussian expansion N(0, sigma^2 I6) at the same N, M, PRM argmax.
+    oracle        the candidate nearest (6-D pose) to the scripted expert's action among the N proposals + M
+                  Gaussian expansions: an upper bound on what any verifier could buy (`eval/selectors.py`).
+    consensus     the candidate nearest to the mean of the N proposals, same candidate set, no verifier.
+All but base run through the same PrmSystem -> RoVerSelector -> `rover_select` path; oracle and consensus are
+PRM-like score functions (selectors.py), so the candidates come from one code path.
+
+Compute sweep: `K` (candidates per tick) sets N = K // 4 proposals and M = K - N expansions (N:M = 1:3, so K = 32
+is the default N = 8, M = 24); K must be a multiple of 4. Without K, (N, M) is used as given. `base` does not
+depend on K and runs once per scene.
+
+Each episode is one job (a worker process or a Ray task) that builds its own diagram from the settings and the
+scene seed, with one torch thread. Resumable: `results.jsonl` gets one whole fsynced line per finished episode, a
+rerun skips every (task, condition, method, N, M, seed) already there (a torn last line is rerun), and a rerun
+whose settings differ from `config.json` (anything but the lists that only add cells: tasks, methods, K, N/M,
+episodes) is refused.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-# method -> (RoVer on, expansion mode)
-METHODS = {"base": (False, "dg"), "rover_dg": (True, "dg"), "rover_random": (True, "random")}
+METHODS = ("base", "rover_random", "rover_dg", "oracle", "consensus")
+PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (and get ranking statistics)
+# config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
+GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
+
+
+def k_to_nm(K: int) -> tuple[int, int]:
+    """(N, M) of a candidate budget K = N + M at the fixed ratio N:M = 1:3 (K = 32 -> N = 8, M = 24)."""
+    if int(K) != K or K < 4 or K % 4:
+        raise ValueError(f"K must be a multiple of 4 (N = K / 4 proposals, M = K - N expansions), got {K!r}")
+    n = int(K) // 4
+    return n, int(K) - n
+
+
+def parse_cells(names) -> tuple[str, ...]:
+    """Task or task/condition names -> "task/condition" strings, in order, without repeats. A bare task name
+    means all of its conditions; no names means all seven task-conditions (`rover_drake.tasks.task_conditions`)."""
+    from rover_drake.tasks import get_task, task_conditions
+
+    if not names:
+        return tuple(f"{t}/{c}" for t, c in task_conditions())
+    out: list[str] = []
+    for name in names:
+        task_name, _, cond = str(name).partition("/")
+        task = get_task(task_name)
+        conds = [cond] if cond else list(task.conditions)
+        for c in conds:
+            task.check_condition(c)
+            if f"{task_name}/{c}" not in out:
+                out.append(f"{task_name}/{c}")
+    return tuple(out)
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """What to evaluate. `methods`: "base" (the policy's first proposal alone), "rover_dg" and "rover_random"
-    (RoVer with direction-guided or random expansion, at the same N and M)."""
+    """What to evaluate (JSON-ready; `config.json` records it with the resolved choices).
 
-    task: str = "pick_place"
-    conditions: tuple = ("seen",)
-    episodes: int = 10
-    seed: int = 0
-    methods: tuple = tuple(METHODS)
+    tasks: "task/condition" cells (see `parse_cells`; () = all seven). seeds, seed_offset, episodes: episode i
+    of every cell and method uses scene seed `rover_drake.tasks.seeds.seeds(seeds, episodes, seed_offset)[i]`.
+    K: candidate budgets (see `k_to_nm`); () uses (N, M). policy: "dp" | "scripted" (None: dp where its
+    checkpoint exists). prm: a PRM checkpoint folder (None: the shipped default).
+    """
+
+    tasks: tuple = ()
+    methods: tuple = METHODS
+    K: tuple = ()
     N: int = 8
     M: int = 24
+    seeds: str = "eval"
+    seed_offset: int = 0
+    episodes: int = 10
+    policy: str | None = None
+    policy_checkpoint: str | None = None
+    pose_noise: float = 0.3
     alpha_deg: float = 30.0
     expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
-    pose_noise: float = 0.3
-    prm: str | None = None  # a checkpoint folder; None: the shipped default (or an untrained PRM, said so)
+    prm: str | None = None
     max_steps: int | None = None
 
     def __post_init__(self) -> None:
-        from rover_drake.tasks import get_task
+        from rover_drake.rollout.settings import POLICIES, default_policy_kind
+        from rover_drake.tasks.seeds import seeds
 
-        task = get_task(self.task)  # raises on an unknown name, listing the known ones
-        for c in self.conditions:
-            if c not in task.conditions:
-                raise ValueError(f"unknown condition {c!r} for task {self.task!r}; expected one of {task.conditions}")
+        object.__setattr__(self, "tasks", parse_cells(self.tasks))
+        object.__setattr__(self, "methods", tuple(self.methods))
+        object.__setattr__(self, "K", tuple(int(k) for k in self.K))
         for m in self.methods:
             if m not in METHODS:
-                raise ValueError(f"unknown method {m!r}; expected some of {tuple(METHODS)}")
+                raise ValueError(f"unknown method {m!r}; expected some of {METHODS}")
+        if not self.methods:
+            raise ValueError("no methods to evaluate")
+        for k in self.K:
+            k_to_nm(k)
+        if not self.K and (self.N < 1 or self.M < 0):
+            raise ValueError(f"need N >= 1 and M >= 0, got N={self.N}, M={self.M}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        seeds(self.seeds, self.episodes, self.seed_offset)  # a known range, not run past its end
+        if self.policy is None:
+            object.__setattr__(self, "policy", default_policy_kind())
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+
+    @property
+    def budgets(self) -> list[tuple[int, int]]:
+        """The (N, M) pairs the RoVer-style methods run at."""
+        return [k_to_nm(k) for k in self.K] if self.K else [(int(self.N), int(self.M))]
+
+    @property
+    def seed_list(self) -> list[int]:
+        from rover_drake.tasks.seeds import seeds
+
+        return seeds(self.seeds, self.episodes, self.seed_offset)
 
 
-def episode_keys(config: EvalConfig) -> list[tuple[str, str, int]]:
-    """(method, condition, seed) for every episode, in a fixed order; episode i of a condition uses seed + i."""
-    return [(method, cond, config.seed + i) for cond in config.conditions for i in range(config.episodes)
-            for method in config.methods]
+def episode_keys(config: EvalConfig) -> list[tuple]:
+    """(task, condition, method, N, M, seed) of every episode; every method sees the same scene seeds. Ordered
+    seed-major, so that an interrupted run has covered every cell and method about equally."""
+    keys = []
+    for seed in config.seed_list:
+        for cell in config.tasks:
+            task, cond = cell.split("/")
+            for method in config.methods:
+                for n, m in ([(1, 0)] if method == "base" else config.budgets):
+                    keys.append((task, cond, method, n, m, seed))
+    return keys
 
 
-def _key(row: dict) -> tuple[str, str, str, int]:
-    return (row["method"], row["task"], row["condition"], int(row["seed"]))
+def row_key(row: dict) -> tuple:
+    return (row["task"], row["condition"], row["method"], int(row["N"]), int(row["M"]), int(row["seed"]))
 
 
 def load_results(path: Path) -> list[dict]:
-    """The finished episodes in `path`; a torn last line (an interrupted write) is ignored."""
+    """The finished episodes in `path`; a torn line (an interrupted write) is skipped, so it is rerun."""
     rows = []
+    path = Path(path)
     if not path.is_file():
         return rows
     with path.open() as f:
-        for n, line in enumerate(f, 1):
+        for line in f:
             line = line.strip()
             if not line:
                 continue
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except json.JSONDecodeError:
-                continue  # only the last line can be torn; it is rerun
+                continue
+            if isinstance(row, dict) and "seed" in row:
+                rows.append(row)
     return rows
 
 
-def loop_settings(cfg: EvalConfig, method: str, condition: str):
-    """The LoopSettings of one method on one condition."""
+@functools.lru_cache(maxsize=2)
+def _prm_for(folder: str | None):
+    """One loaded PRM per checkpoint and process (it keeps no episode state)."""
+    from rover_drake.rollout.settings import LoopSettings, make_prm
+
+    return make_prm(LoopSettings(policy="scripted", prm=folder))
+
+
+def prm_facts(config: EvalConfig) -> tuple[float, str]:
+    """(the expansion scale every expanding method uses, which PRM checkpoint), read from the checkpoint's
+    config.json without loading weights (the parent of forked workers stays torch-free). The scale is the given
+    one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like rover_random."""
+    from rover_drake.prm.checkpoint import CONFIG_NAME, find_prm_checkpoint
+
+    folder = Path(config.prm) if config.prm else find_prm_checkpoint()
+    sigma_base, note = 0.1, "an untrained PRM (no checkpoint)"
+    if folder is not None:
+        cfg_file = folder / CONFIG_NAME
+        if not cfg_file.is_file():
+            raise FileNotFoundError(f"PRM checkpoint {folder} has no {CONFIG_NAME}")
+        sigma_base, note = float(json.loads(cfg_file.read_text()).get("sigma_base", 0.1)), str(folder)
+    sigma = float(config.expansion_sigma) if config.expansion_sigma is not None else sigma_base
+    return sigma, note
+
+
+def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: int, M: int, sigma: float):
+    """The LoopSettings of one method on one task-condition at budget (N, M)."""
     from rover_drake.rollout.settings import LoopSettings
 
-    rover, mode = METHODS[method]
-    return LoopSettings(task=cfg.task, condition=condition, pose_noise=cfg.pose_noise, rover=rover, N=cfg.N,
-                        M=cfg.M, mode=mode, alpha_deg=cfg.alpha_deg, expansion_sigma=cfg.expansion_sigma,
-                        prm=cfg.prm)
+    common = dict(task=task, condition=condition, policy=cfg.policy, policy_checkpoint=cfg.policy_checkpoint,
+                  pose_noise=cfg.pose_noise, alpha_deg=cfg.alpha_deg, expansion_sigma=sigma)
+    if method == "base":
+        return LoopSettings(**common, rover=False, N=1, M=0)
+    return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
+                        prm=cfg.prm, privileged=True)
 
 
-def run_one(config_dict: dict, method: str, condition: str, seed: int) -> dict:
-    """One episode in this process (the worker entry point). Returns the result row."""
+def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
+    """(the PRM or PRM-like scorer of a method, a note saying which)."""
+    from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
+
+    if method in PRM_METHODS:
+        return _prm_for(cfg.prm)
+    if method == "oracle":
+        return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
+    if method == "consensus":
+        return ConsensusScorer(N), "consensus: nearest candidate to the proposals' mean"
+    return None, "none"
+
+
+def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = None) -> dict:
+    """One episode in this process (the worker and Ray task entry point). Returns its result row; `video`
+    also writes both cameras to that MP4."""
     import torch
 
-    torch.set_num_threads(1)  # one process per core
+    torch.set_num_threads(1)  # one job per core
+    from rover_drake.eval.selectors import RankingRecorder
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import make_loop
+    from rover_drake.rollout.video import CameraRecorder, write_video
 
     cfg = EvalConfig(**config_dict)
-    loop, notes = make_loop(loop_settings(cfg, method, condition), scene_seed=seed)
-    result = run_episode(loop, seed=seed, max_steps=cfg.max_steps)
-    row = {"method": method, "task": cfg.task, "condition": condition, "seed": seed, "prm": notes["prm"]}
-    row.update(result.as_dict())
+    task, cond, method, N, M, seed = key
+    scorer, prm_note = _scorer(cfg, method, task, N)
+    loop, notes = make_loop(loop_settings(cfg, method, task, cond, N, M, sigma), scene_seed=seed, prm=scorer)
+    ranking = RankingRecorder(loop.task) if method in PRM_METHODS else None
+    camera = CameraRecorder() if video else None
+    hooks = [h for h in (ranking, camera) if h is not None]
+
+    def on_tick(k, lp, context):
+        for h in hooks:
+            h(k, lp, context)
+
+    result = run_episode(loop, seed=seed, max_steps=cfg.max_steps, on_tick=on_tick if hooks else None)
+    if camera is not None:
+        write_video(video, camera.frames, fps=1.0 / loop.control_period)
+    row = result.as_dict()
+    row.update({"task": task, "condition": cond, "method": method, "policy": cfg.policy, "N": int(N), "M": int(M),
+                "seed": int(seed), "prm": prm_note, "policy_note": notes["policy"]})
+    if ranking is not None:
+        row["ranking"] = ranking.summary()
     return row
 
 
-def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, progress: bool = True) -> list[dict]:
-    """Runs every episode of `config` not yet in `out_dir/results.jsonl`, and returns all rows.
+def _run_local(cfg_dict, todo, sigma, workers, record) -> None:
+    if workers <= 1:
+        for key in todo:
+            record(run_one(cfg_dict, key, sigma))
+        return
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_one, cfg_dict, key, sigma) for key in todo]
+        for fut in as_completed(futures):
+            record(fut.result())
 
-    Also writes `out_dir/config.json` (a rerun with a different config into the same folder is refused, so
-    that results of two settings never mix) and, at the end, `summary.json`, `report.md` and `success.png`.
+
+def _run_ray(cfg_dict, todo, sigma, workers, record) -> None:
+    """The same episodes as Ray tasks (one CPU each). Connects to the cluster of RAY_ADDRESS, or to a Ray
+    already initialized in this process; else starts a local one with `workers` CPUs and stops it after."""
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        if os.environ.get("RAY_ADDRESS"):
+            ray.init()  # reads RAY_ADDRESS
+        else:
+            ray.init(num_cpus=max(1, workers), include_dashboard=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(run_one)
+        cfg_ref = ray.put(cfg_dict)
+        pending = [task.remote(cfg_ref, key, sigma) for key in todo]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                record(ray.get(ref))  # streamed: each finished episode is written as it arrives
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend: str = "local",
+             progress: bool = True, videos: bool = False) -> list[dict]:
+    """Runs every episode of `config` not yet in `out_dir/results.jsonl` and returns the config's rows.
+
+    backend: "local" (`workers` processes; 1 runs in this process) or "ray". Writes `config.json` (refusing a
+    different setting), then `summary.json`, `report.md`, `ranking.json` and the plots (`eval/report.py`); with
+    `videos`, one MP4 per method of a seed where the methods' outcomes differ (`write_videos`).
     """
     from tqdm import tqdm
 
     from rover_drake.eval.report import write_report
 
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    cfg_dict = json.loads(json.dumps(asdict(config)))
+    sigma, prm_note = prm_facts(config)
+    record_cfg = {**cfg_dict, "resolved": {"expansion_sigma": sigma, "budgets": config.budgets,
+                                           "seed_list": [config.seed_list[0], config.seed_list[-1]],
+                                           "K_rule": "N = K // 4, M = K - N", "prm": prm_note,
+                                           "oracle_consensus_expansion": "random (Gaussian), same sigma"}}
     cfg_path = out / "config.json"
-    cfg_dict = asdict(config)
-    cfg_json = json.loads(json.dumps(cfg_dict))
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
-        changed = {k for k in set(old) | set(cfg_json)
-                   if k not in ("episodes", "conditions", "methods") and old.get(k) != cfg_json.get(k)}
+        changed = sorted(k for k in set(old) | set(record_cfg)
+                         if k not in GROWABLE + ("resolved",) and old.get(k) != record_cfg.get(k))
+        old_sigma = old.get("resolved", {}).get("expansion_sigma")
+        if old_sigma is not None and old_sigma != sigma:
+            changed.append("resolved.expansion_sigma")
         if changed:
-            raise ValueError(f"{out} holds results of another setting ({sorted(changed)} differ); "
-                             "use a new --out folder")
-    cfg_path.write_text(json.dumps(cfg_json, indent=2))
+            raise ValueError(f"{out} holds results of another setting ({changed} differ); use a new --out folder")
+    cfg_path.write_text(json.dumps(record_cfg, indent=2))
     results_path = out / "results.jsonl"
-    rows = load_results(results_path)
-    done = {_key(r) for r in rows}
-    todo = [k for k in episode_keys(config) if (k[0], config.task, k[1], k[2]) not in done]
-    bar = tqdm(total=len(todo), desc=f"eval {config.task}", unit="ep", disable=not progress)
+    keys = episode_keys(config)
+    wanted = set(keys)
+    rows = [r for r in load_results(results_path) if row_key(r) in wanted]
+    done = {row_key(r) for r in rows}
+    todo = [k for k in keys if k not in done]
+    bar = tqdm(total=len(todo), desc="eval", unit="ep", disable=not progress)
+    # a torn last line (a killed run) must not glue onto the next record
+    needs_newline = results_path.is_file() and results_path.stat().st_size > 0 and \
+        not results_path.read_bytes().endswith(b"\n")
     with results_path.open("a") as f:
+        if needs_newline:
+            f.write("\n")
+
         def record(row: dict) -> None:
             f.write(json.dumps(row) + "\n")
             f.flush()
             os.fsync(f.fileno())
             rows.append(row)
             bar.update(1)
-            bar.set_postfix_str(f"{row['method']} {row['condition']} seed {row['seed']}: "
-                                f"{'ok' if row['success'] else 'fail'}")
+            bar.set_postfix_str(f"{row['method']} {row['task']}/{row['condition']} K={row['N'] + row['M']} "
+                                f"seed {row['seed']}: {'ok' if row['success'] else 'fail'}")
 
-        if workers <= 1:
-            for method, cond, seed in todo:
-                record(run_one(cfg_dict, method, cond, seed))
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(run_one, cfg_dict, method, cond, seed) for method, cond, seed in todo]
-                for fut in as_completed(futures):
-                    record(fut.result())
+        (_run_ray if backend == "ray" else _run_local)(cfg_dict, todo, sigma, workers, record)
     bar.close()
-    write_report(rows, out)
+    write_report(rows, out, methods=config.methods)
+    if videos:
+        write_videos(config, rows, out, sigma)
     return rows
 
 
+def pick_video_seed(rows: list[dict], budget: tuple[int, int]) -> tuple | None:
+    """(task, condition, seed) where the methods' outcomes differ at `budget` (base at its own), preferring one
+    where rover_dg succeeds and base fails; None when they agree everywhere."""
+    groups: dict[tuple, dict] = {}
+    for r in rows:
+        if r["method"] == "base" or (int(r["N"]), int(r["M"])) == tuple(budget):
+            groups.setdefault((r["task"], r["condition"], int(r["seed"])), {})[r["method"]] = bool(r["success"])
+    differing = [k for k, v in groups.items() if len(set(v.values())) > 1]
+    if not differing:
+        return None
+    best = [k for k in differing if groups[k].get("rover_dg") and groups[k].get("base") is False]
+    return (best or differing)[0]
+
+
+def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float) -> dict:
+    """Reruns one seed where the methods differ (at the largest budget), once per method, recording both
+    cameras into `video_<method>.mp4`; `videos.json` says which seed and whether each rerun reproduced its row."""
+    budget = max(config.budgets, key=lambda b: b[0] + b[1])
+    pick = pick_video_seed(rows, budget)
+    info: dict = {"budget": list(budget)}
+    if pick is None:
+        info["note"] = "no seed where the methods' outcomes differ; no videos written"
+    else:
+        task, cond, seed = pick
+        info.update(task=task, condition=cond, seed=seed, videos={})
+        by_method = {r["method"]: r for r in rows if (r["task"], r["condition"], int(r["seed"])) == pick
+                     and (r["method"] == "base" or (int(r["N"]), int(r["M"])) == tuple(budget))}
+        cfg_dict = json.loads(json.dumps(asdict(config)))
+        for method in config.methods:
+            n, m = (1, 0) if method == "base" else budget
+            path = Path(out) / f"video_{method}.mp4"
+            again = run_one(cfg_dict, (task, cond, method, n, m, seed), sigma, video=str(path))
+            recorded = by_method.get(method, {}).get("success")
+            info["videos"][method] = {"file": path.name, "success": again["success"],
+                                      "reproduces_row": recorded is None or recorded == again["success"]}
+    (Path(out) / "videos.json").write_text(json.dumps(info, indent=2))
+    return info
+
+
 def add_arguments(p) -> None:
-    p.add_argument("--task", default="pick_place")
-    p.add_argument("--conditions", nargs="+", default=["seen"])
-    p.add_argument("--episodes", type=int, default=10, help="episodes per condition and method")
-    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i, the same scene for every method")
-    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=tuple(METHODS))
-    p.add_argument("--N", type=int, default=8)
-    p.add_argument("--M", type=int, default=24)
+    p.add_argument("--tasks", nargs="+", default=None,
+                   help="task or task/condition names (default: all seven task-conditions)")
+    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    p.add_argument("--K", type=int, nargs="+", default=None,
+                   help="candidate budgets for a compute sweep (multiples of 4): N = K/4 proposals, M = K - N "
+                        "expansions (K=32: N=8, M=24); without --K, --N and --M are used")
+    p.add_argument("--N", type=int, default=8, help="policy proposals per tick (without --K)")
+    p.add_argument("--M", type=int, default=24, help="expansions per tick (without --K)")
+    p.add_argument("--seeds", default="eval", help="named scene-seed range: train, val or eval")
+    p.add_argument("--seed-offset", type=int, default=0, help="skip this many seeds of the range")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per task-condition, method and K")
+    p.add_argument("--policy", choices=("dp", "scripted"), default=None,
+                   help="base policy (default: dp where models/checkpoints/dp exists, else scripted)")
+    p.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy checkpoint folder (--policy dp)")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
-    p.add_argument("--max-steps", type=int, default=None)
-    p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
+    p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
+    p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)),
+                   help="local worker processes (with --ray and no RAY_ADDRESS: the local Ray's CPUs)")
+    p.add_argument("--ray", action="store_true",
+                   help="run the episodes as Ray tasks (also when RAY_ADDRESS is set); needs the `dist` extra")
+    p.add_argument("--videos", action="store_true",
+                   help="after the run, rerun one seed where the methods differ and write video_<method>.mp4")
     p.add_argument("--out", required=True, help="results folder (rerun to resume)")
 
 
+def config_from_args(args) -> EvalConfig:
+    return EvalConfig(tasks=tuple(args.tasks or ()), methods=tuple(args.methods), K=tuple(args.K or ()), N=args.N,
+                      M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
+                      policy=args.policy, policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
+                      alpha_deg=args.alpha, expansion_sigma=args.expansion_sigma, prm=args.prm,
+                      max_steps=args.max_steps)
+
+
 def run(args) -> int:
-    config = EvalConfig(task=args.task, conditions=tuple(args.conditions), episodes=args.episodes, seed=args.seed,
-                        methods=tuple(args.methods), N=args.N, M=args.M, alpha_deg=args.alpha,
-                        expansion_sigma=args.expansion_sigma, pose_noise=args.pose_noise, prm=args.prm,
-                        max_steps=args.max_steps)
-    rows = evaluate(config, args.out, workers=args.workers)
+    config = config_from_args(args)
+    backend = "ray" if (args.ray or os.environ.get("RAY_ADDRESS")) else "local"
+    rows = evaluate(config, args.out, workers=args.workers, backend=backend, videos=args.videos)
     print((Path(args.out) / "report.md").read_text())
     return 0 if rows else 1
