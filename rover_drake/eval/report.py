@@ -210,8 +210,8 @@ def _plot_success(summary: list[dict], path: Path) -> None:
                 continue
             xs.append(j + (i - (len(methods) - 1) / 2) * width)
             ys.append(100 * s["success_rate"])
-            lo.append(100 * (s["success_rate"] - s["ci_low"]))
-            hi.append(100 * (s["ci_high"] - s["success_rate"]))
+            lo.append(max(0.0, 100 * (s["success_rate"] - s["ci_low"])))  # >= 0 (rounding at 0 % / 100 %)
+            hi.append(max(0.0, 100 * (s["ci_high"] - s["success_rate"])))
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=METHOD_LABELS.get(x, x))
     ax.set_xticks(range(len(cells)), [f"{t}\n{c}" for t, c in cells], fontsize=7)
     ax.set_ylabel("success (%)")
@@ -243,8 +243,8 @@ def _plot_vs_k(summary: list[dict], path: Path) -> None:
                 continue
             ks.append(sum(b))
             ys.append(100 * avg["success_rate"])
-            lo.append(100 * (avg["success_rate"] - avg["ci_low"]))
-            hi.append(100 * (avg["ci_high"] - avg["success_rate"]))
+            lo.append(max(0.0, 100 * (avg["success_rate"] - avg["ci_low"])))
+            hi.append(max(0.0, 100 * (avg["ci_high"] - avg["success_rate"])))
         color, fmt = styles.get(x, (None, "-"))
         ax.errorbar(ks, ys, yerr=[lo, hi], fmt=fmt, color=color, capsize=2, label=METHOD_LABELS.get(x, x))
     base = average([s for s in summary if s["method"] == "base"])

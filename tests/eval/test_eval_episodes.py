@@ -1,0 +1,106 @@
+"""The evaluation end to end on the scripted policy and a tiny PRM, a few ticks per episode: every method writes
+its row, a torn line is rerun, a changed setting is refused, a learned policy's loop carries the privileged
+observation, videos are written."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rover_drake.eval.runner import METHODS, EvalConfig, evaluate, load_results, row_key, write_videos
+from rover_drake.cli import build_parser
+from rover_drake.eval.runner import config_from_args
+
+ROW_FIELDS = ("task", "condition", "method", "policy", "N", "M", "seed", "success", "steps", "tick_ms", "counters")
+
+
+def _config(prm, **kw):
+    base = dict(tasks=("pick_place/seen",), K=(8,), episodes=1, policy="scripted", prm=prm, max_steps=3)
+    base.update(kw)
+    return EvalConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, tiny_prm_dir):
+    out = tmp_path_factory.mktemp("eval")
+    rows = evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)
+    return out, rows
+
+
+def test_every_method_writes_a_row(run_dir):
+    out, rows = run_dir
+    assert sorted(r["method"] for r in rows) == sorted(METHODS)
+    for r in rows:
+        assert all(k in r for k in ROW_FIELDS), r
+        assert r["steps"] == 3 and r["policy"] == "scripted" and r["seed"] == 100000
+        assert (r["N"], r["M"]) == ((1, 0) if r["method"] == "base" else (2, 6))
+    by = {r["method"]: r for r in rows}
+    assert by["rover_dg"]["mode"] == "dg" and by["oracle"]["mode"] == by["consensus"]["mode"] == "random"
+    assert by["rover_dg"]["ranking"]["ticks"] == 3 and "ranking" not in by["oracle"]
+    assert by["oracle"]["prm"].startswith("oracle") and by["base"]["prm"] == "none"
+    assert len(load_results(out / "results.jsonl")) == 5
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["resolved"]["budgets"] == [[2, 6]] and cfg["resolved"]["expansion_sigma"] == 0.1
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary) == 5 and "| **Avg.** |" in (out / "report.md").read_text()
+
+
+def test_a_torn_line_is_rerun_and_a_changed_setting_refused(run_dir, tiny_prm_dir):
+    out, rows = run_dir
+    path = out / "results.jsonl"
+    lines = path.read_text().splitlines()
+    torn = json.loads(lines[-1])
+    path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][: len(lines[-1]) // 2])  # a killed write
+    again = evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)
+    assert sorted(map(row_key, again)) == sorted(map(row_key, rows))
+    rerun = next(r for r in again if row_key(r) == row_key(torn))
+    assert rerun["success"] == torn["success"] and rerun["steps"] == torn["steps"]
+    assert len(load_results(path)) == 5  # the torn half line is skipped, the rerun appended on its own line
+    # nothing left to do: no episode runs, the report is rewritten
+    assert len(evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)) == 5
+    with pytest.raises(ValueError, match="pose_noise"):
+        evaluate(_config(tiny_prm_dir, pose_noise=0.5), out, progress=False)
+
+
+def test_cli_builds_the_config():
+    args = build_parser().parse_args(["eval", "--tasks", "push_button", "stack_bowls/seen", "--K", "8", "32",
+                                      "--methods", "base", "oracle", "--seeds", "val", "--episodes", "3",
+                                      "--policy", "scripted", "--out", "x"])
+    cfg = config_from_args(args)
+    assert cfg.tasks == ("push_button/seen", "push_button/unseen_position", "stack_bowls/seen")
+    assert cfg.budgets == [(2, 6), (8, 24)] and cfg.seed_list == [50000, 50001, 50002]
+    assert len(config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--out", "x"])).tasks) == 7
+
+
+class _Learned:
+    """A stand-in learned policy: no `expert`, zero actions."""
+
+    frame = "world"
+    chunk_length = 1
+
+    def predict_action(self, obs, n, rng):
+        return np.zeros((n, 7))
+
+
+def test_a_learned_policy_loop_carries_the_privileged_observation():
+    from rover_drake.rollout.settings import LoopSettings, make_loop
+
+    plain, _ = make_loop(LoopSettings(policy="scripted", rover=False), scene_seed=1, policy=_Learned())
+    priv, _ = make_loop(LoopSettings(policy="scripted", rover=False, privileged=True), scene_seed=1,
+                        policy=_Learned())
+    assert plain.privileged_system is None and priv.privileged_system is not None
+    obs = priv.diagram.GetOutputPort("observation").Eval(priv.create_context(1))
+    assert obs["privileged"]["scene"] is priv.scene
+
+
+def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir):
+    cfg = _config(tiny_prm_dir, methods=("base", "oracle"), max_steps=2)
+    rows = [{"task": "pick_place", "condition": "seen", "method": "base", "N": 1, "M": 0, "seed": 100000,
+             "success": False},
+            {"task": "pick_place", "condition": "seen", "method": "oracle", "N": 2, "M": 6, "seed": 100000,
+             "success": True}]
+    info = write_videos(cfg, rows, tmp_path, sigma=0.1)
+    assert info["seed"] == 100000 and set(info["videos"]) == {"base", "oracle"}
+    for m in ("base", "oracle"):
+        assert (tmp_path / f"video_{m}.mp4").stat().st_size > 1000
+    assert json.loads((tmp_path / "videos.json").read_text())["task"] == "pick_place"

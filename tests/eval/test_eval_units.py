@@ -1,0 +1,150 @@
+"""The evaluation's pure parts: the K rule, cells, the oracle / consensus scorers through rover_select, ranking
+statistics, the summary rows and Wilson bounds, the report's tables and plots."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rover_drake.eval.report import SUMMARY_KEYS, markdown_tables, summarize, wilson_interval, write_report
+from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, pick_video_seed
+from rover_drake.eval.selectors import ConsensusScorer, OracleScorer, pose_distance, rankdata, spearman
+from rover_drake.tasks import task_conditions
+from rover_drake.tts import TtsConfig, rover_select
+
+
+def test_k_maps_to_n_and_m_at_one_to_three():
+    assert k_to_nm(32) == (8, 24)  # the default budget
+    assert [k_to_nm(k) for k in (8, 16, 64)] == [(2, 6), (4, 12), (16, 48)]
+    for bad in (0, 2, 30, 7.5):
+        with pytest.raises(ValueError, match="multiple of 4"):
+            k_to_nm(bad)
+    assert EvalConfig(K=(8, 32), policy="scripted").budgets == [(2, 6), (8, 24)]
+    assert EvalConfig(N=3, M=5, policy="scripted").budgets == [(3, 5)]
+
+
+def test_cells_default_to_the_seven_task_conditions():
+    assert len(parse_cells(())) == 7 == len(task_conditions())
+    assert parse_cells(["pick_place"]) == ("pick_place/seen", "pick_place/unseen_object", "pick_place/unseen_position")
+    assert parse_cells(["push_button/unseen_position", "push_button/unseen_position"]) == ("push_button/unseen_position",)
+    with pytest.raises(ValueError):
+        parse_cells(["push_button/unseen_object"])  # not a condition of that task
+    with pytest.raises(ValueError):
+        parse_cells(["fly"])
+    with pytest.raises(ValueError, match="method"):
+        EvalConfig(methods=("greedy",), policy="scripted")
+    with pytest.raises(ValueError, match="range"):
+        EvalConfig(seeds="test", policy="scripted")
+
+
+def test_episode_keys_share_seeds_and_run_base_once_per_scene():
+    cfg = EvalConfig(tasks=("pick_place/seen",), K=(8, 16), episodes=2, methods=("base", "oracle"), policy="scripted")
+    keys = episode_keys(cfg)
+    assert ("pick_place", "seen", "base", 1, 0, 100000) in keys and ("pick_place", "seen", "oracle", 2, 6, 100001) in keys
+    assert len(keys) == 2 * (1 + 2)
+    assert {k[-1] for k in keys} == {100000, 100001}  # the eval range
+
+
+class _FixedExpert:
+    def __init__(self, action):
+        self.action = np.asarray(action, dtype=np.float64)
+
+    def expert_action(self, scene, obs):
+        return self.action
+
+
+def test_oracle_scores_pick_the_candidate_nearest_to_the_expert():
+    rng = np.random.default_rng(0)
+    expert = np.r_[rng.uniform(-0.5, 0.5, 6), 1.0]
+    oracle = OracleScorer(_FixedExpert(expert))
+    cache = oracle.pre_encode({"privileged": {"scene": object()}})
+    cands = np.c_[rng.uniform(-1, 1, (40, 6)), np.ones(40)]
+    rewards, dirs = oracle.score(cache, cands)
+    assert int(np.argmax(rewards)) == int(np.argmin(np.linalg.norm(cands[:, :6] - expert[:6], axis=1)))
+    assert dirs.shape == (40, 6)
+    # through Algorithm 1's code path: N proposals + M Gaussian expansions, the nearest one executes
+    props = np.c_[expert[:6] + rng.normal(0, 0.3, (4, 6)), np.ones(4)]
+    res = rover_select(props, lambda c: oracle.score(cache, c), TtsConfig(4, 12, mode="random"), rng)
+    d = pose_distance(res.candidates, expert)
+    assert len(res.candidates) == 16 and res.chosen == int(np.argmin(d))
+    with pytest.raises(ValueError, match="privileged"):
+        oracle.pre_encode({})
+
+
+def test_consensus_picks_the_candidate_nearest_to_the_proposal_mean():
+    rng = np.random.default_rng(1)
+    props = np.c_[rng.normal(0, 0.4, (4, 6)), -np.ones(4)]
+    res = rover_select(props, lambda c: ConsensusScorer(4).score(None, c), TtsConfig(4, 12, mode="random"), rng)
+    mean = res.candidates[:4, :6].mean(axis=0)  # the proposals come first (clipped as scored)
+    assert res.chosen == int(np.argmin(np.linalg.norm(res.candidates[:, :6] - mean, axis=1)))
+
+
+def test_spearman_and_ranks():
+    assert list(rankdata([3.0, 1.0, 2.0, 2.0])) == [3.0, 0.0, 1.5, 1.5]
+    x = np.arange(10.0)
+    assert spearman(x, x ** 3) == pytest.approx(1.0)
+    assert spearman(x, -x) == pytest.approx(-1.0)
+    assert np.isnan(spearman(x, np.ones(10)))
+
+
+def _row(task, cond, method, seed, success, n=8, m=24, ranking=None):
+    r = {"task": task, "condition": cond, "method": method, "policy": "scripted", "N": 1 if method == "base" else n,
+         "M": 0 if method == "base" else m, "seed": seed, "success": success, "steps": 10, "tick_ms": {"total": 5.0},
+         "counters": {}}
+    if ranking:
+        r["ranking"] = ranking
+    return r
+
+
+def test_summary_rows_and_wilson_bounds():
+    lo, hi = wilson_interval(7, 10)
+    assert lo < 0.7 < hi and (round(lo, 3), round(hi, 3)) == (0.397, 0.892)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    assert wilson_interval(10, 10)[1] == pytest.approx(1.0) and wilson_interval(0, 10)[0] == 0.0
+    rows = [_row("pick_place", "seen", "base", s, s % 2 == 0) for s in range(4)]
+    rows += [_row("pick_place", "seen", "rover_dg", s, True) for s in range(4)]
+    summary = summarize(rows)
+    assert [tuple(s) for s in summary] == [SUMMARY_KEYS] * 2
+    base = next(s for s in summary if s["method"] == "base")
+    assert (base["N"], base["M"], base["episodes"], base["successes"], base["success_rate"]) == (1, 0, 4, 2, 0.5)
+    assert (base["ci_low"], base["ci_high"]) == pytest.approx(wilson_interval(2, 4))
+
+
+def test_report_has_the_avg_row_paper_layout_and_plots(tmp_path):
+    rank = {"ticks": 10, "top1_oracle": 0.3, "spearman": 0.4, "chosen_dist": 0.2, "oracle_dist": 0.1,
+            "first_dist": 0.3}
+    rows = []
+    for cell in (("pick_place", "seen"), ("stack_bowls", "unseen_position")):
+        for s in range(3):
+            rows.append(_row(*cell, "base", s, s == 0))
+            for n, m in ((2, 6), (8, 24)):
+                rows.append(_row(*cell, "rover_dg", s, s < 2, n, m, rank))
+                rows.append(_row(*cell, "rover_random", s, s < 1, n, m, rank))
+                rows.append(_row(*cell, "oracle", s, True, n, m))
+    table = markdown_tables(summarize(rows))
+    assert table.count("| **Avg.** |") == 2  # one per budget
+    assert "## K = 32 (N = 8, M = 24" in table and "## K = 8 (N = 2, M = 6" in table
+    avg = next(line for line in table.splitlines() if line.startswith("| **Avg.**"))
+    assert "33.3% [" in avg and "(2/6)" in avg  # base: 1/3 in each cell
+    assert "| Method | pick_place seen | stack_bowls unseen_position | Avg. |" in table
+    assert "| RoVer DG | 67% | 67% | 66.7% |" in table
+    write_report(rows, tmp_path)
+    for name in ("success.png", "success_vs_k.png", "ranking.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert isinstance(summary, list) and len(summary) == 2 * (1 + 3 * 2)
+    ranking = json.loads((tmp_path / "ranking.json").read_text())
+    assert {r["method"] for r in ranking} == {"rover_dg", "rover_random"}
+    assert "Avg." in (tmp_path / "report.md").read_text()
+    one = tmp_path / "one"
+    one.mkdir()
+    write_report([r for r in rows if r["N"] + r["M"] in (1, 32)], one)
+    assert (one / "success.png").is_file() and not (one / "success_vs_k.png").exists()  # one budget: no K plot
+
+
+def test_video_seed_is_one_where_the_methods_differ():
+    rows = [_row("pick_place", "seen", "base", 0, True), _row("pick_place", "seen", "rover_dg", 0, True),
+            _row("pick_place", "seen", "base", 1, False), _row("pick_place", "seen", "rover_dg", 1, True),
+            _row("pick_place", "seen", "rover_dg", 2, False, 2, 6), _row("pick_place", "seen", "base", 2, True)]
+    assert pick_video_seed(rows, (8, 24)) == ("pick_place", "seen", 1)
+    assert pick_video_seed(rows[:2], (8, 24)) is None
