@@ -272,8 +272,8 @@ def _plot_ranking(ranking: list[dict], path: Path) -> None:
     methods = _order(e["method"] for e in es)
     width = 0.8 / max(len(methods), 1)
     fig, axes = plt.subplots(1, 2, figsize=(2.5 + 2.0 * len(tasks), 3.2))
-    for ax, key, title in ((axes[0], "top1_oracle", "PRM choice = oracle choice"),
-                           (axes[1], "spearman", "Spearman(reward, -dist to expert)")):
+    for ax, key, title in ((axes[0], "top1_oracle", "PRM choice = oracle's"),
+                           (axes[1], "spearman", "Spearman(reward,\n-dist to expert)")):
         for i, x in enumerate(methods):
             vals = [next((e[key] for e in es if e["task"] == t and e["method"] == x), None) for t in tasks]
             xs = [j + (i - (len(methods) - 1) / 2) * width for j in range(len(tasks))]
