@@ -1,5 +1,6 @@
 """The cached scorer's inner loop: the three suffix tokens of K candidates through every layer against the
-prefix keys and values of `pre_encode`, in fp32 or bf16, and the low-precision copies it runs on.
+prefix keys and values of `pre_encode`, in fp32 (`score_suffix_fp32`) or bf16 (`score_suffix`), and the
+low-precision copies it runs on.
 
 `RoVerPrm.pre_encode` and `RoVerPrm.score` call these; the `model` argument is the model.
 """
@@ -30,10 +31,13 @@ def lowp_twin(model, dtype: torch.dtype):
     model._twin_cache = {dtype: (version, twin)}
     return twin
 
-def suffix_weights(model, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
-    """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates)."""
+def suffix_weights(model, dtype: torch.dtype, prescale_q: bool = False) -> list[tuple[torch.Tensor, ...]]:
+    """Per-layer weights for the cached scorer, in `dtype` (low-precision copies refreshed after updates).
+
+    `prescale_q`: the query rows of the QKV weight and bias multiplied by 1/sqrt(head_dim) (the fp32 path's
+    attention then needs no scaling pass)."""
     version = model._weights_version()
-    key = (dtype, model.device)
+    key = (dtype, model.device, prescale_q)
     hit = model._lowp_weights.get(key)
     if hit is not None and hit[0] == version:
         return hit[1]
@@ -44,9 +48,64 @@ def suffix_weights(model, dtype: torch.dtype) -> list[tuple[torch.Tensor, ...]]:
                                                blk.c_proj.bias, blk.c_fc.weight, blk.c_fc.bias,
                                                blk.mlp_proj.weight, blk.mlp_proj.bias)]
         norms = [t.detach() for t in (blk.ln_1.weight, blk.ln_1.bias, blk.ln_2.weight, blk.ln_2.bias)]
+        if prescale_q:
+            hsz = blk.c_proj.weight.shape[0]
+            scale = 1.0 / math.sqrt(hsz // model.config.num_heads)
+            mats[0], mats[1] = mats[0].clone(), mats[1].clone()
+            mats[0][:hsz] *= scale
+            mats[1][:hsz] *= scale
         layers.append((norms[0], norms[1], mats[0], mats[1], mats[2], mats[3], norms[2], norms[3], *mats[4:]))
-    model._lowp_weights = {key: (version, layers)}
+    kept = {k: v for k, v in model._lowp_weights.items() if v[0] == version and k != key}
+    model._lowp_weights = {**kept, key: (version, layers)}
     return layers
+
+
+def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,
+                      qkv0: torch.Tensor) -> torch.Tensor:
+    """fp32 twin of `score_suffix` laid out for the CPU: act [N, H] -> query hiddens [N, 2, H].
+
+    `weights` from `suffix_weights(model, torch.float32, prescale_q=True)`. Everything stays in the QKV GEMM's
+    natural [N, token, head, d] layout: the prefix scores are one strided bmm per layer (no copy of the queries),
+    prefix and suffix scores share one buffer and one softmax, and the head merge is fused into the
+    multiply-adds of the 3 suffix values. Matches the full forward to < 1e-5 (tests/prm/test_prm_model.py).
+    """
+    cfg = model.config
+    n, hsz = act.shape
+    nh = cfg.num_heads
+    hd = hsz // nh
+    eps = model.blocks[0].ln_1.eps
+    last = len(weights) - 1
+    p = keys.shape[2]
+    qkv0 = qkv0.clone()
+    qkv0[:, :hsz] *= 1.0 / math.sqrt(hd)  # the weights' query rows are prescaled; so must layer 0's queries be
+    x = None  # [N, r, H] residual stream
+    for li, (l1w, l1b, wqkv, bqkv, wo, bo, l2w, l2b, wfc, bfc, wpr, bpr) in enumerate(weights):
+        if li == 0:
+            qkv = act.new_empty(n, 3, 3 * hsz)
+            torch.addmm(bqkv, F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv.t(), out=qkv[:, 0])
+            qkv[:, 1:] = qkv0
+            x = torch.cat([act.unsqueeze(1), model._query_embeds(act.dtype).unsqueeze(0).expand(n, 2, hsz)], 1)
+        else:
+            qkv = F.linear(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
+        qkv = qkv.view(n, 3, 3, nh, hd)
+        lo = 1 if li == last else 0  # last layer: the action's output is unused
+        r = 3 - lo
+        q = qkv[:, lo:, 0]  # [N, r, nh, hd], scaled
+        k_s, v_s = qkv[:, :, 1], qkv[:, :, 2]  # [N, 3, nh, hd]
+        s = act.new_empty(nh, n, r, p + 3)  # scores: prefix keys, then the 3 suffix keys
+        s[..., :p] = torch.bmm(q.reshape(n * r, nh, hd).transpose(0, 1), keys[li].transpose(1, 2)).view(nh, n, r, p)
+        s_s = (q.unsqueeze(2) * k_s.unsqueeze(1)).sum(-1)  # [N, r, 3, nh]: elementwise beats N x heads tiny GEMMs
+        torch.add(s_s.permute(3, 0, 1, 2), causal_bias(r, s.dtype, s.device), out=s[..., p:])
+        a = torch.softmax(s, -1)
+        o_p = torch.bmm(a.view(nh, n * r, p + 3)[..., :p], values[li]).view(nh, n, r, hd).permute(1, 2, 0, 3)
+        a_s = a[..., p:].permute(1, 2, 0, 3)  # [N, r, nh, 3]
+        o = act.new_empty(n, r, nh, hd)  # heads merged: [N, r, H] once viewed
+        torch.addcmul(o_p, a_s[..., 0:1], v_s[:, 0:1], out=o)
+        o.addcmul_(a_s[..., 1:2], v_s[:, 1:2]).addcmul_(a_s[..., 2:3], v_s[:, 2:3])
+        x = torch.addmm(bo, o.view(n * r, hsz), wo.t()).view(n, r, hsz).add_(x[:, lo:])
+        hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps), wfc, bfc))
+        x = torch.addmm(bpr, hmid.view(n * r, -1), wpr.t()).view(n, r, hsz).add_(x)
+    return x
 
 
 def score_suffix(model, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,

@@ -26,7 +26,7 @@ from .checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_fold
 from .configuration_prm import CAMERAS, PrmConfig
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
-from .cached_scoring import lowp_twin, score_suffix, suffix_weights
+from .cached_scoring import lowp_twin, score_suffix, score_suffix_fp32, suffix_weights
 from .resampler import PerceiverResampler
 
 
@@ -448,7 +448,9 @@ class RoVerPrm(nn.Module):
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         if dtype not in (torch.float32, torch.bfloat16):
             raise ValueError(f"score dtype must be torch.float32 or torch.bfloat16, got {dtype}")
-        weights = suffix_weights(self, dtype)
+        fp32 = dtype == torch.float32
+        weights = suffix_weights(self, dtype, prescale_q=fp32)
+        suffix = score_suffix_fp32 if fp32 else score_suffix
         # bf16: matmuls and attention in bf16, the residual stream and LayerNorms in fp32
         keys, values, qkv0 = cache.as_dtype(dtype)
         rewards, dirs = [], []
@@ -457,7 +459,7 @@ class RoVerPrm(nn.Module):
         for start in range(0, a.shape[0], chunk_size):
             tok = self.amplifier(self.action_embed(a[start:start + chunk_size]))
             tok = self.embed_ln(tok + pos_a)
-            hid = score_suffix(self, tok, weights, keys, values, qkv0)
+            hid = suffix(self, tok, weights, keys, values, qkv0)
             hid = F.layer_norm(hid, (hid.shape[-1],), self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
             r, d = self._heads(hid[:, 0], hid[:, 1])
             rewards.append(r)

@@ -157,3 +157,20 @@ def test_amplifier_and_heads_have_the_papers_shapes(tiny_model, tiny_config):
     r, d = tiny_model._heads(x, x)
     assert r.shape == (5,) and d.shape == (5, 6)
     assert torch.allclose(d.norm(dim=-1), torch.ones(5), atol=1e-5)
+
+
+def test_cached_fp32_path_single_layer_matches_uncached(tiny_config):
+    """A one-layer model: layer 0 is also the last (prescaled layer-0 queries, action row dropped)."""
+    import dataclasses
+
+    from prm_helpers import sharpen
+
+    torch.manual_seed(1)
+    model = sharpen(RoVerPrm(dataclasses.replace(tiny_config, num_layers=1), device="cpu")).eval()
+    obs = make_obs(tiny_config, seed=3)
+    acts = _actions(7)
+    r, d = model.score(model.pre_encode(obs), acts, chunk_size=3)
+    r_full, d_full = score_no_cache(model, obs, acts)
+    assert r.std() > 0.01
+    assert (r - r_full).abs().max() < 1e-5
+    assert (d - d_full).abs().max() < 1e-5
