@@ -13,6 +13,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+# keys added to EvalConfig later: a results folder written before them ran with these values
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32"}  # before the dtype setting, everything was fp32
 # method -> (RoVer on, expansion mode)
 METHODS = {"base": (False, "dg"), "rover_dg": (True, "dg"), "rover_random": (True, "random")}
 
@@ -34,9 +36,13 @@ class EvalConfig:
     pose_noise: float = 0.3
     prm: str | None = None  # a checkpoint folder; None: the shipped default (or an untrained PRM, said so)
     max_steps: int | None = None
+    dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
 
     def __post_init__(self) -> None:
+        from rover_drake.prm.precision import check_dtype_name
         from rover_drake.tasks import get_task
+
+        check_dtype_name(self.dtype)
 
         task = get_task(self.task)  # raises on an unknown name, listing the known ones
         for c in self.conditions:
@@ -83,7 +89,7 @@ def loop_settings(cfg: EvalConfig, method: str, condition: str):
     rover, mode = METHODS[method]
     return LoopSettings(task=cfg.task, condition=condition, pose_noise=cfg.pose_noise, rover=rover, N=cfg.N,
                         M=cfg.M, mode=mode, alpha_deg=cfg.alpha_deg, expansion_sigma=cfg.expansion_sigma,
-                        prm=cfg.prm)
+                        prm=cfg.prm, prm_dtype=cfg.dtype)
 
 
 def run_one(config_dict: dict, method: str, condition: str, seed: int) -> dict:
@@ -120,7 +126,8 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, progress
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
         changed = {k for k in set(old) | set(cfg_json)
-                   if k not in ("episodes", "conditions", "methods") and old.get(k) != cfg_json.get(k)}
+                   if k not in ("episodes", "conditions", "methods")
+                   and old.get(k, DEFAULTS_OF_NEWER_KEYS.get(k)) != cfg_json.get(k)}
         if changed:
             raise ValueError(f"{out} holds results of another setting ({sorted(changed)} differ); "
                              "use a new --out folder")
@@ -167,6 +174,9 @@ def add_arguments(p) -> None:
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
     p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="PRM scoring dtype (auto: bf16 only where the CPU has it natively or on CUDA, else fp32); "
+                        "each worker process runs 1 torch thread")
     p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)))
     p.add_argument("--out", required=True, help="results folder (rerun to resume)")
 
@@ -175,7 +185,7 @@ def run(args) -> int:
     config = EvalConfig(task=args.task, conditions=tuple(args.conditions), episodes=args.episodes, seed=args.seed,
                         methods=tuple(args.methods), N=args.N, M=args.M, alpha_deg=args.alpha,
                         expansion_sigma=args.expansion_sigma, pose_noise=args.pose_noise, prm=args.prm,
-                        max_steps=args.max_steps)
+                        max_steps=args.max_steps, dtype=args.dtype)
     rows = evaluate(config, args.out, workers=args.workers)
     print((Path(args.out) / "report.md").read_text())
     return 0 if rows else 1

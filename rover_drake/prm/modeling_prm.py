@@ -26,6 +26,7 @@ from .checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_fold
 from .configuration_prm import CAMERAS, PrmConfig
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
+from .precision import check_dtype_name, resolve_dtype
 from .cached_scoring import lowp_twin, score_suffix, score_suffix_fp32, suffix_weights
 from .resampler import PerceiverResampler
 
@@ -134,7 +135,10 @@ def validate_actions(actions: Any, batch_shape: tuple[int, ...] | None = None, n
 class RoVerPrm(nn.Module):
     """RoVer's process reward model R_phi(h, a) -> (reward r, unit direction u_hat in the 6-D pose subspace)."""
 
-    def __init__(self, config: PrmConfig | None = None, device: str | torch.device | None = None):
+    def __init__(self, config: PrmConfig | None = None, device: str | torch.device | None = None,
+                 dtype: str | torch.dtype = "auto"):
+        """`dtype`: what `pre_encode` / `score` run in when their caller passes none: "auto" (bf16 where it is
+        native, else fp32; see `rover_drake.prm.precision`), "fp32" (exact) or "bf16"."""
         super().__init__()
         cfg = config or PrmConfig.preset("small")
         cfg.validate()
@@ -180,6 +184,7 @@ class RoVerPrm(nn.Module):
         self._lowp_weights: dict = {}
         self._text_cache: dict = {}
         self._twin_cache: dict = {}
+        self.set_dtype(dtype)
         self.to(device if device is not None else default_device())
 
     @staticmethod
@@ -195,6 +200,20 @@ class RoVerPrm(nn.Module):
     @property
     def device(self) -> torch.device:
         return self.wpe.weight.device
+
+    def set_dtype(self, dtype: str | torch.dtype) -> None:
+        """The default scoring dtype ("auto", "fp32", "bf16" or a torch dtype); bad names raise ValueError now."""
+        check_dtype_name(dtype)  # "auto" is resolved per device, on first use (`compute_dtype`)
+        self.prm_dtype = dtype
+        self._resolved_dtype: dict = {}
+
+    @property
+    def compute_dtype(self) -> torch.dtype:
+        """`prm_dtype` resolved for the model's device (once per device type)."""
+        dev = self.device.type
+        if dev not in self._resolved_dtype:
+            self._resolved_dtype[dev] = resolve_dtype(self.prm_dtype, self.device)
+        return self._resolved_dtype[dev]
 
     def train(self, mode: bool = True) -> "RoVerPrm":
         super().train(mode)
@@ -400,13 +419,12 @@ class RoVerPrm(nn.Module):
         return sum(p._version for p in self.parameters())
 
     @torch.inference_mode()
-    def pre_encode(self, obs: Mapping[str, Any], dtype: torch.dtype = torch.float32) -> PerceptionCache:
+    def pre_encode(self, obs: Mapping[str, Any], dtype: str | torch.dtype | None = None) -> PerceptionCache:
         """Encode one observation (unbatched dict) once per control tick; see `PerceptionCache`.
 
-        `dtype=torch.bfloat16` runs the encoders and the prefix under bf16 autocast (the fast path, paired with
-        `score(..., dtype=torch.bfloat16)`); the default fp32 is exact."""
-        if dtype not in (torch.float32, torch.bfloat16):
-            raise ValueError(f"pre_encode dtype must be torch.float32 or torch.bfloat16, got {dtype}")
+        `dtype=torch.bfloat16` runs the encoders and the prefix in a bf16 copy of the model (the fast path, paired
+        with `score(..., dtype=torch.bfloat16)`); fp32 is exact. None: the model's `compute_dtype`."""
+        dtype = self.compute_dtype if dtype is None else resolve_dtype(dtype, self.device)
         src = self if dtype == torch.float32 else lowp_twin(self, dtype)
         was_training = self.training
         self.eval()
@@ -434,20 +452,19 @@ class RoVerPrm(nn.Module):
             raise ValueError("this PerceptionCache was made before the weights changed; call pre_encode again")
 
     @torch.inference_mode()
-    def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 512,
-              dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+    def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 256,
+              dtype: str | torch.dtype | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Score K candidates against one cached observation: -> rewards [K], unit directions [K, 6].
 
         Only the action token and the two query tokens run through the layers, all K at once (in chunks of
         `chunk_size`). Eval semantics (no dropout). `dtype=torch.bfloat16` is the fast path on CPUs with
-        AVX-512-BF16 and on GPUs; fp32 matches `forward` to < 1e-5.
+        AVX-512-BF16 / AMX and on GPUs; fp32 matches `forward` to < 1e-5. None: the model's `compute_dtype`.
         """
         self._check_cache(cache)
         a = validate_actions(actions).to(self.device)
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-        if dtype not in (torch.float32, torch.bfloat16):
-            raise ValueError(f"score dtype must be torch.float32 or torch.bfloat16, got {dtype}")
+        dtype = self.compute_dtype if dtype is None else resolve_dtype(dtype, self.device)
         fp32 = dtype == torch.float32
         weights = suffix_weights(self, dtype, prescale_q=fp32)
         suffix = score_suffix_fp32 if fp32 else score_suffix
@@ -486,15 +503,17 @@ class RoVerPrm(nn.Module):
         return folder
 
     @classmethod
-    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "RoVerPrm":
-        """Load a checkpoint folder; mismatched config/weights or a corrupt file raise a clear error."""
+    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None,
+                        dtype: str | torch.dtype = "auto") -> "RoVerPrm":
+        """Load a checkpoint folder; mismatched config/weights or a corrupt file raise a clear error.
+        `dtype`: the default scoring dtype (see `__init__`)."""
         folder = Path(folder)
         if not folder.is_dir():
             raise FileNotFoundError(f"PRM checkpoint folder not found: {folder} "
                                     f"(expected a folder with {CONFIG_NAME} and {WEIGHTS_NAME})")
         config = PrmConfig.load(folder / CONFIG_NAME)
         state = load_tensors(folder / WEIGHTS_NAME)
-        model = cls(config, device="cpu")
+        model = cls(config, device="cpu", dtype=dtype)
         check_state_dict(model.state_dict(), state, str(folder / WEIGHTS_NAME))
         bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
         if bad:

@@ -30,6 +30,8 @@ class LoopSettings:
         prm: a PRM checkpoint folder; None: the shipped default (or an untrained PRM, said so in the notes).
         reselect_every_step: re-select inside a chosen chunk at every tick.
         cameras: False leaves the images out (scripted policies without RoVer only).
+        prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
+            elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
     """
 
     task: str = "pick_place"
@@ -46,9 +48,13 @@ class LoopSettings:
     prm: str | None = None
     reselect_every_step: bool = False
     cameras: bool = True
+    prm_dtype: str = "auto"
 
     def __post_init__(self) -> None:
+        from rover_drake.prm.precision import check_dtype_name
         from rover_drake.tasks import get_task
+
+        check_dtype_name(self.prm_dtype)
 
         get_task(self.task).check_condition(self.condition)
         if self.policy not in POLICIES:
@@ -73,8 +79,11 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
     from rover_drake.prm.modeling_prm import RoVerPrm
 
     if settings.prm:
-        return RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
-    return default_prm(device=device)
+        prm, what = RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
+    else:
+        prm, what = default_prm(device=device)
+    prm.set_dtype(settings.prm_dtype)
+    return prm, what
 
 
 def tts_config(settings: LoopSettings, prm: Any = None):

@@ -25,12 +25,20 @@ class PrmSystem(LeafSystem):
 
     __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
 
-    def __init__(self, prm: Any, control_period: float = 0.1) -> None:
+    def __init__(self, prm: Any, control_period: float = 0.1, dtype: Any = None) -> None:
+        """`dtype`: the PRM's scoring dtype ("auto", "fp32", "bf16"; set on the PRM with `set_dtype`, so the
+        selector's `score` calls use it too). None keeps the PRM's own setting, which for `RoVerPrm` defaults to
+        "auto": bf16 only where it is native (AVX512-BF16/AMX CPUs, CUDA), else fp32 (rover_drake/prm/precision.py).
+        """
         super().__init__()
         for name in ("pre_encode", "score"):
             if not callable(getattr(prm, name, None)):
                 raise ValueError(f"{type(prm).__name__} is not a PRM: it needs {name}() "
                                  "(pre_encode(obs) -> cache, score(cache, actions[K, 7]) -> (rewards, dirs))")
+        if dtype is not None:
+            if not callable(getattr(prm, "set_dtype", None)):
+                raise ValueError(f"PrmSystem(dtype={dtype!r}): {type(prm).__name__} has no set_dtype()")
+            prm.set_dtype(dtype)
         self._prm = prm
         self._dt = check_control_period(control_period)
         self._obs = self.DeclareAbstractInputPort("observation", AbstractValue.Make({}))

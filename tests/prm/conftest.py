@@ -14,4 +14,4 @@ def tiny_config() -> PrmConfig:
 @pytest.fixture(scope="module")
 def tiny_model(tiny_config) -> RoVerPrm:
     torch.manual_seed(0)
-    return sharpen(RoVerPrm(tiny_config, device="cpu")).eval()
+    return sharpen(RoVerPrm(tiny_config, device="cpu", dtype="fp32")).eval()  # exact scores

@@ -17,7 +17,7 @@ ACTIONS = torch.tensor([[0.1, -0.2, 0.3, 0.0, 0.1, -0.1, 1.0], [-0.3, 0.2, 0.0, 
 def _model(seed: int) -> RoVerPrm:
     torch.manual_seed(seed)
     cfg = PrmConfig.preset("tiny", image_size=32, patch_size=8)
-    return sharpen(RoVerPrm(cfg, device="cpu").eval(), seed=seed)
+    return sharpen(RoVerPrm(cfg, device="cpu", dtype="fp32").eval(), seed=seed)
 
 
 def test_text_weights_from_safetensors_change_scores_and_freeze(tmp_path):

@@ -166,7 +166,7 @@ def test_cached_fp32_path_single_layer_matches_uncached(tiny_config):
     from prm_helpers import sharpen
 
     torch.manual_seed(1)
-    model = sharpen(RoVerPrm(dataclasses.replace(tiny_config, num_layers=1), device="cpu")).eval()
+    model = sharpen(RoVerPrm(dataclasses.replace(tiny_config, num_layers=1), device="cpu", dtype="fp32")).eval()
     obs = make_obs(tiny_config, seed=3)
     acts = _actions(7)
     r, d = model.score(model.pre_encode(obs), acts, chunk_size=3)
