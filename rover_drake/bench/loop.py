@@ -4,6 +4,10 @@ Setting: the pick-and-place scene, both 128x128 cameras, 10 Hz, the scripted noi
 (the shipped checkpoint when present; speed does not depend on the weights), N=8 proposals and M=24
 direction-guided expansions. The same run then drives the base policy alone (N=1, M=0, no PRM) over the same
 number of ticks, and reports the ratios. Both runs start with a short warm-up episode that is not timed.
+
+`--threads` defaults to `rover_drake.threads.default_threads()`, the cores actually free (CPU affinity minus the
+1-minute load average, at least 1). `--dtype` (default auto) is the PRM's scoring dtype: bf16 only where it is
+native (avx512_bf16/amx_bf16 CPUs, CUDA), else fp32 (rover_drake/prm/precision.py).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from rover_drake.rollout.episode import TIMING_KEYS
 
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
-               threads: int | None = 1, warmup_steps: int = 3) -> dict[str, Any]:
+               threads: int | None = None, warmup_steps: int = 3, dtype: str = "auto") -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -30,9 +34,10 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
 
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
-    if threads is not None:
-        torch.set_num_threads(int(threads))
-    settings = LoopSettings(task=task, pose_noise=0.3, N=N, M=M, mode=mode)
+    from rover_drake.threads import default_threads
+
+    torch.set_num_threads(int(threads) if threads is not None else default_threads())
+    settings = LoopSettings(task=task, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype)
     prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
@@ -57,7 +62,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         "setting": {"task": task, "seed": seed, "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
-                    "device": str(getattr(prm, "device", "cpu"))},
+                    "device": str(getattr(prm, "device", "cpu")), "prm_dtype": dtype,
+                    "prm_dtype_chosen": str(getattr(prm, "compute_dtype", "n/a"))},
     }
 
 
@@ -69,14 +75,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--N", type=int, default=8)
     parser.add_argument("--M", type=int, default=24)
     parser.add_argument("--mode", choices=("dg", "random"), default="dg")
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch CPU threads (default 1: the loop is sequential, and with 2 OpenMP threads on a "
-                             "busy 2-core machine the PRM slows down many times over)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
+                             "2-core machine the PRM slows down many times over)")
+    parser.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto", help="PRM scoring dtype")
 
 
 def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
-                        threads=args.threads)
+                        threads=args.threads, dtype=args.dtype)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,18 @@ Three ways to score K candidates for one control tick (the paper's Table "Infere
 Times are per control tick and include the one `pre_encode` / encoding. `no_cache` costs the same per candidate
 whatever K, so it is measured at small K and extrapolated linearly beyond (flagged in the JSON); likewise
 `feature_cache` beyond `--feature-cache-max`. A large fp32 matmul measured in the same run gives the machine's peak.
+
+dtype (`--dtype`, default auto): bf16 only where it is native (CPU flags avx512_bf16 or amx_bf16, or CUDA), fp32
+elsewhere (rover_drake/prm/precision.py): on an AVX2-only CPU bf16 matmuls are emulated and hundreds of times
+slower. The JSON records the CPU capability, the native-bf16 flags found, the dtype chosen. When the chosen dtype is
+bf16, fp32 is measured beside it.
+
+threads (`--threads`, default `rover_drake.threads.default_threads()`): the cores actually free (affinity minus the
+1-minute load average), at least 1; OpenMP threads on a core another process is using slow the run many times
+over. Worker processes (eval) use 1 thread each.
+
+`fp32_peak_fraction`: the cached fp32 scorer's matmul FLOP/s at the largest K (pre_encode excluded) over the fp32
+matmul peak (best of several 2048^3 GEMMs) measured in the same run.
 """
 
 from __future__ import annotations
@@ -27,8 +39,8 @@ import torch
 from rover_drake.prm.baselines import score_feature_cache, score_no_cache
 from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.modeling_prm import RoVerPrm
-
-DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
+from rover_drake.prm.precision import DTYPE_CHOICES, describe_cpu, dtype_name, resolve_dtype
+from rover_drake.threads import available_cores, default_threads
 
 
 def cached_flops_per_candidate(cfg: PrmConfig) -> float:
@@ -44,7 +56,7 @@ def cached_flops_per_candidate(cfg: PrmConfig) -> float:
     return 2.0 * mac
 
 
-def matmul_peak_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeats: int = 3) -> float:
+def matmul_peak_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeats: int = 5) -> float:
     a, b = torch.randn(n, n).to(dtype), torch.randn(n, n).to(dtype)
     a @ b  # warm-up
     best = min(_timed(lambda: a @ b) for _ in range(repeats))
@@ -75,29 +87,33 @@ def random_observation(cfg: PrmConfig, seed: int = 0) -> dict:
             "instruction": "pick up the red block and put it in the bowl"}
 
 
-def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100, 1000, 10000), threads: int = 2,
-                  dtype: str = "bf16", no_cache_max: int = 10, feature_cache_max: int = 1000, repeats: int = 3,
-                  chunk_size: int = 512, device: str | None = None, seed: int = 0,
-                  progress: bool = True) -> dict[str, Any]:
-    """Measure the three scoring paths; returns the JSON-ready report (see module docstring)."""
-    if dtype not in DTYPES:
-        raise ValueError(f"unknown dtype {dtype!r}; expected one of {sorted(DTYPES)}")
+def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100, 1000, 10000),
+                  threads: int | None = None, dtype: str = "auto", no_cache_max: int = 10,
+                  feature_cache_max: int = 1000, repeats: int = 3, chunk_size: int = 256, device: str | None = None,
+                  seed: int = 0, progress: bool = True) -> dict[str, Any]:
+    """Measure the three scoring paths; returns the JSON-ready report (see module docstring).
+    `threads` None: `default_threads()`, the cores actually free."""
+    if threads is None:
+        threads = default_threads()
     if not candidates or any(int(k) < 1 for k in candidates):
         raise ValueError(f"candidates must be positive integers, got {candidates}")
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     cfg = PrmConfig.preset(preset)
-    model = RoVerPrm(cfg, device=device).eval()
+    model = RoVerPrm(cfg, device=device, dtype="fp32").eval()  # every call below names its dtype
+    fast = resolve_dtype(dtype, model.device)
+    cpu = describe_cpu(dtype, model.device)
     obs = random_observation(cfg, seed)
     rng = np.random.default_rng(seed + 1)
     kmax = max(candidates)
     all_actions = torch.from_numpy(rng.uniform(-1, 1, (kmax, 7)).astype(np.float32))
-    fast = DTYPES[dtype]
     say = print if progress else (lambda *a, **k: None)
     load_before = os.getloadavg()[0]
     peak = matmul_peak_gflops()
-    peak_bf16 = matmul_peak_gflops(dtype=torch.bfloat16) if dtype == "bf16" else None
-    say(f"bench prm: preset {preset}, {threads} threads, fp32 matmul peak {peak:.0f} GFLOP/s")
+    peak_bf16 = matmul_peak_gflops(dtype=torch.bfloat16) if fast == torch.bfloat16 else None
+    say(f"bench prm: preset {preset}, {threads} threads, dtype {dtype} -> {dtype_name(fast)} "
+        f"(capability {cpu['cpu_capability']}, native bf16 flags {cpu['native_bf16_flags']}), "
+        f"fp32 matmul peak {peak:.0f} GFLOP/s")
 
     def cached(k: int, dt: torch.dtype) -> Callable[[], Any]:
         return lambda: model.score(model.pre_encode(obs, dtype=dt), all_actions[:k], chunk_size=chunk_size, dtype=dt)
@@ -146,13 +162,24 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
     cache = model.pre_encode(obs, dtype=fast)
     score_s = _best_time(lambda: model.score(cache, all_actions, chunk_size=chunk_size, dtype=fast), repeats)
     achieved = cached_flops_per_candidate(cfg) * kmax / score_s / 1e9
+    cache32 = model.pre_encode(obs, dtype=torch.float32)
+    score32_s = score_s if fast == torch.float32 else _best_time(
+        lambda: model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32), repeats)
+    achieved32 = cached_flops_per_candidate(cfg) * kmax / score32_s / 1e9
+    peak = max(peak, matmul_peak_gflops())  # again at the end: the best of both, so the fraction is not flattered
     # agreement of the fast path with fp32 (scores of random-init weights; ranking is what selection uses)
     r32, _ = model.score(model.pre_encode(obs), all_actions[:1000], dtype=torch.float32)
     rf, _ = model.score(cache, all_actions[:1000], dtype=fast)
     report = {
-        "preset": preset, "threads": threads, "device": str(model.device), "dtype": dtype,
+        "preset": preset, "threads": threads, "torch_threads": torch.get_num_threads(),
+        "cores_available": available_cores(), "device": str(model.device), "dtype": dtype,
+        "dtype_chosen": dtype_name(fast), "cpu": cpu,
         "matmul_peak_gflops": peak, "matmul_peak_bf16_gflops": peak_bf16, "achieved_gflops": achieved,
         "achieved_fraction_of_peak": achieved / (peak_bf16 if peak_bf16 else peak),
+        "fp32_score_only_s_at_max_k": score32_s, "fp32_achieved_gflops": achieved32,
+        "fp32_ms_per_candidate_score_only": 1e3 * score32_s / kmax,
+        "fp32_floor_ms_per_candidate": 1e3 * cached_flops_per_candidate(cfg) / (peak * 1e9),
+        "fp32_peak_fraction": achieved32 / peak,
         "cached_mflop_per_candidate": cached_flops_per_candidate(cfg) / 1e6,
         "pre_encode_fp32_s": enc_s, "pre_encode_s": enc_fast_s, "score_only_s_at_max_k": score_s, "chunk_size": chunk_size,
         "parameters_total": model.num_parameters(), "parameters_trainable": model.num_parameters(True),
@@ -171,15 +198,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", default="paper", help="PrmConfig preset (paper, small, tiny)")
     parser.add_argument("--candidates", type=int, nargs="+", default=[10, 100, 1000, 10000])
     parser.add_argument("--json", type=Path, help="write the report here")
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--dtype", choices=sorted(DTYPES), default="bf16",
-                        help="scoring dtype of the cached path (fp32 is reported beside bf16)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: the cores actually free, affinity minus the 1-min load)")
+    parser.add_argument("--dtype", choices=DTYPE_CHOICES, default="auto",
+                        help="scoring dtype of the cached path: auto = bf16 only where native (avx512_bf16/amx_bf16 "
+                             "or CUDA), else fp32; fp32 is reported beside bf16")
     parser.add_argument("--no-cache-max", type=int, default=10,
                         help="measure no_cache up to this K, extrapolate linearly beyond")
     parser.add_argument("--feature-cache-max", type=int, default=1000,
                         help="measure feature_cache up to this K, extrapolate linearly beyond")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--chunk-size", type=int, default=512, help="candidates per batched scoring call")
+    parser.add_argument("--chunk-size", type=int, default=256, help="candidates per batched scoring call")
     parser.add_argument("--device", default=None)
 
 
