@@ -35,6 +35,8 @@ METHODS = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (and get ranking statistics)
 # config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
+# keys added to EvalConfig later: a results folder written before them ran with these values
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32"}  # before the dtype setting, every PRM scored in fp32
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -89,9 +91,13 @@ class EvalConfig:
     expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
     prm: str | None = None
     max_steps: int | None = None
+    dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
 
     def __post_init__(self) -> None:
+        from rover_drake.prm.precision import check_dtype_name
         from rover_drake.rollout.settings import POLICIES, default_policy_kind
+
+        check_dtype_name(self.dtype)
         from rover_drake.tasks.seeds import seeds
 
         object.__setattr__(self, "tasks", parse_cells(self.tasks))
@@ -164,11 +170,11 @@ def load_results(path: Path) -> list[dict]:
 
 
 @functools.lru_cache(maxsize=2)
-def _prm_for(folder: str | None):
-    """One loaded PRM per checkpoint and process (it keeps no episode state)."""
+def _prm_for(folder: str | None, dtype: str = "auto"):
+    """One loaded PRM per checkpoint, dtype and process (it keeps no episode state)."""
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
-    return make_prm(LoopSettings(policy="scripted", prm=folder))
+    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype))
 
 
 def prm_facts(config: EvalConfig) -> tuple[float, str]:
@@ -197,7 +203,7 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
-                        prm=cfg.prm, privileged=True)
+                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype)
 
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
@@ -205,7 +211,7 @@ def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
 
     if method in PRM_METHODS:
-        return _prm_for(cfg.prm)
+        return _prm_for(cfg.prm, cfg.dtype)
     if method == "oracle":
         return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
     if method == "consensus":
@@ -309,7 +315,8 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
         changed = sorted(k for k in set(old) | set(record_cfg)
-                         if k not in GROWABLE + ("resolved",) and old.get(k) != record_cfg.get(k))
+                         if k not in GROWABLE + ("resolved",)
+                         and old.get(k, DEFAULTS_OF_NEWER_KEYS.get(k)) != record_cfg.get(k))
         old_sigma = old.get("resolved", {}).get("expansion_sigma")
         if old_sigma is not None and old_sigma != sigma:
             changed.append("resolved.expansion_sigma")
@@ -407,6 +414,9 @@ def add_arguments(p) -> None:
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
+    p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="PRM scoring dtype (auto: bf16 only where the CPU has it natively or on CUDA, else fp32); "
+                        "each worker process runs 1 torch thread")
     p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)),
                    help="local worker processes (with --ray and no RAY_ADDRESS: the local Ray's CPUs)")
     p.add_argument("--ray", action="store_true",
@@ -421,7 +431,7 @@ def config_from_args(args) -> EvalConfig:
                       M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
                       alpha_deg=args.alpha, expansion_sigma=args.expansion_sigma, prm=args.prm,
-                      max_steps=args.max_steps)
+                      max_steps=args.max_steps, dtype=args.dtype)
 
 
 def run(args) -> int:

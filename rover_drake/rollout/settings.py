@@ -37,6 +37,8 @@ class LoopSettings:
         privileged: carry the privileged observation (scene, object poses) in `obs["privileged"]` even for a
             learned policy, which ignores it; the evaluation's oracle and ranking statistics read the scripted
             expert's action from it.
+        prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
+            elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
     """
 
     task: str = "pick_place"
@@ -55,10 +57,13 @@ class LoopSettings:
     reselect_every_step: bool = False
     cameras: bool = True
     privileged: bool = False
+    prm_dtype: str = "auto"
 
     def __post_init__(self) -> None:
+        from rover_drake.prm.precision import check_dtype_name
         from rover_drake.tasks import get_task
 
+        check_dtype_name(self.prm_dtype)
         get_task(self.task).check_condition(self.condition)
         if self.policy is None:  # frozen dataclass: resolve the default once, so the settings say what ran
             object.__setattr__(self, "policy", default_policy_kind())
@@ -119,8 +124,11 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
     from rover_drake.prm.modeling_prm import RoVerPrm
 
     if settings.prm:
-        return RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
-    return default_prm(device=device)
+        prm, what = RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
+    else:
+        prm, what = default_prm(device=device)
+    prm.set_dtype(settings.prm_dtype)
+    return prm, what
 
 
 def tts_config(settings: LoopSettings, prm: Any = None):
