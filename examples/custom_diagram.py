@@ -37,7 +37,7 @@ context = simulator.get_mutable_context()
 plant = get_plant(station)
 task.set_initial_state(plant, plant.GetMyMutableContextFromRoot(context), scene)
 privileged.set_scene(privileged.GetMyMutableContextFromRoot(context), scene)
-observation.set_episode(observation.GetMyMutableContextFromRoot(context), scene)  # instruction + scene, once
+observation.set_instruction(observation.GetMyMutableContextFromRoot(context), scene.instruction)
 simulator.AdvanceTo(2.0)
 diag = selector.GetOutputPort("diagnostics").Eval(selector.GetMyContextFromRoot(context))
 print(f"tick {diag.tick}: chose candidate {diag.chosen} of {len(diag.candidates)}, action {diag.action.round(3)}")

@@ -200,7 +200,7 @@ class RoverGymEnv(DrakeGymEnv):
         context.SetTime(0.0)
         built.diagram.SetDefaultContext(context)
         self.task.set_initial_state(built.plant, built.plant.GetMyMutableContextFromRoot(context), scene)
-        built.observation.set_episode(built.observation.GetMyMutableContextFromRoot(context), scene)
+        built.observation.set_instruction(built.observation.GetMyMutableContextFromRoot(context), scene.instruction)
         if built.privileged is not None:
             built.privileged.set_scene(built.privileged.GetMyMutableContextFromRoot(context), scene)
         self._built = built

@@ -56,7 +56,8 @@ class RoVerLoop:
         context.SetTimeStateAndParametersFrom(self.diagram.CreateDefaultContext())
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
         self.task.set_initial_state(self.plant, plant_context, self.scene)
-        self.observation_system.set_episode(self.observation_system.GetMyMutableContextFromRoot(context), self.scene)
+        self.observation_system.set_instruction(self.observation_system.GetMyMutableContextFromRoot(context),
+                                                self.scene.instruction)
         if self.privileged_system is not None:
             self.privileged_system.set_scene(self.privileged_system.GetMyMutableContextFromRoot(context), self.scene)
         self.policy_system.set_seed(self.policy_system.GetMyMutableContextFromRoot(context), seed)

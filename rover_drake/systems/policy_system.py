@@ -10,9 +10,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from rover_drake.station.lifetime import weak_callback
 from rover_drake.interfaces import CAMERAS, OBS_STATE
 from rover_drake.policies.base import as_chunks, check_policy
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.systems.clock import Stopwatch, check_control_period, tick_index
 from rover_drake.systems.seeding import POLICY_STREAM, check_seed, tick_rng
 from rover_drake.systems.values import Proposals

@@ -10,8 +10,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from rover_drake.station.lifetime import weak_callback
 from rover_drake.interfaces import ACTION_DIM, POSE_DIM, STATE_DIM
+from rover_drake.station.lifetime import weak_callback
 from rover_drake.systems.clock import check_control_period, tick_index
 from rover_drake.systems.seeding import SELECTOR_STREAM, check_seed, tick_rng
 from rover_drake.systems.values import COUNTER_KEYS, Diagnostics, PrmHandle, Proposals
