@@ -181,7 +181,8 @@ def prm_facts(config: EvalConfig) -> tuple[float, str]:
     """(the expansion scale every expanding method uses, which PRM checkpoint), read from the checkpoint's
     config.json without loading weights (the parent of forked workers stays torch-free). The scale is the given
     one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like rover_random."""
-    from rover_drake.prm.checkpoint import CONFIG_NAME, find_prm_checkpoint
+    from rover_drake.checkpoints import CONFIG_NAME
+    from rover_drake.prm.checkpoint import find_prm_checkpoint
 
     folder = Path(config.prm) if config.prm else find_prm_checkpoint()
     sigma_base, note = 0.1, "an untrained PRM (no checkpoint)"

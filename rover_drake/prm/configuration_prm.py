@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+from rover_drake.checkpoints import JsonConfig
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, POSE_DIM, STATE_DIM  # noqa: F401  (re-exported)
 
 
 @dataclass
-class PrmConfig:
+class PrmConfig(JsonConfig):
     """Architecture and training hyperparameters (names follow the paper's verifier table)."""
+
+    CONFIG_LABEL = "PRM config"  # in error messages (JsonConfig)
 
     # --- backbone (GPT-2 style, pre-LN) ---
     hidden_size: int = 128
@@ -104,7 +105,8 @@ class PrmConfig:
         if self.num_better < 0 or self.num_worse < 0 or self.num_better + self.num_worse < 1:
             raise ValueError("PrmConfig.num_better and num_worse must be >= 0 with at least one sample in total")
         if (self.action_dim, self.state_dim, self.dir_dim) != (ACTION_DIM, STATE_DIM, POSE_DIM):
-            raise ValueError(f"PrmConfig expects action_dim=7, state_dim=8, dir_dim=6 (docs/interfaces.md)")
+            raise ValueError(f"PrmConfig expects action_dim={ACTION_DIM}, state_dim={STATE_DIM}, dir_dim={POSE_DIM} "
+                             "(docs/interfaces.md)")
 
     # ----------------------------------------------------------------- derived
     @property
@@ -153,34 +155,3 @@ class PrmConfig:
         values = dict(presets[name], preset_name=name)
         values.update(overrides)
         return cls(**values)
-
-    # -------------------------------------------------------------------- json
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "PrmConfig":
-        if not isinstance(data, dict):
-            raise ValueError(f"PRM config must be a JSON object, got {type(data).__name__}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"PRM config has unknown fields {unknown}; known fields: {sorted(known)}")
-        try:
-            return cls(**data)
-        except TypeError as exc:
-            raise ValueError(f"PRM config is malformed: {exc}") from exc
-
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
-
-    @classmethod
-    def load(cls, path: str | Path) -> "PrmConfig":
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"PRM config not found: {path} (expected a config.json)")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"PRM config {path} is not valid JSON: {exc}") from exc
-        return cls.from_dict(data)

@@ -21,8 +21,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder, check_state_dict, load_tensors,
-                         save_tensors)
+from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, load_weights_folder, save_tensors
+
 from .configuration_prm import CAMERAS, PrmConfig
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
@@ -507,16 +507,5 @@ class RoVerPrm(nn.Module):
                         dtype: str | torch.dtype = "auto") -> "RoVerPrm":
         """Load a checkpoint folder; mismatched config/weights or a corrupt file raise a clear error.
         `dtype`: the default scoring dtype (see `__init__`)."""
-        folder = Path(folder)
-        if not folder.is_dir():
-            raise FileNotFoundError(f"PRM checkpoint folder not found: {folder} "
-                                    f"(expected a folder with {CONFIG_NAME} and {WEIGHTS_NAME})")
-        config = PrmConfig.load(folder / CONFIG_NAME)
-        state = load_tensors(folder / WEIGHTS_NAME)
-        model = cls(config, device="cpu", dtype=dtype)
-        check_state_dict(model.state_dict(), state, str(folder / WEIGHTS_NAME))
-        bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
-        if bad:
-            raise CheckpointError(f"weights in {folder} contain NaN/inf (e.g. {bad[:3]})")
-        model.load_state_dict(state)
+        model = load_weights_folder(folder, PrmConfig, lambda c: cls(c, device="cpu", dtype=dtype), "PRM")
         return model.to(device if device is not None else default_device())

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from .checkpoint import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, save_optimizer)
+from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, parse_override, read_jsonl,
+                                     save_optimizer)
+
 from .configuration_prm import PrmConfig
 from .dataset import PrmSteps, load_demonstrations, synthetic_steps
 from .losses import total_loss
@@ -112,7 +114,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
 def save_training_checkpoint(folder: Path, model: RoVerPrm, optimizer: torch.optim.Optimizer,
                              state: dict[str, Any]) -> None:
     """`folder` = config.json + model.safetensors + optimizer state + trainer_state.json, written atomically."""
-    from .checkpoint import atomic_folder, save_tensors, WEIGHTS_NAME, CONFIG_NAME
+    from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, save_tensors
 
     with atomic_folder(folder) as tmp:
         model.config.save(tmp / CONFIG_NAME)
@@ -163,7 +165,7 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
             start_epoch, step = int(state["epoch"]), int(state["step"])
         except (json.JSONDecodeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"{out / LAST / TRAINER_STATE_NAME} is corrupt: {exc}") from exc
-        history = _read_log(out / LOG_NAME)[:start_epoch]
+        history = read_jsonl(out / LOG_NAME)[:start_epoch]
     else:
         torch.manual_seed(config.seed)
         model = RoVerPrm(config, device=device)
@@ -215,19 +217,6 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
     return TrainResult(model, history, out)
 
 
-def _read_log(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break  # a line cut by an interruption: keep the whole ones
-    return rows
-
-
 def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
     """Training loss and the four validation metrics against epoch (matplotlib, Agg)."""
     import matplotlib
@@ -255,16 +244,6 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- CLI
-def _parse_override(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise ValueError(f"--set expects key=value (a PrmConfig field), got {text!r}")
-    key, value = text.split("=", 1)
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", type=Path, help="folder of demonstrations written by `rover-drake collect`")
@@ -286,7 +265,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> PrmConfig:
-    overrides = dict(_parse_override(s) for s in args.set)
+    overrides = dict(parse_override(s, "PrmConfig") for s in args.set)
     for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("lr", "lr"), ("seed", "seed")):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)

@@ -9,26 +9,14 @@ closed-loop rollout checks in the station (`rover_drake.rollout.checks`). Parsin
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
-from typing import Any
 
 import torch
 
 from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
 from rover_drake.policies.diffusion.train import FINAL, LAST, load_demonstrations, train_policy
-from rover_drake.prm.checkpoint import CONFIG_NAME
+from rover_drake.checkpoints import CONFIG_NAME, parse_override
 from rover_drake.rollout.checks import policy_success
-
-
-def _parse_override(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise ValueError(f"--set expects key=value (a DiffusionConfig field), got {text!r}")
-    key, value = text.split("=", 1)
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> DiffusionConfig:
-    overrides = dict(_parse_override(s) for s in args.set)
+    overrides = dict(parse_override(s, "DiffusionConfig") for s in args.set)
     for flag in ("epochs", "batch_size", "lr", "seed"):
         if getattr(args, flag) is not None:
             overrides[flag] = getattr(args, flag)

@@ -11,7 +11,7 @@ from rover_drake.policies import as_chunks, check_policy
 from rover_drake.policies.diffusion import DiffusionConfig, DiffusionModel, DiffusionPolicy
 from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
 from rover_drake.policies.diffusion.train import train_policy, validation_loss, window_data_from_arrays
-from rover_drake.prm.checkpoint import CheckpointError
+from rover_drake.checkpoints import CheckpointError
 
 torch.set_num_threads(1)
 L = 10  # ticks per synthetic episode

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from prm_helpers import make_obs
-from rover_drake.prm.checkpoint import CheckpointError
+from rover_drake.checkpoints import CheckpointError
 from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.dataset import load_demonstrations, synthetic_steps
 from rover_drake.prm.modeling_prm import RoVerPrm

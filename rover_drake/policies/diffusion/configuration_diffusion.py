@@ -9,11 +9,10 @@ DDPM training with epsilon prediction and DDIM sampling. `default` is sized to t
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
+from rover_drake.checkpoints import JsonConfig
 from rover_drake.interfaces import CAMERAS
 
 STATE_FEATURE_DIM = 11  # xyz, sin(rpy), cos(rpy), one-hot gripper: roll sits near +-pi and would wrap otherwise
@@ -21,8 +20,10 @@ CAMERA_SIZE = 128  # the cameras' native resolution (docs/interfaces.md); other 
 
 
 @dataclass
-class DiffusionConfig:
+class DiffusionConfig(JsonConfig):
     """Hyperparameters; each comment says what the value is and why it has that default."""
+
+    CONFIG_LABEL = "Diffusion Policy config"  # in error messages (JsonConfig)
 
     # --- observation / action windows (Chi et al.: To=2, Tp=16, Ta=8) ---
     n_obs_steps: int = 2  # To: observations conditioned on (current + one past), gives velocity cues
@@ -173,36 +174,3 @@ class DiffusionConfig:
         values = dict(presets[name], preset_name=name)
         values.update(overrides)
         return cls(**values)
-
-    # -------------------------------------------------------------------- json
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["down_dims"], d["betas"] = list(self.down_dims), list(self.betas)
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "DiffusionConfig":
-        if not isinstance(data, dict):
-            raise ValueError(f"Diffusion Policy config must be a JSON object, got {type(data).__name__}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"Diffusion Policy config has unknown fields {unknown}; known fields: {sorted(known)}")
-        try:
-            return cls(**data)
-        except TypeError as exc:
-            raise ValueError(f"Diffusion Policy config is malformed: {exc}") from exc
-
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
-
-    @classmethod
-    def load(cls, path: str | Path) -> "DiffusionConfig":
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"Diffusion Policy config not found: {path} (expected a config.json)")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"Diffusion Policy config {path} is not valid JSON: {exc}") from exc
-        return cls.from_dict(data)

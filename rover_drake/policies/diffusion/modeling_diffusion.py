@@ -24,8 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rover_drake.prm.checkpoint import (CONFIG_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder, check_state_dict,
-                                        load_tensors, save_tensors)
+from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, load_weights_folder, save_tensors
 from rover_drake.prm.encoders import ByteTokenizer
 
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
@@ -372,16 +371,5 @@ class DiffusionModel(nn.Module):
     @classmethod
     def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "DiffusionModel":
         """Load a checkpoint folder; a missing, corrupt or mismatched file raises a clear error."""
-        folder = Path(folder)
-        if not folder.is_dir():
-            raise FileNotFoundError(f"Diffusion Policy checkpoint folder not found: {folder} "
-                                    f"(expected a folder with {CONFIG_NAME} and {WEIGHTS_NAME})")
-        config = DiffusionConfig.load(folder / CONFIG_NAME)
-        state = load_tensors(folder / WEIGHTS_NAME)
-        model = cls(config, device="cpu")
-        check_state_dict(model.state_dict(), state, str(folder / WEIGHTS_NAME))
-        bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
-        if bad:
-            raise CheckpointError(f"weights in {folder} contain NaN/inf (e.g. {bad[:3]})")
-        model.load_state_dict(state)
+        model = load_weights_folder(folder, DiffusionConfig, lambda c: cls(c, device="cpu"), "Diffusion Policy")
         return model.to(device if device is not None else default_device())

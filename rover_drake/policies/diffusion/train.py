@@ -34,8 +34,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from rover_drake.prm.checkpoint import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
-                                        check_state_dict, load_optimizer, load_tensors, save_optimizer, save_tensors)
+from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
+                                     check_state_dict, load_optimizer, load_tensors, read_jsonl, save_optimizer,
+                                     save_tensors)
 
 from rover_drake.interfaces import CAMERAS
 
@@ -313,7 +314,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
         load_optimizer(optimizer, out / LAST)
         _match_layouts(optimizer)
         scheduler.load_state_dict(sched_state)
-        history = _read_log(out / LOG_NAME)[:start_epoch]
+        history = read_jsonl(out / LOG_NAME)[:start_epoch]
     else:
         torch.manual_seed(config.seed)
         model = DiffusionModel(config, device=device)
@@ -375,19 +376,6 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
     if out is not None:
         ema.model.save_pretrained(out / FINAL)
     return TrainResult(ema.model.eval(), history, out)
-
-
-def _read_log(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        if line.strip():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break  # a line cut by an interruption: keep the whole ones
-    return rows
 
 
 def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
