@@ -1,4 +1,7 @@
 import os
 
-# Two cores on CI: keep torch from oversubscribing them when Drake runs beside it.
-os.environ.setdefault("OMP_NUM_THREADS", "2")
+from rover_drake.threads import default_threads  # the standard library only: torch is not imported yet
+
+# torch threads: the cores actually free (2 on a quiet 2-core CI machine, 1 when another process holds a core;
+# OpenMP threads on a busy core slowed torch 40-50x). Set before any test imports torch.
+os.environ.setdefault("OMP_NUM_THREADS", str(default_threads()))
