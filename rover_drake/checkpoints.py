@@ -206,6 +206,15 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def log_epoch(row: dict[str, Any], path: Path | None, progress: bool) -> None:
+    """One training epoch's metrics: printed as key=value when `progress`, appended to metrics.jsonl at `path`."""
+    if progress:
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+    if path is not None:
+        with open(path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
 def parse_override(text: str, what: str) -> tuple[str, Any]:
     """`--set key=value` for a config field: the value as JSON where it parses, else the string."""
     if "=" not in text:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, parse_override, read_jsonl,
+from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, log_epoch, parse_override, read_jsonl,
                                      save_optimizer)
 
 from .configuration_prm import PrmConfig
@@ -203,12 +203,8 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
                **{f"train_{k}": v / max(steps_per_epoch, 1) for k, v in sums.items()},
                **evaluate(model, val_data, config), "epoch_s": time.time() - t0}
         history.append(row)
-        if progress:
-            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
-                  flush=True)
+        log_epoch(row, out / LOG_NAME if out is not None else None, progress)
         if out is not None:
-            with open(out / LOG_NAME, "a") as f:
-                f.write(json.dumps(row) + "\n")
             save_training_checkpoint(out / LAST, model, optimizer, {"epoch": epoch + 1, "step": step})
             plot_curves(history, out / PLOT_NAME)
     if out is not None:

@@ -125,13 +125,15 @@ class OraclePrm:
         return r, diff / np.maximum(n, 1e-12)[:, None]
 
 
-def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), inner_period=None, **sel_kwargs):
-    """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector)."""
+def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), inner_period=None, selector_n=None,
+          **sel_kwargs):
+    """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector).
+    `selector_n` gives the selector's TtsConfig another N than the PolicySystem draws (a mis-wired loop)."""
     b = DiagramBuilder()
     st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
     obs = b.AddNamedSystem("observation", ObservationSystem())
     pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed))
-    sel = b.AddNamedSystem("selector", RoVerSelector(TtsConfig(num_proposals=N, num_expansions=M, mode=mode),
+    sel = b.AddNamedSystem("selector", RoVerSelector(TtsConfig(num_proposals=selector_n or N, num_expansions=M, mode=mode),
                                                       seed=seed, **sel_kwargs))
     for cam in ("overhead", "wrist"):
         b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))

@@ -230,25 +230,7 @@ def test_systems_reject_bad_arguments_clearly():
 
 def test_selector_refuses_a_policy_system_with_another_n():
     """N has one source, the TtsConfig: a PolicySystem drawing another number is an error, not a silent mix."""
-    from pydrake.systems.framework import DiagramBuilder
-
-    from systems_doubles import FakeStation
-    from rover_drake.systems import ObservationSystem, PolicySystem, RoVerSelector
-    from rover_drake.tts import TtsConfig
-
-    b = DiagramBuilder()
-    st = b.AddSystem(FakeStation())
-    obs = b.AddSystem(ObservationSystem())
-    pol = b.AddSystem(PolicySystem(TargetPolicy(), num_proposals=4))
-    sel = b.AddSystem(RoVerSelector(TtsConfig(num_proposals=8, num_expansions=0, mode="random")))
-    for cam in ("overhead", "wrist"):
-        b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))
-    b.Connect(st.GetOutputPort("right.state"), obs.GetInputPort("state"))
-    b.Connect(st.GetOutputPort("right.state"), sel.GetInputPort("state"))
-    b.Connect(obs.GetOutputPort("observation"), pol.GetInputPort("observation"))
-    b.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
-    b.Connect(sel.GetOutputPort("action"), st.GetInputPort("right.action"))
-    d = b.Build()
+    d, _, _, _, sel = build(TargetPolicy(), None, N=4, M=0, mode="random", selector_n=8)
     with pytest.raises(ValueError, match="4 proposals arrived but TtsConfig.num_proposals is 8"):
         sel.GetOutputPort("action").Eval(sel.GetMyContextFromRoot(d.CreateDefaultContext()))
 

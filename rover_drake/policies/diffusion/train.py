@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
-                                     check_state_dict, load_optimizer, load_tensors, read_jsonl, save_optimizer,
+                                     check_state_dict, load_optimizer, load_tensors, log_epoch, read_jsonl, save_optimizer,
                                      save_tensors)
 
 from rover_drake.interfaces import CAMERAS
@@ -364,12 +364,8 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
         if rollout is not None and rollout_every and (epoch + 1) % rollout_every == 0:
             row.update(rollout(DiffusionPolicy(ema.model), train_data.sources))
         history.append(row)
-        if progress:
-            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
-                  flush=True)
+        log_epoch(row, out / LOG_NAME if out is not None else None, progress)
         if out is not None:
-            with open(out / LOG_NAME, "a") as f:
-                f.write(json.dumps(row) + "\n")
             save_training_checkpoint(out / LAST, model, ema, optimizer, scheduler,
                                      {"epoch": epoch + 1, "step": step, "total_steps": total})
             plot_curves(history, out / PLOT_NAME)
