@@ -3,6 +3,7 @@ closed-loop rollout checks in the station (`rover_drake.rollout.checks`). Parsin
 
     rover-drake train-policy --data demos/pick_place demos/push_button demos/stack_bowls --out runs/dp
     rover-drake train-policy ... --resume                        # continue from RUN/last, exactly
+    rover-drake train-policy ... --init runs/dp/last --out runs/dp2   # a new schedule from another run's weights
     rover-drake train-policy ... --rollout-every 10 --rollout-episodes 6   # closed-loop success in the log
 """
 
@@ -32,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int)
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for the validation loss")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
+    parser.add_argument("--init", type=Path, default=None, metavar="CKPT",
+                        help="start a new run (new optimizer and LR schedule) from the weights in CKPT, e.g. "
+                             "another run's last/ folder")
     parser.add_argument("--rollout-every", type=int, default=0, metavar="K",
                         help="every K epochs run closed-loop rollouts on validation seeds (0: never)")
     parser.add_argument("--rollout-episodes", type=int, default=4, metavar="R", help="episodes per rollout check")
@@ -63,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
         return policy_success(policy, sources, args.rollout_episodes, max_steps=args.rollout_max_steps)
 
     result = train_policy(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
-                          rollout_every=args.rollout_every, rollout=rollout)
+                          rollout_every=args.rollout_every, rollout=rollout,
+                          init_from=args.init)
     last = result.history[-1] if result.history else {}
     print(f"train-policy: done; policy in {args.out / FINAL}; final "
           + ", ".join(f"{k}={last[k]:.4g}" for k in ("train_loss", "val_loss", "rollout_success") if k in last))

@@ -221,6 +221,29 @@ def test_training_resume_is_exact(tmp_path):
     DiffusionPolicy.from_pretrained(tmp_path / "part" / "final", device="cpu")
 
 
+def test_init_from_warm_starts_a_new_schedule(tmp_path):
+    """`init_from` loads the source run's weights (a zero-epoch warm start equals them) and refuses a different
+    architecture or a resume at the same time."""
+    config = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2)
+    train, val = window_data_from_arrays(synthetic_episodes(2), config).split_by_episode(0.5, seed=0)
+    kw = dict(progress=False, device="cpu", max_steps_per_epoch=2)
+    src = train_policy(config, train, val, out_dir=tmp_path / "src", **kw)
+    other = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2, seed=7)
+    zero = dict(kw, max_steps_per_epoch=0)  # no optimizer step: the model is what was loaded
+    same = train_policy(other, train, val, init_from=tmp_path / "src" / "last", **zero)
+    for (name, a), b in zip(src.model.state_dict().items(), same.model.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    fresh = train_policy(other, train, val, **zero)
+    assert any(not torch.equal(a, b) for a, b in zip(src.model.state_dict().values(),
+                                                      fresh.model.state_dict().values()))
+    wider = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, down_dims=(16, 32))
+    with pytest.raises(Exception, match="shape|missing|unexpected"):
+        train_policy(wider, train, val, init_from=tmp_path / "src" / "last", **kw)
+    with pytest.raises(ValueError, match="one of them"):
+        train_policy(config, train, val, out_dir=tmp_path / "src", resume=True, init_from=tmp_path / "src" / "last",
+                     **kw)
+
+
 def test_dp_runs_as_the_base_policy_of_the_loop_with_its_history(untrained):
     """In the station's loop: PolicySystem hands the DP its two-step history; chunks run step by step."""
     from rover_drake.rollout import run_episode

@@ -275,8 +275,8 @@ class TrainResult:
 def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: WindowData,
                  out_dir: str | Path | None = None, resume: bool = False, device: str | torch.device | None = None,
                  progress: bool = True, max_steps_per_epoch: int | None = None, rollout_every: int = 0,
-                 rollout: Callable[[DiffusionPolicy, Sequence[tuple[str, str]]], dict] | None = None
-                 ) -> TrainResult:
+                 rollout: Callable[[DiffusionPolicy, Sequence[tuple[str, str]]], dict] | None = None,
+                 init_from: str | Path | None = None) -> TrainResult:
     """Train; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
 
     `rollout(policy, sources)`, called every `rollout_every` epochs with the EMA policy and the training data's
@@ -285,6 +285,10 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
 
     `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised; the LR
     schedule's length is the saved one's).
+
+    `init_from` (a fresh run only) warm-starts from another run's checkpoint folder: its weights, normalization and
+    EMA weights (`online.safetensors` and `model.safetensors`, or the latter for both), with a new optimizer, LR
+    schedule and EMA step count. The architecture fields of `config` must match the folder's.
     """
     from tqdm.auto import tqdm
 
@@ -292,6 +296,8 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
     if len(train_data) == 0:
         raise ValueError("no training windows")
     start_epoch, step, history = 0, 0, []
+    if resume and init_from is not None:
+        raise ValueError("resume continues a run and init_from starts one: give one of them")
     if resume:
         if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():
             raise FileNotFoundError(f"nothing to resume: {out}/{LAST}/{TRAINER_STATE_NAME} does not exist")
@@ -320,6 +326,12 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
         model = DiffusionModel(config, device=device)
         model.set_normalization(train_data.action, train_data.state)
         ema = Ema(model, config.ema_power, config.ema_max_decay)
+        if init_from is not None:
+            src = Path(init_from)
+            if not (src / WEIGHTS_NAME).is_file():
+                raise FileNotFoundError(f"--init {src}: expected a checkpoint folder with {WEIGHTS_NAME}")
+            _load_into(model, src / ONLINE_NAME if (src / ONLINE_NAME).is_file() else src / WEIGHTS_NAME)
+            _load_into(ema.model, src / WEIGHTS_NAME)
         optimizer = make_optimizer(model, config)
         bs0 = min(config.batch_size, len(train_data))
         spe = len(train_data) // bs0 if max_steps_per_epoch is None else min(len(train_data) // bs0,
