@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -25,10 +26,14 @@ class PrmSteps:
     instruction_ids: np.ndarray  # [N] index into `instructions`
     instructions: list[str]
     episode: np.ndarray  # [N] episode index (for splitting by episode)
+    task: np.ndarray | None = None  # [N] task name per tick (per-task metrics); None: one unnamed task
 
     def __post_init__(self) -> None:
         n = len(self.state)
-        for name in ("overhead", "wrist", "action", "instruction_ids", "episode"):
+        if self.task is None:
+            self.task = np.full(n, "", dtype=object)
+        self.task = np.asarray(self.task, dtype=object)
+        for name in ("overhead", "wrist", "action", "instruction_ids", "episode", "task"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"PrmSteps.{name} has {len(getattr(self, name))} rows, state has {n}")
         if n and (self.overhead.dtype != np.uint8 or self.overhead.ndim != 4 or self.overhead.shape[-1] != 3):
@@ -58,7 +63,11 @@ class PrmSteps:
 
     def subset(self, idx: np.ndarray) -> "PrmSteps":
         return PrmSteps(self.overhead[idx], self.wrist[idx], self.state[idx], self.action[idx],
-                        self.instruction_ids[idx], self.instructions, self.episode[idx])
+                        self.instruction_ids[idx], self.instructions, self.episode[idx], self.task[idx])
+
+    def by_task(self) -> dict[str, "PrmSteps"]:
+        """One subset per task name, sorted by name."""
+        return {str(t): self.subset(np.flatnonzero(self.task == t)) for t in sorted(set(self.task.tolist()))}
 
     def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["PrmSteps", "PrmSteps"]:
         """Hold out whole episodes for validation (at least one when there are two or more)."""
@@ -74,20 +83,23 @@ class PrmSteps:
         return self.subset(np.flatnonzero(~is_val)), self.subset(np.flatnonzero(is_val))
 
 
-def load_demonstrations(root: str | Path, subsample: float = 0.2, seed: int = 0, image_size: int | None = None,
-                        only_successful: bool = True) -> PrmSteps:
-    """Read `collect`'s episode folders and keep a random `subsample` fraction of the ticks (the paper: 20%)."""
+def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: float = 0.2, seed: int = 0,
+                        image_size: int | None = None, only_successful: bool = True) -> PrmSteps:
+    """Read `collect`'s episode folders (one or several, e.g. one per task) and keep a random `subsample`
+    fraction of the ticks (the paper: 20%). Episodes are numbered across folders, so splits stay by episode."""
     from rover_drake.data.reader import EpisodeDataset
 
     if not 0.0 < subsample <= 1.0:
         raise ValueError(f"subsample must be in (0, 1], got {subsample}")
-    ds = EpisodeDataset(root, only_successful=only_successful)
-    if len(ds) == 0:
-        raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in {root}")
+    roots = [root] if isinstance(root, (str, Path)) else list(root)
+    episodes = [ep for r in roots for ep in EpisodeDataset(r, only_successful=only_successful)]
+    if not episodes:
+        raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in "
+                         f"{', '.join(map(str, roots))}")
     rng = np.random.default_rng(seed)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep")}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep", "task")}
     instructions: list[str] = []
-    for ep in ds:
+    for number, ep in enumerate(episodes):
         arrays = ep.arrays()
         t = len(ep)
         keep = np.flatnonzero(rng.random(t) < subsample)
@@ -101,9 +113,10 @@ def load_demonstrations(root: str | Path, subsample: float = 0.2, seed: int = 0,
         for key in ("overhead", "wrist", "state", "action"):
             parts[key].append(arrays[key][keep])
         parts["ins"].append(np.full(len(keep), instructions.index(ep.instruction)))
-        parts["ep"].append(np.full(len(keep), ep.index))
+        parts["ep"].append(np.full(len(keep), number))
+        parts["task"].append(np.full(len(keep), str(ep.meta.get("task", "")), dtype=object))
     return PrmSteps(*(np.concatenate(parts[k]) for k in ("overhead", "wrist", "state", "action", "ins")),
-                    instructions, np.concatenate(parts["ep"]))
+                    instructions, np.concatenate(parts["ep"]), np.concatenate(parts["task"]))
 
 
 SYNTHETIC_INSTRUCTIONS = ("move to the red target", "reach the goal", "approach the marker")

@@ -1,11 +1,13 @@
 """Training the RoVer PRM with anchor-centered tuples (`rover-drake train-prm`).
 
     rover-drake train-prm --data demos/pick_place --subsample 0.2 --out runs/prm
+    rover-drake train-prm --data demos/pick_place_seen demos/push_button_seen demos/stack_bowls_seen --out runs/prm
     rover-drake train-prm --synthetic --preset tiny --epochs 5 --out runs/prm_synth
     rover-drake train-prm ... --resume        # continue an interrupted run from its last epoch checkpoint
 
 The run folder holds `last/` (config.json, model.safetensors, optimizer state, trainer_state.json: written after
-every epoch, atomically), `final/` (the finished model), `metrics.jsonl` (one line per epoch) and `curves.png`.
+every epoch, atomically), `final/` (the finished model), `metrics.jsonl` (one line per epoch), `curves.png` and `val_by_task.json` (the
+finished model's validation metrics per task).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from .modeling_prm import RoVerPrm
 from .sampling import direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
+VAL_BY_TASK_NAME = "val_by_task.json"  # the finished model's validation metrics per task and overall
 
 
 @dataclass
@@ -109,6 +112,14 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
         "val_angle_deg": float(np.average(ang_parts, weights=w)),
         "val_spearman": float(np.average(mono_parts, weights=w)),
     }
+
+
+def evaluate_by_task(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345) -> dict[str, dict]:
+    """`evaluate` on each task's validation ticks and on all of them ("all"), each with its tick count."""
+    out = {name: dict(evaluate(model, part, config, seed=seed), ticks=len(part))
+           for name, part in data.by_task().items() if len(part)}
+    out["all"] = dict(evaluate(model, data, config, seed=seed), ticks=len(data))
+    return out
 
 
 def save_training_checkpoint(folder: Path, model: RoVerPrm, optimizer: torch.optim.Optimizer,
@@ -242,7 +253,8 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
 # ----------------------------------------------------------------------------- CLI
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--data", type=Path, help="folder of demonstrations written by `rover-drake collect`")
+    src.add_argument("--data", type=Path, nargs="+",
+                     help="folders of demonstrations written by `rover-drake collect` (e.g. one per task)")
     src.add_argument("--synthetic", action="store_true", help="a synthetic problem with a known answer")
     parser.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, metrics.jsonl, curves.png)")
     parser.add_argument("--preset", default="small", help="PrmConfig preset: paper, small, tiny (default small)")
@@ -280,6 +292,11 @@ def run(args: argparse.Namespace) -> int:
     train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
     print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
     result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device)
+    per_task = evaluate_by_task(result.model, val, config)
+    (args.out / VAL_BY_TASK_NAME).write_text(json.dumps(per_task, indent=1) + "\n")
+    for name, m in per_task.items():
+        print(f"  {name:>12}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
+                                              ("val_pairwise_acc", "val_cosine", "val_angle_deg", "val_spearman")))
     last = result.history[-1] if result.history else {}
     print(f"train-prm: done; model in {args.out / FINAL}; final "
           + ", ".join(f"{k}={last[k]:.3f}" for k in ("val_pairwise_acc", "val_cosine", "val_spearman") if k in last))

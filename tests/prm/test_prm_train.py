@@ -112,25 +112,38 @@ def test_demonstrations_and_cli(tmp_path):
     from rover_drake.cli import main
     from rover_drake.data.writer import open_dataset, write_episode
 
-    root = open_dataset(tmp_path / "demos", {"task": "pick_place", "condition": "seen", "seed": 0,
-                                             "image_size": [32, 32]})
-    steps = synthetic_steps(60, image_size=32, seed=2, episode_length=20)
-    for ep in range(3):
-        sl = slice(20 * ep, 20 * ep + 20)
-        meta = {"task": "pick_place", "condition": "seen", "seed": ep, "instruction": "pick up the block",
-                "steps": 20, "success": True, "image_size": [32, 32]}
-        arrays = {"overhead": steps.overhead[sl], "wrist": steps.wrist[sl], "state": steps.state[sl],
-                  "action": steps.action[sl], "time": np.arange(20) * 0.1}
-        write_episode(root, ep, meta, arrays)
-    demos = load_demonstrations(root, subsample=0.5, seed=0, image_size=32)
+    steps = synthetic_steps(120, image_size=32, seed=2, episode_length=20)
+    roots = []
+    for k, (task, instruction) in enumerate((("pick_place", "pick up the block"), ("push_button", "press it"))):
+        root = open_dataset(tmp_path / f"demos_{task}", {"task": task, "condition": "seen", "seed": 0,
+                                                        "image_size": [32, 32]})
+        for ep in range(3):
+            sl = slice(60 * k + 20 * ep, 60 * k + 20 * ep + 20)
+            meta = {"task": task, "condition": "seen", "seed": ep, "instruction": instruction,
+                    "steps": 20, "success": True, "image_size": [32, 32]}
+            arrays = {"overhead": steps.overhead[sl], "wrist": steps.wrist[sl], "state": steps.state[sl],
+                      "action": steps.action[sl], "time": np.arange(20) * 0.1}
+            write_episode(root, ep, meta, arrays)
+        roots.append(root)
+    demos = load_demonstrations(roots[0], subsample=0.5, seed=0, image_size=32)
     assert 10 < len(demos) < 50 and set(demos.episode) == {0, 1, 2}
-    assert demos.instructions == ["pick up the block"]
+    assert demos.instructions == ["pick up the block"] and set(demos.task) == {"pick_place"}
+    both = load_demonstrations(roots, subsample=1.0, seed=0, image_size=32)
+    # episodes are numbered across folders (each folder restarts at 0), and every tick keeps its task
+    assert set(both.episode) == set(range(6)) and len(both) == 120
+    assert [int((both.task == t).sum()) for t in ("pick_place", "push_button")] == [60, 60]
+    assert set(both.task[both.episode >= 3]) == {"push_button"}
+    assert sorted(both.by_task()) == ["pick_place", "push_button"]
     with pytest.raises(ValueError, match="image_size=64"):
-        load_demonstrations(root, image_size=64)
+        load_demonstrations(roots[0], image_size=64)
     out = tmp_path / "run"
-    rc = main(["train-prm", "--data", str(root), "--subsample", "1.0", "--preset", "tiny", "--epochs", "1",
+    rc = main(["train-prm", "--data", *map(str, roots), "--subsample", "1.0", "--preset", "tiny", "--epochs", "1",
                "--val-fraction", "0.34", "--out", str(out), "--set", "batch_size=8"])
     assert rc == 0 and (out / "final" / "model.safetensors").is_file()
+    per_task = json.loads((out / "val_by_task.json").read_text())
+    assert "all" in per_task and set(per_task) - {"all"} <= {"pick_place", "push_button"}
+    assert sum(v["ticks"] for k, v in per_task.items() if k != "all") == per_task["all"]["ticks"] > 0
+    assert all(0.0 <= v["val_pairwise_acc"] <= 1.0 for v in per_task.values())
     assert main(["train-prm", "--synthetic", "--preset", "tiny", "--out", str(out), "--set", "hidden_sise=3"]) == 2
 
 
