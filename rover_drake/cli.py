@@ -18,6 +18,7 @@ COMMANDS = {
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
     "analyze-actions": ("rover_drake.eval.action_analysis", "the policy-expert action gap (paper Appendix A.2)"),
+    "prm-ranking": ("rover_drake.eval.ranking_share", "the PRM's share of the oracle's gain on policy-like candidates"),
     "soak": ("rover_drake.rollout.soak", "RoVer episodes back to back: resident-memory growth per episode"),
 }
 BENCHES = {

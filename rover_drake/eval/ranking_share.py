@@ -1,0 +1,223 @@
+"""`rover-drake prm-ranking`: how much of the oracle's gain the PRM's argmax captures on policy-like candidate sets.
+
+    rover-drake prm-ranking --data demos_val/pick_place_seen demos_val/push_button_seen demos_val/stack_bowls_seen \
+        --proposals scripted:0.1 scripted:0.45 dp --out docs/results/prm_ranking
+
+The validation metrics of `train-prm` use anchor tuples at sigma_base; RoVer ranks something else: the base
+policy's proposals and their expansions. At every `stride`-th tick of held-out expert episodes:
+
+- draw N proposals (default 8) from a source: `scripted:s` is the recorded expert action plus N(0, s^2) pose
+  noise (clipped), `dp` the Diffusion Policy's first actions from the recorded observation and its history;
+- expand each by E Gaussian candidates (default 3, sigma 0.1): Algorithm 1's random-expansion set, built by
+  `rover_select` itself (voted gripper, clipping), so these are the candidates the loop would score;
+- with d a candidate's 6-D pose distance to the expert action, d_base the first proposal's (what the base executes)
+  and d_oracle the nearest candidate's, the **share of the oracle's gain** of a rule that picks candidate c is
+  sum(d_base - d_c) / sum(d_base - d_oracle) over the ticks (a ratio of sums: ticks where the first proposal is
+  already the nearest weigh nothing instead of dividing by zero). 1 is the oracle, 0 the base, < 0 worse than
+  the base.
+
+Two rules are compared on the same candidates: the PRM's argmax and `consensus`, the candidate nearest to the mean
+of the N proposals, which needs no verifier. Also reported: how often each rule picks the oracle's candidate, and
+the mean per-tick Spearman correlation between the PRM's reward and closeness to the expert. Written:
+`ranking.json` and `ranking.png`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from rover_drake.interfaces import POSE_DIM
+
+from .action_analysis import RecordedExpertNoise, policy_observation
+from .selectors import pose_distance, spearman
+
+RULES = ("prm", "consensus")
+
+
+def pick_consensus(candidates: np.ndarray, num_proposals: int) -> int:
+    """The candidate nearest (6-D pose) to the mean of the first `num_proposals` rows, the proposals."""
+    c = np.asarray(candidates, dtype=np.float64)
+    return int(np.argmin(pose_distance(c, c[:num_proposals].mean(axis=0))))
+
+
+@dataclass
+class ShareTally:
+    """Running sums for one (source, task): per-rule gains over the base and the oracle's gain."""
+
+    ticks: int = 0
+    oracle_gain: float = 0.0
+    gain: dict[str, float] = field(default_factory=lambda: {r: 0.0 for r in RULES})
+    top1: dict[str, int] = field(default_factory=lambda: {r: 0 for r in RULES})
+    rho: list[float] = field(default_factory=list)
+
+    def add(self, candidates: np.ndarray, rewards: np.ndarray, expert: np.ndarray, num_proposals: int) -> None:
+        """One tick: candidates [K, 7] (the proposals first), the PRM's rewards [K], the expert action [7]."""
+        d = pose_distance(candidates, expert)
+        picks = {"prm": int(np.argmax(rewards)), "consensus": pick_consensus(candidates, num_proposals)}
+        best = float(d.min())
+        self.ticks += 1
+        self.oracle_gain += float(d[0]) - best
+        for rule, c in picks.items():
+            self.gain[rule] += float(d[0]) - float(d[c])
+            self.top1[rule] += int(d[c] <= best + 1e-12)
+        self.rho.append(spearman(np.asarray(rewards, dtype=np.float64), -d))
+
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"ticks": self.ticks, "oracle_gain_per_tick": self.oracle_gain / max(self.ticks, 1)}
+        for rule in RULES:
+            out[f"{rule}_share"] = self.gain[rule] / self.oracle_gain if self.oracle_gain > 0 else float("nan")
+            out[f"{rule}_top1"] = self.top1[rule] / max(self.ticks, 1)
+        rho = np.asarray(self.rho, dtype=np.float64)
+        out["prm_spearman"] = float(np.nanmean(rho)) if np.isfinite(rho).any() else float("nan")
+        return out
+
+
+def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansions: int = 3, sigma: float = 0.1,
+            stride: int = 2, seed: int = 0, progress: bool = False, label: str = "") -> dict[str, dict]:
+    """Per task (and "all"): the two rules' shares of the oracle's gain on `source`'s proposals.
+
+    `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`); `source`
+    the base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
+    from rover_drake.interfaces import to_numpy
+    from rover_drake.tts import TtsConfig, rover_select
+
+    config = TtsConfig(num_proposals=n, num_expansions=n * expansions, mode="random", expansion_sigma=sigma)
+    rng = np.random.default_rng(seed)
+    steps = int(getattr(source, "n_obs_steps", 1))
+    tallies: dict[str, ShareTally] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc=f"prm-ranking {label}",
+                   unit="tick")
+    for ep in episodes:
+        arrays = ep.arrays()
+        task = str(ep.meta.get("task", "?"))
+        for t in range(0, len(ep), stride):
+            expert = np.asarray(arrays["action"][t], dtype=np.float64)
+            obs = policy_observation(arrays, t, ep.instruction, steps)
+            obs["expert_action"] = expert  # read only by RecordedExpertNoise
+            props = np.asarray(source.predict_action(obs, n, rng), dtype=np.float64)
+            props = props[:, 0, :] if props.ndim == 3 else props
+            cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
+
+            def score_fn(actions, cache=cache):
+                r, u = prm.score(cache, actions)
+                return to_numpy(r), to_numpy(u)
+
+            res = rover_select(props, score_fn, config, rng)
+            for key in (task, "all"):
+                tallies.setdefault(key, ShareTally()).add(res.candidates, res.rewards, expert, n)
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    if not tallies:
+        raise ValueError("no ticks to measure: the episode folders hold no episodes")
+    return {k: tallies[k].summary() for k in sorted(tallies, key=lambda k: (k == "all", k))}
+
+
+def parse_source(spec: str) -> tuple[str, float | None]:
+    """`scripted:S` (pose noise S > 0) or `dp` -> (kind, noise)."""
+    if spec == "dp":
+        return "dp", None
+    kind, _, value = spec.partition(":")
+    try:
+        noise = float(value)
+    except ValueError:
+        noise = float("nan")
+    if kind != "scripted" or not np.isfinite(noise) or noise <= 0:
+        raise ValueError(f"proposal source {spec!r}: expected 'dp' or 'scripted:S' with a pose noise S > 0, "
+                         "e.g. scripted:0.45")
+    return kind, noise
+
+
+def write_plot(report: dict[str, dict[str, dict]], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sources = list(report)
+    tasks = list(next(iter(report.values())))
+    fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.6), squeeze=False)
+    x = np.arange(len(tasks))
+    for ax, src in zip(axes[0], sources):
+        for k, (rule, color) in enumerate((("prm", "tab:blue"), ("consensus", "tab:gray"))):
+            vals = [report[src][t][f"{rule}_share"] for t in tasks]
+            ax.bar(x + (k - 0.5) * 0.38, vals, 0.38, color=color, label=rule)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.axhline(1, color="k", lw=0.6, ls=":")
+        ax.set_xticks(x, tasks, rotation=20, fontsize=8)
+        ax.set_title(f"proposals: {src}", fontsize=10)
+        ax.set_ylabel("share of the oracle's gain")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", nargs="+", required=True, help="held-out expert episode folders (validation seeds)")
+    p.add_argument("--proposals", nargs="+", default=["scripted:0.1", "scripted:0.45"],
+                   help="proposal sources: scripted:S (expert + N(0, S^2) pose noise) and/or dp")
+    p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
+    p.add_argument("--policy-checkpoint", default=None, help="Diffusion Policy folder for `dp` (default: shipped)")
+    p.add_argument("--N", type=int, default=8, help="proposals per tick")
+    p.add_argument("--expansions", type=int, default=3, help="Gaussian candidates per proposal")
+    p.add_argument("--sigma", type=float, default=0.1, help="expansion sigma (normalized action units)")
+    p.add_argument("--stride", type=int, default=2, help="measure every stride-th tick")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dtype", default="auto", help="PRM scoring dtype: auto, fp32, bf16")
+    p.add_argument("--out", required=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from rover_drake.data import EpisodeDataset
+    from rover_drake.prm.checkpoint import find_prm_checkpoint
+    from rover_drake.prm.modeling_prm import RoVerPrm
+
+    torch.set_num_threads(1)
+    sources = [(spec, *parse_source(spec)) for spec in args.proposals]
+    if args.N < 1 or args.expansions < 0 or not np.isfinite(args.sigma) or args.sigma < 0:
+        raise ValueError(f"--N must be >= 1, --expansions >= 0 and --sigma >= 0, got {args.N}, {args.expansions}, "
+                         f"{args.sigma}")
+    prm_path = Path(args.prm) if args.prm else find_prm_checkpoint()
+    if prm_path is None:
+        raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
+    prm = RoVerPrm.from_pretrained(prm_path, dtype=args.dtype)
+    episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
+    report: dict[str, Any] = {}
+    for spec, kind, noise in sources:
+        if kind == "dp":
+            from rover_drake.rollout.settings import LoopSettings, make_policy
+
+            source, _ = make_policy(LoopSettings(policy="dp", policy_checkpoint=args.policy_checkpoint), None)
+        else:
+            source = RecordedExpertNoise(noise)
+        report[spec] = measure(prm, source, episodes, n=args.N, expansions=args.expansions, sigma=args.sigma,
+                               stride=args.stride, seed=args.seed, progress=True, label=spec)
+        for task, m in report[spec].items():
+            print(f"{spec:>14} {task:>12}: PRM {m['prm_share']:+.0%} of the oracle's gain, consensus "
+                  f"{m['consensus_share']:+.0%}; top-1 {m['prm_top1']:.0%} vs {m['consensus_top1']:.0%}; "
+                  f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"prm": str(prm_path), "policy_checkpoint": args.policy_checkpoint, "N": args.N,
+            "expansions_per_proposal": args.expansions, "sigma": args.sigma, "stride": args.stride,
+            "seed": args.seed, "data": [str(d) for d in args.data],
+            "seeds": sorted({int(ep.meta["seed"]) for ep in episodes})}
+    (out / "ranking.json").write_text(json.dumps({"settings": meta, "results": report}, indent=1) + "\n")
+    write_plot(report, out / "ranking.png")
+    print(f"wrote {out / 'ranking.json'} and {out / 'ranking.png'}")
+    return 0

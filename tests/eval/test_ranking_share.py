@@ -1,0 +1,83 @@
+"""The share of the oracle's gain (`rover-drake prm-ranking`): exact on hand-made ticks, 1 for a perfect verifier,
+and the CLI's source parsing."""
+
+import numpy as np
+import pytest
+
+from rover_drake.eval.action_analysis import RecordedExpertNoise
+from rover_drake.eval.ranking_share import ShareTally, measure, parse_source, pick_consensus
+from rover_drake.eval.selectors import pose_distance
+from rover_drake.prm.dataset import synthetic_expert, synthetic_steps
+
+
+def _pose(*xyz):
+    a = np.zeros(7)
+    a[: len(xyz)] = xyz
+    return a
+
+
+def test_shares_on_a_hand_made_tick():
+    expert = _pose(0.0)
+    # proposals at x = 0.4 and 0.2 (mean 0.3), expansions at 0.05 and 0.31: d = 0.4, 0.2, 0.05, 0.31
+    cands = np.stack([_pose(0.4), _pose(0.2), _pose(0.05), _pose(0.31)])
+    assert pick_consensus(cands, 2) == 3  # nearest to the proposals' mean 0.3
+    tally = ShareTally()
+    tally.add(cands, rewards=np.array([0.0, 1.0, 0.5, 0.2]), expert=expert, num_proposals=2)
+    s = tally.summary()
+    # oracle gain 0.4 - 0.05 = 0.35; the PRM picks d = 0.2 (gain 0.2), consensus d = 0.31 (gain 0.09)
+    assert s["prm_share"] == pytest.approx(0.2 / 0.35) and s["consensus_share"] == pytest.approx(0.09 / 0.35)
+    assert s["prm_top1"] == 0 and s["consensus_top1"] == 0 and s["ticks"] == 1
+    # a tick whose first proposal is already the nearest adds no oracle gain; a worse pick then counts negative
+    tally.add(np.stack([_pose(0.0), _pose(0.3)]), rewards=np.array([0.0, 1.0]), expert=expert, num_proposals=2)
+    assert tally.summary()["prm_share"] == pytest.approx((0.2 - 0.3) / 0.35)
+
+
+class PerfectVerifier:
+    """Knows the synthetic problem's expert from the state: rewards are minus the distance to it."""
+
+    def pre_encode(self, obs):
+        return synthetic_expert(np.asarray(obs["state"], dtype=np.float32)[None])[0]
+
+    def score(self, cache, actions):
+        return -pose_distance(actions, cache), np.zeros((len(actions), 6))
+
+
+class AntiVerifier(PerfectVerifier):
+    def score(self, cache, actions):
+        return pose_distance(actions, cache), np.zeros((len(actions), 6))
+
+
+def _episodes(tmp_path):
+    from rover_drake.data import EpisodeDataset
+    from rover_drake.data.writer import open_dataset, write_episode
+
+    steps = synthetic_steps(40, image_size=16, seed=3, episode_length=20)
+    root = open_dataset(tmp_path / "demos", {"task": "pick_place", "condition": "seen", "seed": 0,
+                                             "image_size": [16, 16]})
+    for ep in range(2):
+        sl = slice(20 * ep, 20 * ep + 20)
+        write_episode(root, ep, {"task": "pick_place", "condition": "seen", "seed": 50000 + ep,
+                                 "instruction": "pick", "steps": 20, "success": True, "image_size": [16, 16]},
+                      {"overhead": steps.overhead[sl], "wrist": steps.wrist[sl], "state": steps.state[sl],
+                       "action": steps.action[sl], "time": np.arange(20) * 0.1})
+    return list(EpisodeDataset(root))
+
+
+def test_a_perfect_verifier_captures_the_whole_gain_and_an_inverted_one_loses(tmp_path):
+    episodes = _episodes(tmp_path)
+    noisy = RecordedExpertNoise(0.3)
+    good = measure(PerfectVerifier(), noisy, episodes, stride=3, seed=0)
+    bad = measure(AntiVerifier(), noisy, episodes, stride=3, seed=0)
+    assert set(good) == {"pick_place", "all"} and good["all"]["ticks"] == 2 * 7
+    assert good["all"]["prm_share"] == pytest.approx(1.0) and good["all"]["prm_top1"] == 1.0
+    assert good["all"]["prm_spearman"] == pytest.approx(1.0)
+    assert bad["all"]["prm_share"] < 0 and bad["all"]["prm_spearman"] == pytest.approx(-1.0)
+    # the same seed draws the same candidates, so consensus does not depend on the verifier
+    assert 0 < good["all"]["consensus_share"] == bad["all"]["consensus_share"] < 1
+
+
+def test_proposal_sources_parse_or_say_what_is_expected():
+    assert parse_source("dp") == ("dp", None) and parse_source("scripted:0.45") == ("scripted", 0.45)
+    for bad in ("scripted", "scripted:-1", "scripted:x", "noisy:0.1"):
+        with pytest.raises(ValueError, match="scripted:S"):
+            parse_source(bad)
