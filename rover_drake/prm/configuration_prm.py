@@ -130,7 +130,9 @@ class PrmConfig(JsonConfig):
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> "PrmConfig":
         """`paper`: the paper's verifier table, ViT-B/16- and CLIP-text-sized frozen encoders.
-        `small`: a CPU-trainable model for the simulated tasks. `tiny`: for tests."""
+        `paper_cpu`: the paper's transformer (H=384, 12 layers, 12 heads, its lr) over `small`'s encoders, trained
+        with it: the paper's frozen pretrained MAE/CLIP weights cannot be had here, and encoders of their size do
+        not train on 2 CPU cores. `small`: a CPU-trainable model for the simulated tasks. `tiny`: for tests."""
         presets = {
             "paper": dict(
                 hidden_size=384, num_layers=12, num_heads=12, dropout=0.1,
@@ -138,6 +140,7 @@ class PrmConfig(JsonConfig):
                 text_max_len=77, text_width=512, text_layers=12, text_heads=8, text_embed_dim=512,
                 freeze_text=True, lr=1e-4, batch_size=32, epochs=100,
             ),
+            "paper_cpu": dict(hidden_size=384, num_layers=12, num_heads=12, dropout=0.1, lr=1e-4, batch_size=32),
             "small": dict(),
             "tiny": dict(
                 hidden_size=64, num_layers=2, num_heads=4, dropout=0.0, image_size=32, patch_size=8,
