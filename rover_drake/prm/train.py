@@ -115,10 +115,14 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
 
 
 def evaluate_by_task(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345) -> dict[str, dict]:
-    """`evaluate` on each task's validation ticks and on all of them ("all"), each with its tick count."""
+    """`evaluate` on each task's validation ticks, and "all": their tick-weighted mean, which is each metric over
+    all ticks on the same draws (every metric is a per-tick mean with the same pairs per tick)."""
     out = {name: dict(evaluate(model, part, config, seed=seed), ticks=len(part))
            for name, part in data.by_task().items() if len(part)}
-    out["all"] = dict(evaluate(model, data, config, seed=seed), ticks=len(data))
+    total = sum(m["ticks"] for m in out.values())
+    out["all"] = {k: sum(m[k] * m["ticks"] for m in out.values()) / total for k in next(iter(out.values()))
+                  if k != "ticks"}
+    out["all"]["ticks"] = total
     return out
 
 
