@@ -27,7 +27,7 @@ from rover_drake.rollout.episode import TIMING_KEYS
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
                threads: int | None = None, warmup_steps: int = 3, policy: str | None = None,
-               dtype: str = "auto") -> dict[str, Any]:
+               dtype: str = "auto", policy_checkpoint: str | None = None) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -39,7 +39,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
     from rover_drake.threads import default_threads
 
     torch.set_num_threads(int(threads) if threads is not None else default_threads())
-    settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype)
+    settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype,
+                            policy_checkpoint=policy_checkpoint)
     prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
@@ -50,6 +51,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
                       "steps": s.steps, "tick_ms": {k: s.tick_ms.get(k, 0.0) for k in TIMING_KEYS},
                       "wall_ms_per_tick": 1e3 * s.wall_s / max(s.steps, 1), "N": s.N, "M": s.M}
     rv, base = runs["rover"], runs["base"]
+    goal = 0.5 if settings.policy == "dp" else 1.0
     return {
         "real_time_factor": rv["real_time_factor"],
         "tick_ms": rv["tick_ms"],
@@ -60,8 +62,9 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
             "real_time_factor_base_over_rover": base["real_time_factor"] / rv["real_time_factor"],
             "tick_total_rover_over_base": rv["tick_ms"]["total"] / max(base["tick_ms"]["total"], 1e-9),
         },
-        "target": {"real_time_factor_at_least": 1.0, "met": bool(rv["real_time_factor"] >= 1.0)},
-        "setting": {"task": task, "policy": settings.policy, "seed": seed, "steps": steps, "N": N, "M": M,
+        # the DP's goal is half real time (its denoising runs every chunk); the scripted base's is real time
+        "target": {"real_time_factor_at_least": goal, "met": bool(rv["real_time_factor"] >= goal)},
+        "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint, "seed": seed, "steps": steps, "N": N, "M": M,
                     "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
@@ -80,6 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("dg", "random"), default="dg")
     parser.add_argument("--policy", choices=("dp", "scripted"), default=None,
                         help="base policy (default: the shipped Diffusion Policy where it exists)")
+    parser.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy folder (default: the shipped one)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")
@@ -88,7 +92,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
-                        threads=args.threads, policy=args.policy, dtype=args.dtype)
+                        threads=args.threads, policy=args.policy, dtype=args.dtype,
+                        policy_checkpoint=args.policy_checkpoint)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
