@@ -338,8 +338,9 @@ class RoVerPrm(nn.Module):
             if hit is not None:
                 return hit
         ids, eos = self.tokenizer(instructions)
-        # Causal text encoder: the EOS feature ignores the padding after it, so run only up to the last EOS.
-        ids = ids[:, : int(eos.max()) + 1]
+        # Always the full padded length, although the causal encoder's EOS feature ignores the padding: cutting at
+        # the last EOS gave every instruction length its own tensor shapes, and the CPU kernels' per-shape caches
+        # then grew with each new instruction (resident memory rose per episode in `rover-drake soak`).
         with torch.set_grad_enabled(grad):
             text = self.text(ids.to(self.device), eos.to(self.device))
         if use_cache:
