@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init", type=Path, default=None, metavar="CKPT",
                         help="start a new run (new optimizer and LR schedule) from the weights in CKPT, e.g. "
                              "another run's last/ folder")
+    parser.add_argument("--init-fresh", nargs="+", default=[], metavar="PREFIX",
+                        help="with --init: modules (tensor-name prefixes, e.g. text.) that keep their new "
+                             "initialization instead of the checkpoint's; every other tensor must match")
     parser.add_argument("--rollout-every", type=int, default=0, metavar="K",
                         help="every K epochs run closed-loop rollouts on validation seeds (0: never)")
     parser.add_argument("--rollout-episodes", type=int, default=4, metavar="R", help="episodes per rollout check")
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = train_policy(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
                           rollout_every=args.rollout_every, rollout=rollout,
-                          init_from=args.init)
+                          init_from=args.init, init_fresh=args.init_fresh)
     last = result.history[-1] if result.history else {}
     print(f"train-policy: done; policy in {args.out / FINAL}; final "
           + ", ".join(f"{k}={last[k]:.4g}" for k in ("train_loss", "val_loss", "rollout_success") if k in last))

@@ -239,6 +239,15 @@ def test_init_from_warm_starts_a_new_schedule(tmp_path):
     wider = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, down_dims=(16, 32))
     with pytest.raises(Exception, match="shape|missing|unexpected"):
         train_policy(wider, train, val, init_from=tmp_path / "src" / "last", **kw)
+    # a new instruction encoder over the trained rest: the text module starts fresh, everything else is loaded
+    words_cfg = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2, text_encoder="words")
+    with pytest.raises(Exception, match="missing|unexpected"):
+        train_policy(words_cfg, train, val, init_from=tmp_path / "src" / "last", **zero)
+    mixed = train_policy(words_cfg, train, val, init_from=tmp_path / "src" / "last", init_fresh=["text."], **zero)
+    src_sd, mixed_sd = src.model.state_dict(), mixed.model.state_dict()
+    assert all(torch.equal(v, src_sd[k]) for k, v in mixed_sd.items() if not k.startswith("text."))
+    assert mixed_sd["text.embedding.weight"].shape[0] == 64 + 2  # the word buckets, not the source's bytes
+    assert mixed.model.config.text_encoder == "words"
     with pytest.raises(ValueError, match="one of them"):
         train_policy(config, train, val, out_dir=tmp_path / "src", resume=True, init_from=tmp_path / "src" / "last",
                      **kw)
@@ -269,3 +278,29 @@ def test_dp_runs_as_the_base_policy_of_the_loop_with_its_history(untrained):
     assert calls[0].shape == (2, 8)
     np.testing.assert_array_equal(calls[0][0], calls[0][1])  # the first observation stands in for the missing one
     assert not np.array_equal(calls[1][0], calls[1][1])  # later: the previous tick and this one
+
+
+def test_word_instruction_encoder_learns_which_colour_plays_which_role():
+    """The object is named by colour and its role by word order ("the red bowl into the blue bowl"): a word
+    encoder + linear learns the moved bowl's colour over all ordered pairs; ids are process-independent."""
+    from rover_drake.policies.diffusion.modeling_diffusion import WordInstructionEncoder, word_ids
+
+    colours = ["red", "green", "blue", "yellow"]
+    texts = [f"put the {a} bowl into the {b} bowl" for a in colours for b in colours if a != b]
+    target = torch.tensor([colours.index(t.split()[2]) for t in texts])
+    ids = word_ids(texts[:1], 512, 24)
+    assert ids[0, 0] == 513 and ids[0, 1:9].tolist() == [__import__("zlib").crc32(w.encode()) % 512 + 1
+                                                          for w in texts[0].split()] and ids[0, 9:].sum() == 0
+    torch.manual_seed(0)
+    cfg = DiffusionConfig.preset("tiny")
+    enc = WordInstructionEncoder(cfg)
+    head = torch.nn.Linear(cfg.text_embed_dim, len(colours))
+    opt = torch.optim.Adam([*enc.parameters(), *head.parameters()], lr=1e-2)
+    for _ in range(150):
+        loss = torch.nn.functional.cross_entropy(head(enc(texts)), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert (head(enc(texts)).argmax(1) == target).all()
+    with pytest.raises(ValueError, match="must be a str"):
+        enc([3])

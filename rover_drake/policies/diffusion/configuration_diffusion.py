@@ -38,9 +38,19 @@ class DiffusionConfig(JsonConfig):
     image_feature_dim: int = 64  # per-camera feature after the linear on the keypoints
     random_shift: int = 4  # training augmentation: pad by this many pixels (replicate) and random-crop back
     # --- text and state ---
-    text_max_len: int = 64  # byte tokens (BOS + bytes + EOS); the task instructions are short templates
-    text_embed_dim: int = 32  # byte-embedding width and pooled instruction feature size
-    text_kernel_size: int = 5  # a 1-D conv over byte embeddings before the mean pool (local word shapes)
+    # "words": lower-case words hashed (crc32) into buckets, a [CLS] token, a small bidirectional transformer; the
+    # object to act on is named by colour, and which colour plays which role ("the red bowl into the blue bowl")
+    # is word order, so words and attention are the units to learn. "bytes": the first models' byte conv + mean
+    # pool, which did not learn to pick the named button (config.json files without this field used it).
+    text_encoder: str = "words"
+    text_embed_dim: int = 32  # the pooled instruction feature size (and the byte encoder's width)
+    text_width: int = 64  # word encoder width
+    text_layers: int = 2  # word encoder transformer blocks
+    text_heads: int = 4
+    text_word_buckets: int = 512  # hash buckets for words; the instruction templates use a few dozen words
+    text_max_words: int = 24  # longer instructions are truncated
+    text_max_len: int = 64  # byte encoder: byte tokens (BOS + bytes + EOS)
+    text_kernel_size: int = 5  # byte encoder: a 1-D conv over byte embeddings before the mean pool
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)
@@ -71,6 +81,12 @@ class DiffusionConfig(JsonConfig):
     preset_name: str = "default"
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "DiffusionConfig":
+        if isinstance(data, dict) and "text_encoder" not in data:
+            data = dict(data, text_encoder="bytes")  # written before the field existed: the byte encoder
+        return super().from_dict(data)
+
     def __post_init__(self) -> None:
         self.down_dims = tuple(int(d) for d in self.down_dims)
         self.betas = tuple(float(b) for b in self.betas)
@@ -83,7 +99,8 @@ class DiffusionConfig(JsonConfig):
             "n_obs_steps", "horizon", "n_action_steps", "image_size", "encoder_width", "encoder_groups",
             "spatial_keypoints", "image_feature_dim", "text_max_len", "text_embed_dim", "text_kernel_size",
             "kernel_size", "n_groups", "diffusion_step_embed_dim", "num_train_timesteps", "num_inference_steps",
-            "batch_size", "epochs", "train_noise_samples")}
+            "batch_size", "epochs", "train_noise_samples", "text_width", "text_layers", "text_heads",
+            "text_word_buckets", "text_max_words")}
         for name, value in pos.items():
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"DiffusionConfig.{name} must be a positive int, got {value!r}")
@@ -114,6 +131,11 @@ class DiffusionConfig(JsonConfig):
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"DiffusionConfig.prediction_type must be 'epsilon' or 'sample', "
                              f"got {self.prediction_type!r}")
+        if self.text_encoder not in ("words", "bytes"):
+            raise ValueError(f"DiffusionConfig.text_encoder must be 'words' or 'bytes', got {self.text_encoder!r}")
+        if self.text_width % self.text_heads:
+            raise ValueError(f"DiffusionConfig.text_width={self.text_width} must be divisible by "
+                             f"text_heads={self.text_heads}")
         if self.text_max_len < 3:
             raise ValueError("DiffusionConfig.text_max_len must be >= 3 (BOS, a byte, EOS)")
         if self.random_shift < 0 or self.random_shift >= self.image_size // 2:
@@ -161,7 +183,8 @@ class DiffusionConfig(JsonConfig):
                           diffusion_step_embed_dim=128, lr=1e-4, warmup_steps=500, text_embed_dim=64),
             "tiny": dict(horizon=8, n_action_steps=4, image_size=32, encoder_width=8, encoder_groups=4,
                          spatial_keypoints=8, image_feature_dim=16, random_shift=0, text_max_len=32,
-                         text_embed_dim=16, down_dims=(32, 64), n_groups=4, diffusion_step_embed_dim=16,
+                         text_embed_dim=16, text_encoder="bytes", text_width=32, text_layers=1, text_heads=2,
+                         text_word_buckets=64, down_dims=(32, 64), n_groups=4, diffusion_step_embed_dim=16,
                          batch_size=32, lr=3e-3, warmup_steps=10, lr_schedule="constant", train_noise_samples=16,
                          ema_max_decay=0.9, epochs=5),
         }

@@ -16,6 +16,8 @@ Written for this project from the architecture description of Chi et al. (CNN-ba
 from __future__ import annotations
 
 import math
+import re
+import zlib
 from pathlib import Path
 from typing import Sequence
 
@@ -131,7 +133,7 @@ class ResNet18Encoder(nn.Module):
 
 
 # ----------------------------------------------------------------------------- text
-class InstructionEncoder(nn.Module):
+class ByteInstructionEncoder(nn.Module):
     """Byte tokens -> embedding + position -> 1-D conv + GELU -> masked mean -> linear: `[B, text_embed_dim]`."""
 
     def __init__(self, config: DiffusionConfig):
@@ -150,6 +152,67 @@ class InstructionEncoder(nn.Module):
         x = (self.embedding(ids) + self.position[: ids.shape[1]]) * mask
         x = F.gelu(self.conv(x.transpose(1, 2))).transpose(1, 2)  # [B, L, D]
         return self.out((x * mask).sum(1) / mask.sum(1).clamp(min=1.0))
+
+
+def word_ids(instructions: Sequence[str], buckets: int, max_words: int) -> torch.Tensor:
+    """`[B, 1 + max_words]` int64: [CLS] (= buckets + 1), then each lower-case word's crc32 bucket in 1..buckets,
+    then 0 (padding). crc32, not Python's salted hash(), so ids are the same in every process."""
+    rows = torch.zeros(len(instructions), 1 + max_words, dtype=torch.long)
+    rows[:, 0] = buckets + 1
+    for i, text in enumerate(instructions):
+        if not isinstance(text, str):
+            raise ValueError(f"instruction must be a str, got {type(text).__name__}")
+        words = re.findall(r"[a-z0-9]+", text.lower())[:max_words]
+        if words:
+            rows[i, 1:1 + len(words)] = torch.tensor([zlib.crc32(w.encode()) % buckets + 1 for w in words])
+    return rows
+
+
+class _TextBlock(nn.Module):
+    """Pre-LN bidirectional self-attention + MLP over word tokens, padding masked out of the keys."""
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.ln1, self.ln2 = nn.LayerNorm(width), nn.LayerNorm(width)
+        self.qkv = nn.Linear(width, 3 * width)
+        self.proj = nn.Linear(width, width)
+        self.mlp = nn.Sequential(nn.Linear(width, 2 * width), nn.GELU(), nn.Linear(2 * width, width))
+
+    def forward(self, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:  # x [B, L, W], keep [B, L] bool
+        b, n, w = x.shape
+        q, k, v = self.qkv(self.ln1(x)).view(b, n, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
+        a = F.scaled_dot_product_attention(q, k, v, attn_mask=keep[:, None, None, :])
+        x = x + self.proj(a.transpose(1, 2).reshape(b, n, w))
+        return x + self.mlp(self.ln2(x))
+
+
+class WordInstructionEncoder(nn.Module):
+    """Hashed words + position -> `text_layers` transformer blocks -> the [CLS] token -> linear:
+    `[B, text_embed_dim]`."""
+
+    def __init__(self, config: DiffusionConfig):
+        super().__init__()
+        w = config.text_width
+        self.buckets, self.max_words = config.text_word_buckets, config.text_max_words
+        self.embedding = nn.Embedding(config.text_word_buckets + 2, w, padding_idx=0)
+        self.position = nn.Parameter(torch.randn(1 + config.text_max_words, w) * 0.02)
+        self.blocks = nn.ModuleList(_TextBlock(w, config.text_heads) for _ in range(config.text_layers))
+        self.ln = nn.LayerNorm(w)
+        self.out = nn.Linear(w, config.text_embed_dim)
+
+    def forward(self, instructions: Sequence[str]) -> torch.Tensor:
+        ids = word_ids(list(instructions), self.buckets, self.max_words).to(self.position.device)
+        keep = ids != 0  # the [CLS] is always kept, so no row is all padding
+        x = self.embedding(ids) + self.position
+        for block in self.blocks:
+            x = block(x, keep)
+        return self.out(self.ln(x[:, 0]))
+
+
+def InstructionEncoder(config: DiffusionConfig) -> nn.Module:
+    """The instruction encoder `config.text_encoder` names."""
+    return WordInstructionEncoder(config) if config.text_encoder == "words" else ByteInstructionEncoder(config)
 
 
 # ----------------------------------------------------------------------------- 1-D conditional U-Net

@@ -245,10 +245,15 @@ def save_training_checkpoint(folder: Path, model: DiffusionModel, ema: Ema, opti
         (tmp / TRAINER_STATE_NAME).write_text(json.dumps(full, indent=1))
 
 
-def _load_into(model: DiffusionModel, path: Path) -> None:
-    tensors = load_tensors(path)
-    check_state_dict(model.state_dict(), tensors, str(path))
-    model.load_state_dict(tensors)
+def _load_into(model: DiffusionModel, path: Path, fresh: Sequence[str] = ()) -> None:
+    """Load `path` into `model`, every tensor matching exactly, except those under the `fresh` name prefixes
+    (e.g. "text."), which keep their new initialization whatever the file holds."""
+    def kept(d):
+        return {k: v for k, v in d.items() if not any(k.startswith(p) for p in fresh)}
+
+    tensors = kept(load_tensors(path))
+    check_state_dict(kept(model.state_dict()), tensors, str(path))
+    model.load_state_dict(tensors, strict=not fresh)
 
 
 def _match_layouts(optimizer: torch.optim.Optimizer) -> None:
@@ -276,7 +281,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
                  out_dir: str | Path | None = None, resume: bool = False, device: str | torch.device | None = None,
                  progress: bool = True, max_steps_per_epoch: int | None = None, rollout_every: int = 0,
                  rollout: Callable[[DiffusionPolicy, Sequence[tuple[str, str]]], dict] | None = None,
-                 init_from: str | Path | None = None) -> TrainResult:
+                 init_from: str | Path | None = None, init_fresh: Sequence[str] = ()) -> TrainResult:
     """Train; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
 
     `rollout(policy, sources)`, called every `rollout_every` epochs with the EMA policy and the training data's
@@ -288,7 +293,9 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
 
     `init_from` (a fresh run only) warm-starts from another run's checkpoint folder: its weights, normalization and
     EMA weights (`online.safetensors` and `model.safetensors`, or the latter for both), with a new optimizer, LR
-    schedule and EMA step count. The architecture fields of `config` must match the folder's.
+    schedule and EMA step count. The architecture fields of `config` must match the folder's, except in the
+    modules named by `init_fresh` (tensor-name prefixes such as "text."), which start from their new
+    initialization: e.g. a new instruction encoder over trained image encoders and U-Net.
     """
     from tqdm.auto import tqdm
 
@@ -330,8 +337,14 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
             src = Path(init_from)
             if not (src / WEIGHTS_NAME).is_file():
                 raise FileNotFoundError(f"--init {src}: expected a checkpoint folder with {WEIGHTS_NAME}")
-            _load_into(model, src / ONLINE_NAME if (src / ONLINE_NAME).is_file() else src / WEIGHTS_NAME)
-            _load_into(ema.model, src / WEIGHTS_NAME)
+            fresh = tuple(init_fresh)
+            _load_into(model, src / ONLINE_NAME if (src / ONLINE_NAME).is_file() else src / WEIGHTS_NAME, fresh)
+            _load_into(ema.model, src / WEIGHTS_NAME, fresh)
+            if fresh:  # the EMA starts from the online model's fresh modules too
+                with torch.no_grad():
+                    for (name, e), p in zip(ema.model.state_dict().items(), model.state_dict().values()):
+                        if name.startswith(fresh):
+                            e.copy_(p)
         optimizer = make_optimizer(model, config)
         bs0 = min(config.batch_size, len(train_data))
         spe = len(train_data) // bs0 if max_steps_per_epoch is None else min(len(train_data) // bs0,
