@@ -54,7 +54,7 @@ def untrained():
 
 @pytest.fixture(scope="module")
 def overfit():
-    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 14 windows)."""
+    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 20 windows)."""
     config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64)
     data = window_data_from_arrays(synthetic_episodes(), config)
     torch.manual_seed(0)
@@ -88,7 +88,7 @@ def test_overfits_a_known_answer(overfit):
     loss_after = validation_loss(result.model, data, 64)
     assert loss_after < loss_before / 10, (loss_before, loss_after)
     pol = result.policy
-    # Known answer: every sampled chunk is (close to) one of the 14 training chunks. Matching the chunk of the
+    # Known answer: every sampled chunk is (close to) one of the 20 training chunks. Matching the chunk of the
     # very window it was conditioned on needs ~3x more steps than a one-core unit test can afford (measured:
     # mean error to the own chunk 0.15 after 160 steps, 0.08 after 320), so that is only checked loosely.
     _, _, _, actions = data.batch(np.arange(len(data)))
@@ -190,13 +190,14 @@ def test_non_finite_proposals_are_repaired_or_raise():
 def test_windows_pad_with_the_first_obs_and_last_action():
     config = DiffusionConfig.preset("tiny")  # To=2, horizon 8, Ta=4
     data = window_data_from_arrays(synthetic_episodes(1, varying=True), config)
-    # starts from -(To-1) to L - horizon + Ta - 1
-    assert [s for _, s in data.windows] == list(range(-1, L - 8 + 3 + 1))
+    # one window per tick as the current observation (index To-1): starts from -(To-1) to L - To
+    assert [s for _, s in data.windows] == list(range(-1, L - 2 + 1))
     images, state, text, actions = data.batch([0, len(data) - 1])
     ep = synthetic_episodes(1, varying=True)[0]
     np.testing.assert_array_equal(state[0].numpy(), ep["state"][[0, 0]])
     np.testing.assert_array_equal(actions[0].numpy(), ep["action"][[0, 0, 1, 2, 3, 4, 5, 6]])
-    np.testing.assert_array_equal(actions[1].numpy(), ep["action"][[5, 6, 7, 8, 9, 9, 9, 9]])
+    np.testing.assert_array_equal(state[1].numpy(), ep["state"][[8, 9]])  # the last tick is a current obs
+    np.testing.assert_array_equal(actions[1].numpy(), ep["action"][[8, 9, 9, 9, 9, 9, 9, 9]])
     assert images["overhead"].shape == (2, 2, 32, 32, 3) and text == [ep["instruction"]] * 2
     train, val = window_data_from_arrays(synthetic_episodes(4), config).split_by_episode(0.25, seed=0)
     assert (train.num_episodes, val.num_episodes) == (3, 1)

@@ -4,9 +4,9 @@
     rover-drake train-policy ... --resume                        # continue from RUN/last, exactly
     rover-drake train-policy ... --rollout-every 10 --rollout-episodes 6   # closed-loop success in the log
 
-Samples are windows of To observations and Tp (horizon) actions; at the episode edges the first observation and
-the last action are repeated (Chi et al.'s padding: a window may start To-1 ticks before the episode and end
-Ta-1 ticks after it). Validation holds out whole episodes. AdamW, linear warmup then cosine decay, gradient
+Samples are windows of To observations and Tp (horizon) actions, one per tick of the episode as the current
+observation; at the episode edges the first observation and the last action are repeated (a window may start
+To-1 ticks before the episode, and its actions run past the end with the last one repeated). Validation holds out whole episodes. AdamW, linear warmup then cosine decay, gradient
 clipping, an EMA of the weights (the EMA model is what is evaluated and saved as model.safetensors).
 
 The run folder holds `last/` (written atomically after every epoch: config.json, model.safetensors = EMA weights,
@@ -66,11 +66,14 @@ class WindowData:
 
     def __post_init__(self) -> None:
         cfg = self.config
-        pad_before, pad_after = cfg.n_obs_steps - 1, cfg.n_action_steps - 1
+        pad_before = cfg.n_obs_steps - 1
         rows = []
         for e, length in enumerate(self.lengths):
-            last = max(int(length) - cfg.horizon + pad_after, -pad_before)  # at least one window per episode
-            rows += [(e, s) for s in range(-pad_before, last + 1)]
+            # Every tick is the current observation (index To-1) of one window. Chi et al. stop Ta-1 ticks past
+            # the last full horizon, which on episodes not much longer than the horizon (push_button: 8-12 ticks,
+            # Tp = 16) left the last ~Tp-Ta ticks of every episode, where the press, the release and the place
+            # happen, out of training altogether.
+            rows += [(e, s) for s in range(-pad_before, int(length) - cfg.n_obs_steps + 1)]
         self.windows = np.asarray(rows, dtype=np.int64).reshape(-1, 2)
 
     def __len__(self) -> int:
