@@ -64,8 +64,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         },
         # the DP's goal is half real time (its denoising runs every chunk); the scripted base's is real time
         "target": {"real_time_factor_at_least": goal, "met": bool(rv["real_time_factor"] >= goal)},
-        "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint, "seed": seed, "steps": steps, "N": N, "M": M,
-                    "mode": mode, "control_hz": 10,
+        "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint, "seed": seed,
+                    "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
                     "device": str(getattr(prm, "device", "cpu")), "prm_dtype": dtype,
@@ -83,7 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("dg", "random"), default="dg")
     parser.add_argument("--policy", choices=("dp", "scripted"), default=None,
                         help="base policy (default: the shipped Diffusion Policy where it exists)")
-    parser.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy folder (default: the shipped one)")
+    parser.add_argument("--policy-checkpoint", default=None,
+                        help="a Diffusion Policy folder (default: the shipped one)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")

@@ -84,7 +84,7 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
 
     `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`); `source`
     the base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
-    from rover_drake.interfaces import to_numpy
+    from rover_drake.systems.values import PrmHandle
     from rover_drake.tts import TtsConfig, rover_select
 
     config = TtsConfig(num_proposals=n, num_expansions=n * expansions, mode="random", expansion_sigma=sigma)
@@ -106,13 +106,8 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
             obs["expert_action"] = expert  # read only by RecordedExpertNoise
             props = np.asarray(source.predict_action(obs, n, rng), dtype=np.float64)
             props = props[:, 0, :] if props.ndim == 3 else props
-            cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
-
-            def score_fn(actions, cache=cache):
-                r, u = prm.score(cache, actions)
-                return to_numpy(r), to_numpy(u)
-
-            res = rover_select(props, score_fn, config, rng)
+            handle = PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1)))
+            res = rover_select(props, handle.score, config, rng)
             for key in (task, "all"):
                 tallies.setdefault(key, ShareTally()).add(res.candidates, res.rewards, expert, n)
             if bar is not None:

@@ -6,8 +6,8 @@
     rover-drake train-prm ... --resume        # continue an interrupted run from its last epoch checkpoint
 
 The run folder holds `last/` (config.json, model.safetensors, optimizer state, trainer_state.json: written after
-every epoch, atomically), `final/` (the finished model), `metrics.jsonl` (one line per epoch), `curves.png` and `val_by_task.json` (the
-finished model's validation metrics per task).
+every epoch, atomically), `final/` (the finished model), `metrics.jsonl` (one line per epoch), `curves.png` and
+`val_by_task.json` (the finished model's validation metrics per task).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, log_epoch, parse_override, read_jsonl,
-                                     save_optimizer)
+from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, log_epoch, parse_override,
+                                     read_jsonl, save_optimizer)
 
 from .configuration_prm import PrmConfig
 from .dataset import PrmSteps, load_demonstrations, synthetic_steps

@@ -133,8 +133,8 @@ def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), i
     st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
     obs = b.AddNamedSystem("observation", ObservationSystem())
     pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed))
-    sel = b.AddNamedSystem("selector", RoVerSelector(TtsConfig(num_proposals=selector_n or N, num_expansions=M, mode=mode),
-                                                      seed=seed, **sel_kwargs))
+    config = TtsConfig(num_proposals=selector_n or N, num_expansions=M, mode=mode)
+    sel = b.AddNamedSystem("selector", RoVerSelector(config, seed=seed, **sel_kwargs))
     for cam in ("overhead", "wrist"):
         b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))
     b.Connect(st.GetOutputPort("right.state"), obs.GetInputPort("state"))

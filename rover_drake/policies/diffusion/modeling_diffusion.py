@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, load_weights_folder, save_tensors
-from rover_drake.prm.encoders import ByteTokenizer
+from rover_drake.layers import ByteTokenizer, EncoderBlock
 
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
 
@@ -168,25 +168,6 @@ def word_ids(instructions: Sequence[str], buckets: int, max_words: int) -> torch
     return rows
 
 
-class _TextBlock(nn.Module):
-    """Pre-LN bidirectional self-attention + MLP over word tokens, padding masked out of the keys."""
-
-    def __init__(self, width: int, heads: int):
-        super().__init__()
-        self.heads = heads
-        self.ln1, self.ln2 = nn.LayerNorm(width), nn.LayerNorm(width)
-        self.qkv = nn.Linear(width, 3 * width)
-        self.proj = nn.Linear(width, width)
-        self.mlp = nn.Sequential(nn.Linear(width, 2 * width), nn.GELU(), nn.Linear(2 * width, width))
-
-    def forward(self, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:  # x [B, L, W], keep [B, L] bool
-        b, n, w = x.shape
-        q, k, v = self.qkv(self.ln1(x)).view(b, n, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
-        a = F.scaled_dot_product_attention(q, k, v, attn_mask=keep[:, None, None, :])
-        x = x + self.proj(a.transpose(1, 2).reshape(b, n, w))
-        return x + self.mlp(self.ln2(x))
-
-
 class WordInstructionEncoder(nn.Module):
     """Hashed words + position -> `text_layers` transformer blocks -> the [CLS] token -> linear:
     `[B, text_embed_dim]`."""
@@ -197,7 +178,7 @@ class WordInstructionEncoder(nn.Module):
         self.buckets, self.max_words = config.text_word_buckets, config.text_max_words
         self.embedding = nn.Embedding(config.text_word_buckets + 2, w, padding_idx=0)
         self.position = nn.Parameter(torch.randn(1 + config.text_max_words, w) * 0.02)
-        self.blocks = nn.ModuleList(_TextBlock(w, config.text_heads) for _ in range(config.text_layers))
+        self.blocks = nn.ModuleList(EncoderBlock(w, config.text_heads, mlp_ratio=2) for _ in range(config.text_layers))
         self.ln = nn.LayerNorm(w)
         self.out = nn.Linear(w, config.text_embed_dim)
 

@@ -6,8 +6,8 @@
 
 Samples are windows of To observations and Tp (horizon) actions, one per tick of the episode as the current
 observation; at the episode edges the first observation and the last action are repeated (a window may start
-To-1 ticks before the episode, and its actions run past the end with the last one repeated). Validation holds out whole episodes. AdamW, linear warmup then cosine decay, gradient
-clipping, an EMA of the weights (the EMA model is what is evaluated and saved as model.safetensors).
+To-1 ticks before the episode, and its actions run past the end with the last one repeated). Validation holds out
+whole episodes. AdamW, linear warmup then cosine decay, gradient clipping, an EMA of the weights (the EMA model is what is evaluated and saved as model.safetensors).
 
 The run folder holds `last/` (written atomically after every epoch: config.json, model.safetensors = EMA weights,
 online.safetensors = the raw weights, optimizer state, trainer_state.json with the epoch, step, LR-scheduler and
@@ -35,8 +35,8 @@ import numpy as np
 import torch
 
 from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, atomic_folder,
-                                     check_state_dict, load_optimizer, load_tensors, log_epoch, read_jsonl, save_optimizer,
-                                     save_tensors)
+                                     check_state_dict, load_optimizer, load_tensors, log_epoch, read_jsonl,
+                                     save_optimizer, save_tensors)
 
 from rover_drake.interfaces import CAMERAS
 
@@ -342,12 +342,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
                 raise FileNotFoundError(f"--init {src}: expected a checkpoint folder with {WEIGHTS_NAME}")
             fresh = tuple(init_fresh)
             _load_into(model, src / ONLINE_NAME if (src / ONLINE_NAME).is_file() else src / WEIGHTS_NAME, fresh)
-            _load_into(ema.model, src / WEIGHTS_NAME, fresh)
-            if fresh:  # the EMA starts from the online model's fresh modules too
-                with torch.no_grad():
-                    for (name, e), p in zip(ema.model.state_dict().items(), model.state_dict().values()):
-                        if name.startswith(fresh):
-                            e.copy_(p)
+            _load_into(ema.model, src / WEIGHTS_NAME, fresh)  # its fresh modules are the online model's copy
         optimizer = make_optimizer(model, config)
         bs0 = min(config.batch_size, len(train_data))
         spe = len(train_data) // bs0 if max_steps_per_epoch is None else min(len(train_data) // bs0,
