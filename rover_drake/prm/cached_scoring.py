@@ -60,6 +60,10 @@ def suffix_weights(model, dtype: torch.dtype, prescale_q: bool = False) -> list[
     return layers
 
 
+_layer_norm_out = torch.ops.aten.native_layer_norm.out
+_softmax_out = torch.ops.aten._softmax.out
+
+
 def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, values: torch.Tensor,
                       qkv0: torch.Tensor) -> torch.Tensor:
     """fp32 twin of `score_suffix` laid out for the CPU: act [N, H] -> query hiddens [N, 2, H].
@@ -67,7 +71,12 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     `weights` from `suffix_weights(model, torch.float32, prescale_q=True)`. Everything stays in the QKV GEMM's
     natural [N, token, head, d] layout: the prefix scores are one strided bmm per layer (no copy of the queries),
     prefix and suffix scores share one buffer and one softmax, and the head merge is fused into the
-    multiply-adds of the 3 suffix values. Matches the full forward to < 1e-5 (tests/prm/test_prm_model.py).
+    multiply-adds of the suffix values. Matches the full forward to < 1e-5 (tests/prm/test_prm_model.py).
+
+    Every intermediate lives in one workspace that all layers reuse: a fresh multi-MB tensor per op pays its
+    first-touch page faults on every layer. Matmuls are plain `mm` into the workspace with the bias added after
+    (MKL's addmm with a broadcast bias, and addmm_ accumulating in place, ran 10-12% below mm on these shapes).
+    Only the causal suffix pairs are computed: query token t sees suffix key j only for j <= t.
     """
     cfg = model.config
     n, hsz = act.shape
@@ -76,35 +85,60 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     eps = model.blocks[0].ln_1.eps
     last = len(weights) - 1
     p = keys.shape[2]
-    qkv0 = qkv0.clone()
-    qkv0[:, :hsz] *= 1.0 / math.sqrt(hd)  # the weights' query rows are prescaled; so must layer 0's queries be
-    x = None  # [N, r, H] residual stream
+    ffn = weights[0][8].shape[0]
+    sizes = {"ln": n * 3 * hsz, "mean": n * 3, "rstd": n * 3, "scores": nh * n * 3 * (p + 3),
+             "probs": nh * n * 3 * (p + 3), "prod": n * 3 * hsz, "heads": n * 3 * hsz, "proj": n * 3 * hsz,
+             "mlp": n * 3 * ffn}
+    work = {name: act.new_empty(size) for name, size in sizes.items()}
+
+    def buf(name: str, *shape: int) -> torch.Tensor:  # a contiguous view at the front of one workspace buffer
+        return work[name][:math.prod(shape)].view(*shape)
+
+    def layer_norm(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        shape = inp.shape[:-1]
+        out = buf("ln", *inp.shape)
+        _layer_norm_out(inp, (hsz,), w, b, eps, out0=out, out1=buf("mean", *shape, 1), out2=buf("rstd", *shape, 1))
+        return out
+
+    x = act.new_empty(n, 3, hsz)  # the residual stream: the action token, then the two query tokens
+    x[:, 0] = act
+    x[:, 1:] = model._query_embeds(act.dtype)
+    qkv = act.new_empty(n, 3, 3 * hsz)
+    qkv[:, 1:] = qkv0  # layer 0's query-token QKV does not depend on the candidate
+    qkv[:, 1:, :hsz] *= 1.0 / math.sqrt(hd)  # the weights' query rows are prescaled; so must layer 0's queries be
     for li, (l1w, l1b, wqkv, bqkv, wo, bo, l2w, l2b, wfc, bfc, wpr, bpr) in enumerate(weights):
-        if li == 0:
-            qkv = act.new_empty(n, 3, 3 * hsz)
-            torch.addmm(bqkv, F.layer_norm(act, (hsz,), l1w, l1b, eps), wqkv.t(), out=qkv[:, 0])
-            qkv[:, 1:] = qkv0
-            x = torch.cat([act.unsqueeze(1), model._query_embeds(act.dtype).unsqueeze(0).expand(n, 2, hsz)], 1)
-        else:
-            qkv = F.linear(F.layer_norm(x, (hsz,), l1w, l1b, eps), wqkv, bqkv)
-        qkv = qkv.view(n, 3, 3, nh, hd)
         lo = 1 if li == last else 0  # last layer: the action's output is unused
         r = 3 - lo
-        q = qkv[:, lo:, 0]  # [N, r, nh, hd], scaled
-        k_s, v_s = qkv[:, :, 1], qkv[:, :, 2]  # [N, 3, nh, hd]
-        s = act.new_empty(nh, n, r, p + 3)  # scores: prefix keys, then the 3 suffix keys
+        if li == 0:
+            qkv[:, 0] = torch.addmm(bqkv, layer_norm(act, l1w, l1b), wqkv.t())
+        else:
+            torch.mm(layer_norm(x, l1w, l1b).view(n * 3, hsz), wqkv.t(), out=qkv.view(n * 3, 3 * hsz)).add_(bqkv)
+        qkv5 = qkv.view(n, 3, 3, nh, hd)
+        q = qkv5[:, lo:, 0]  # [N, r, nh, hd], scaled
+        k_s, v_s = qkv5[:, :, 1], qkv5[:, :, 2]  # [N, 3, nh, hd]
+        s = buf("scores", nh, n, r, p + 3)  # prefix keys, then the 3 suffix keys
         s[..., :p] = torch.bmm(q.reshape(n * r, nh, hd).transpose(0, 1), keys[li].transpose(1, 2)).view(nh, n, r, p)
-        s_s = (q.unsqueeze(2) * k_s.unsqueeze(1)).sum(-1)  # [N, r, 3, nh]: elementwise beats N x heads tiny GEMMs
-        torch.add(s_s.permute(3, 0, 1, 2), causal_bias(r, s.dtype, s.device), out=s[..., p:])
-        a = torch.softmax(s, -1)
+        for j in range(3):  # elementwise beats N x heads tiny GEMMs
+            i0 = max(0, j - lo)  # first query row that may see suffix key j
+            prod = torch.mul(q[:, i0:], k_s[:, j:j + 1], out=buf("prod", n, r - i0, nh, hd))
+            col = s[..., p + j]  # [nh, N, r]
+            col.permute(1, 2, 0)[:, i0:] = prod.sum(-1)
+            if i0:
+                col[:, :, :i0] = float("-inf")
+        a = _softmax_out(s, -1, False, out=buf("probs", nh, n, r, p + 3))
         o_p = torch.bmm(a.view(nh, n * r, p + 3)[..., :p], values[li]).view(nh, n, r, hd).permute(1, 2, 0, 3)
         a_s = a[..., p:].permute(1, 2, 0, 3)  # [N, r, nh, 3]
-        o = act.new_empty(n, r, nh, hd)  # heads merged: [N, r, H] once viewed
-        torch.addcmul(o_p, a_s[..., 0:1], v_s[:, 0:1], out=o)
-        o.addcmul_(a_s[..., 1:2], v_s[:, 1:2]).addcmul_(a_s[..., 2:3], v_s[:, 2:3])
-        x = torch.addmm(bo, o.view(n * r, hsz), wo.t()).view(n, r, hsz).add_(x[:, lo:])
-        hmid = F.gelu(F.linear(F.layer_norm(x, (hsz,), l2w, l2b, eps), wfc, bfc))
-        x = torch.addmm(bpr, hmid.view(n * r, -1), wpr.t()).view(n, r, hsz).add_(x)
+        o = buf("heads", n, r, nh, hd).copy_(o_p)  # heads merged: [N, r, H] once viewed
+        for j in range(3):
+            i0 = max(0, j - lo)  # masked pairs have probability exactly 0: skipping them changes nothing
+            o[:, i0:].addcmul_(a_s[:, i0:, :, j:j + 1], v_s[:, j:j + 1])
+        if lo:
+            x = x[:, lo:].contiguous()
+        xf = x.view(n * r, hsz)
+        xf.add_(torch.mm(o.view(n * r, hsz), wo.t(), out=buf("proj", n * r, hsz))).add_(bo)
+        hmid = torch.mm(layer_norm(x, l2w, l2b).view(n * r, hsz), wfc.t(), out=buf("mlp", n * r, ffn)).add_(bfc)
+        torch.ops.aten.gelu_(hmid)
+        xf.add_(torch.mm(hmid, wpr.t(), out=buf("proj", n * r, hsz))).add_(bpr)
     return x
 
 
