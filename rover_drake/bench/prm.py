@@ -89,7 +89,7 @@ def random_observation(cfg: PrmConfig, seed: int = 0) -> dict:
 
 def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100, 1000, 10000),
                   threads: int | None = None, dtype: str = "auto", no_cache_max: int = 10,
-                  feature_cache_max: int = 1000, repeats: int = 3, chunk_size: int = 256, device: str | None = None,
+                  feature_cache_max: int = 1000, repeats: int = 3, chunk_size: int = 512, device: str | None = None,
                   seed: int = 0, progress: bool = True) -> dict[str, Any]:
     """Measure the three scoring paths; returns the JSON-ready report (see module docstring).
     `threads` None: `default_threads()`, the cores actually free."""
@@ -208,7 +208,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--feature-cache-max", type=int, default=1000,
                         help="measure feature_cache up to this K, extrapolate linearly beyond")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--chunk-size", type=int, default=256, help="candidates per batched scoring call")
+    parser.add_argument("--chunk-size", type=int, default=512, help="candidates per batched scoring call")
     parser.add_argument("--device", default=None)
 
 

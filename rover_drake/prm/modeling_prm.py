@@ -453,7 +453,7 @@ class RoVerPrm(nn.Module):
             raise ValueError("this PerceptionCache was made before the weights changed; call pre_encode again")
 
     @torch.inference_mode()
-    def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 256,
+    def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 512,
               dtype: str | torch.dtype | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Score K candidates against one cached observation: -> rewards [K], unit directions [K, 6].
 
