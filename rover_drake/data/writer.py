@@ -35,7 +35,7 @@ def open_dataset(root: str | Path, header: dict) -> Path:
 
     Leftover temp folders from an interrupted run are removed: they never held a finished episode (so two runs
     must not write into one folder at the same time).
-    Raises ValueError when root holds a different dataset (another task, condition, seed or image size).
+    Raises ValueError when root holds a different dataset (any header key differs or is missing on one side).
     """
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -46,7 +46,7 @@ def open_dataset(root: str | Path, header: dict) -> Path:
             old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise ValueError(f"{path} is not valid JSON ({exc}); remove it or choose another --out") from exc
-        diff = {k: (old.get(k), v) for k, v in header.items() if old.get(k) != v}
+        diff = {k: (old.get(k), header.get(k)) for k in {**old, **header} if old.get(k) != header.get(k)}
         if diff:
             what = "; ".join(f"{k}: folder has {a!r}, this run {b!r}" for k, (a, b) in diff.items())
             raise ValueError(f"{root} holds a different dataset ({what}); choose another --out")

@@ -2,7 +2,8 @@
 
     rover-drake collect --task pick_place --condition seen --episodes 50 --out demos/pick_place_seen --seed 0
 
-Episode i runs scene seed S + i. Each finished episode is renamed into place whole, so an interrupted run leaves
+Episode i runs scene seed S + i. `--action-noise S` (DART) executes the expert plus N(0, S^2) pose noise and records
+the clean expert action at each visited state: corrections from states off the expert's path. Each finished episode is renamed into place whole, so an interrupted run leaves
 only complete episodes, and running the same command again resumes with the first index not yet done.
 """
 
@@ -46,12 +47,14 @@ def episode_meta(result, index: int, control_period: float) -> dict:
 
 
 def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
-            scenario=None, progress: bool = True) -> CollectSummary:
+            scenario=None, progress: bool = True, action_noise: float = 0.0) -> CollectSummary:
     """Run the scripted expert on seeds seed .. seed + episodes - 1 and write the episodes into `out`.
 
     Only successful episodes are kept unless `keep_failed`; a failed one leaves an `episode_i.rejected.json`
     record (success false) so that a resumed run does not redo it. Raises ValueError if `out` holds a dataset
-    with another task, condition, seed or image size.
+    with another task, condition, seed, image size or action noise.
+
+    `action_noise` > 0: DART demonstrations (`run_expert_episode`); the recorded actions are the clean expert's.
     """
     from rover_drake.station import load_scenario
     from rover_drake.tasks import get_task
@@ -63,6 +66,8 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if not (isinstance(action_noise, (int, float)) and 0 <= action_noise < float("inf")):
+        raise ValueError(f"action_noise must be a finite number >= 0, got {action_noise!r}")
     if scenario is None:
         scenario = load_scenario()
     for cam in ("overhead", "wrist"):
@@ -75,14 +80,18 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     if [int(wrist.height), int(wrist.width)] != image_size:
         raise ValueError(f"the overhead ({image_size}) and wrist ({[wrist.height, wrist.width]}) cameras must have "
                          "the same image size")
-    root = open_dataset(out, {"task": task, "condition": condition, "seed": seed, "image_size": image_size})
+    header = {"task": task, "condition": condition, "seed": seed, "image_size": image_size}
+    if action_noise > 0:  # only then: folders written before the option existed still resume
+        header["action_noise"] = float(action_noise)
+    root = open_dataset(out, header)
     done = done_indices(root)
     summary = CollectSummary(out=root)
     todo = [i for i in range(episodes) if i not in done]
     summary.skipped = episodes - len(todo)
     bar = tqdm(todo, desc=f"collect {task}/{condition}", unit="ep", disable=not progress)
     for i in bar:
-        result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True)
+        result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True,
+                                    action_noise=action_noise)
         meta = episode_meta(result, i, scenario.control_period)
         summary.attempted += 1
         summary.successes += int(result.success)
@@ -107,6 +116,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="base seed S: episode i uses seed S+i")
     parser.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
     parser.add_argument("--scenario", default=None, help="station scenario YAML (default: the packaged one)")
+    parser.add_argument("--action-noise", type=float, default=0.0,
+                        help="DART: execute the expert + N(0, S^2) pose noise, record the clean expert action")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -117,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
 
         scenario = load_scenario(args.scenario)
     s = collect(args.task, args.condition, args.episodes, args.out, seed=args.seed, keep_failed=args.keep_failed,
-                scenario=scenario, progress=not args.quiet)
+                scenario=scenario, progress=not args.quiet, action_noise=args.action_noise)
     print(f"{s.out}: ran {s.attempted} episodes ({s.successes} successful), kept {s.kept}, "
           f"{s.skipped} already done")
     return 0

@@ -71,6 +71,7 @@ def run_episode(
     stop_on_success: bool = True,
     stop_on_failure: bool = True,
     record: bool = False,
+    expert_labels: bool = False,
     on_tick: Callable[[int, Any, Any], None] | None = None,
     simulator: Simulator | None = None,
     realtime_rate: float = 0.0,
@@ -80,6 +81,9 @@ def run_episode(
 
     `max_steps` caps the ticks (default: the task's time limit). `record=True` keeps every tick's observation
     (both images, state, time) and executed action in `result.record`, in the episode format of rover_drake/data.
+    `expert_labels=True` records, instead of the executed action, the scripted expert's action at the state the
+    tick starts from (the observation must carry `privileged`, as it does for scripted policies): with a noisy
+    executor these are DART-style demonstrations, expert corrections at states off the expert's own path.
     `on_tick(k, loop, context)` is called at each tick time before the tick's action runs (e.g. to record the
     cameras from `loop.diagram` outputs). `progress` shows a tqdm bar over the ticks on stderr.
     """
@@ -126,7 +130,11 @@ def run_episode(
             obs = obs_port.Eval(context)
             for key in (*CAMERAS, OBS_STATE, OBS_TIME):
                 rec[key].append(np.array(obs[key]))
-            rec["action"].append(np.asarray(diag.action, dtype=np.float32))
+            if expert_labels and "privileged" not in obs:
+                raise ValueError("expert_labels=True needs obs['privileged'] (a scripted policy, or "
+                                 "build_loop(..., privileged=True))")
+            label = loop.task.expert_action(obs["privileged"]["scene"], obs) if expert_labels else diag.action
+            rec["action"].append(np.asarray(label, dtype=np.float32))
         if on_tick is not None:
             on_tick(k, loop, context)
         steps = k + 1
@@ -155,10 +163,13 @@ def run_episode(
 
 
 def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: bool = True, record: bool = False,
-                       max_steps: int | None = None, scenario: Any = None, meshcat: Any = None) -> EpisodeResult:
-    """The task's scripted expert (noise-free) on the scene of `seed`: a base-only loop through `run_episode`.
+                       max_steps: int | None = None, scenario: Any = None, meshcat: Any = None,
+                       action_noise: float = 0.0) -> EpisodeResult:
+    """The task's scripted expert on the scene of `seed`: a base-only loop through `run_episode`.
 
     `render=False` leaves the cameras out (the experts do not look at them; several times faster).
+    `action_noise` > 0 executes the expert's action plus N(0, action_noise^2) pose noise and records the clean
+    expert action at every visited state (DART, Laskey et al. 2017): demonstrations that show how to recover.
     """
     from rover_drake.policies import ScriptedNoisyPolicy
     from rover_drake.systems.loop import build_loop
@@ -169,6 +180,8 @@ def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: 
     if record and not render:
         raise ValueError("record=True needs render=True: the episode format stores both camera images")
     scene = task.sample_scene(seed, condition)
-    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=0.0), rover=False, scenario=scenario,
-                      meshcat=meshcat, cameras=render)
-    return run_episode(loop, seed=seed, max_steps=max_steps, record=record)
+    if not (np.isfinite(action_noise) and action_noise >= 0):
+        raise ValueError(f"action_noise must be a finite number >= 0, got {action_noise!r}")
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=action_noise), rover=False,
+                      scenario=scenario, meshcat=meshcat, cameras=render)
+    return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=action_noise > 0)

@@ -125,3 +125,25 @@ def test_a_killed_collect_leaves_whole_episodes_and_resumes(tmp_path):
     assert (summary.skipped, summary.attempted) == (n, 1)
     assert [e.index for e in EpisodeDataset(out)] == list(range(n + 1))
     assert not any(p.name.startswith(TMP_PREFIX) for p in out.iterdir())
+
+
+def test_dart_collection_executes_noise_and_records_the_expert(tmp_path):
+    """`action_noise` (DART): the noise is executed, the recorded action is the clean expert's at each visited state."""
+    from rover_drake.rollout import run_expert_episode
+
+    clean = run_expert_episode(TASK, COND, 12, record=True).record
+    dart = run_expert_episode(TASK, COND, 12, record=True, action_noise=0.5).record
+    # Tick 0 starts from the same state: the label is the clean expert's action, not the noisy one that ran.
+    np.testing.assert_allclose(dart["action"][0], clean["action"][0], atol=1e-6)
+    n = min(len(clean["state"]), len(dart["state"]))
+    assert np.abs(dart["state"][1:n, :3] - clean["state"][1:n, :3]).max() > 1e-3  # the noise moved the arm
+    assert np.all(np.abs(dart["action"]) <= 1)
+
+    out = tmp_path / "dart"
+    s = collect(TASK, COND, 1, out, seed=12, progress=False, action_noise=0.5)
+    assert json.loads((out / "dataset.json").read_text())["action_noise"] == 0.5
+    assert s.attempted == 1
+    with pytest.raises(ValueError, match="action_noise: folder has 0.5, this run None"):
+        collect(TASK, COND, 1, out, seed=12, progress=False)
+    with pytest.raises(ValueError, match="action_noise must be a finite number >= 0"):
+        collect(TASK, COND, 1, tmp_path / "bad", seed=0, progress=False, action_noise=-1.0)
