@@ -35,6 +35,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="base policy: the shipped Diffusion Policy (default where it exists) or the scripted expert "
                         "plus pose noise")
     p.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy checkpoint folder (--policy dp)")
+    p.add_argument("--action-steps", type=int, default=None,
+                   help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="pose-noise std of the scripted base policy")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: task time limit)")
     p.add_argument("--meshcat", action="store_true", help="live 3-D view in Meshcat (runs at real time)")
@@ -55,7 +57,8 @@ def main(argv=None) -> int:
     from rover_drake.rollout.video import CameraRecorder, write_video
 
     settings = LoopSettings(task=args.task, condition=args.condition, policy=args.policy,
-                            policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
+                            policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
+                            pose_noise=args.pose_noise,
                             rover=not args.no_rover, N=args.N, M=args.M, mode=args.mode, alpha_deg=args.alpha,
                             expansion_sigma=args.expansion_sigma, refine_rounds=args.refine)
     meshcat = None

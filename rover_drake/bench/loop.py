@@ -27,7 +27,8 @@ from rover_drake.rollout.episode import TIMING_KEYS
 
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
                threads: int | None = None, warmup_steps: int = 3, policy: str | None = None,
-               dtype: str = "auto", policy_checkpoint: str | None = None) -> dict[str, Any]:
+               dtype: str = "auto", policy_checkpoint: str | None = None,
+               action_steps: int | None = None) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -40,7 +41,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
 
     torch.set_num_threads(int(threads) if threads is not None else default_threads())
     settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype,
-                            policy_checkpoint=policy_checkpoint)
+                            policy_checkpoint=policy_checkpoint, action_steps=action_steps)
     prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
@@ -64,7 +65,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         },
         # the DP's goal is half real time (its denoising runs every chunk); the scripted base's is real time
         "target": {"real_time_factor_at_least": goal, "met": bool(rv["real_time_factor"] >= goal)},
-        "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint, "seed": seed,
+        "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint,
+                    "action_steps": action_steps, "seed": seed,
                     "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
@@ -85,6 +87,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="base policy (default: the shipped Diffusion Policy where it exists)")
     parser.add_argument("--policy-checkpoint", default=None,
                         help="a Diffusion Policy folder (default: the shipped one)")
+    parser.add_argument("--action-steps", type=int, default=None,
+                        help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")
@@ -94,7 +98,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
                         threads=args.threads, policy=args.policy, dtype=args.dtype,
-                        policy_checkpoint=args.policy_checkpoint)
+                        policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

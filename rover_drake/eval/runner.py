@@ -86,6 +86,7 @@ class EvalConfig:
     episodes: int = 10
     policy: str | None = None
     policy_checkpoint: str | None = None
+    action_steps: int | None = None  # the DP's executed chunk length Ta; None: its checkpoint's n_action_steps
     pose_noise: float = 0.3
     alpha_deg: float = 30.0
     expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
@@ -119,6 +120,9 @@ class EvalConfig:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
+            raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
+                             f"{self.action_steps!r} with policy {self.policy!r}")
 
     @property
     def budgets(self) -> list[tuple[int, int]]:
@@ -200,7 +204,7 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     from rover_drake.rollout.settings import LoopSettings
 
     common = dict(task=task, condition=condition, policy=cfg.policy, policy_checkpoint=cfg.policy_checkpoint,
-                  pose_noise=cfg.pose_noise, alpha_deg=cfg.alpha_deg, expansion_sigma=sigma)
+                  action_steps=cfg.action_steps, pose_noise=cfg.pose_noise, alpha_deg=cfg.alpha_deg, expansion_sigma=sigma)
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
@@ -409,6 +413,8 @@ def add_arguments(p) -> None:
     p.add_argument("--policy", choices=("dp", "scripted"), default=None,
                    help="base policy (default: dp where models/checkpoints/dp exists, else scripted)")
     p.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy checkpoint folder (--policy dp)")
+    p.add_argument("--action-steps", type=int, default=None,
+                   help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's n_action_steps)")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
@@ -430,7 +436,8 @@ def add_arguments(p) -> None:
 def config_from_args(args) -> EvalConfig:
     return EvalConfig(tasks=tuple(args.tasks or ()), methods=tuple(args.methods), K=tuple(args.K or ()), N=args.N,
                       M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
-                      policy=args.policy, policy_checkpoint=args.policy_checkpoint, pose_noise=args.pose_noise,
+                      policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
+                      pose_noise=args.pose_noise,
                       alpha_deg=args.alpha, expansion_sigma=args.expansion_sigma, prm=args.prm,
                       max_steps=args.max_steps, dtype=args.dtype)
 

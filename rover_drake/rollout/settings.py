@@ -25,6 +25,7 @@ class LoopSettings:
         policy: the base policy: "dp" (the shipped Diffusion Policy, `policy_checkpoint` to use another) or
             "scripted" (the task's expert plus Gaussian pose noise); None: "dp" where its checkpoint exists.
         policy_checkpoint: a Diffusion Policy checkpoint folder (policy "dp"); None: models/checkpoints/dp.
+        action_steps: the Diffusion Policy's executed chunk length Ta; None: its checkpoint's `n_action_steps`.
         pose_noise: the scripted policy's pose-noise std, normalized action units.
         rover: False runs the base policy alone (its first proposal, no PRM).
         N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle
@@ -45,6 +46,7 @@ class LoopSettings:
     condition: str = "seen"
     policy: str | None = None
     policy_checkpoint: str | None = None
+    action_steps: int | None = None
     pose_noise: float = 0.3
     rover: bool = True
     N: int = 8
@@ -69,6 +71,12 @@ class LoopSettings:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if self.action_steps is not None:
+            if self.policy != "dp":
+                raise ValueError(f"action_steps applies to the Diffusion Policy (policy 'dp'), not {self.policy!r}")
+            if isinstance(self.action_steps, bool) or int(self.action_steps) != self.action_steps \
+                    or self.action_steps < 1:
+                raise ValueError(f"action_steps must be an integer >= 1, got {self.action_steps!r}")
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
@@ -111,7 +119,10 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
         if folder is None:
             raise FileNotFoundError("policy 'dp' needs a Diffusion Policy checkpoint: none at models/checkpoints/dp; "
                                     "train one (rover-drake train-policy) and pass policy_checkpoint / --policy-checkpoint")
-        return _load_dp(str(folder)), f"the Diffusion Policy {folder}"
+        policy = _load_dp(str(folder))
+        if settings.action_steps is not None:
+            policy = policy.with_action_steps(int(settings.action_steps))
+        return policy, f"the Diffusion Policy {folder} (Ta = {policy.chunk_length})"
     from rover_drake.policies import ScriptedNoisyPolicy
 
     return (ScriptedNoisyPolicy(task, pose_noise=settings.pose_noise),

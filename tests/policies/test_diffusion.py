@@ -83,6 +83,27 @@ def test_protocol_and_shapes(untrained):
                                   pol.predict_action(repeated, 3, np.random.default_rng(1)))
 
 
+def test_action_steps_is_an_inference_choice(untrained):
+    """Ta chosen at load time: the same weights and noise give the same chunk, cut to Ta actions."""
+    ep = synthetic_episodes(1, size=128)[0]
+    obs = history_obs(ep, 3)
+    long = untrained.predict_action(obs, 3, np.random.default_rng(5))
+    short = untrained.with_action_steps(2)
+    assert short.chunk_length == 2 and untrained.chunk_length == 4 and short.model is untrained.model
+    np.testing.assert_array_equal(short.predict_action(obs, 3, np.random.default_rng(5)), long[:, :2])
+    cfg = untrained.config
+    longest = cfg.horizon - cfg.n_obs_steps + 1
+    assert untrained.with_action_steps(longest).predict_action(obs, 1, np.random.default_rng(0)).shape == \
+        (1, longest, 7)
+    for bad in (0, longest + 1, 2.5, True):
+        with pytest.raises(ValueError, match="action_steps must be an integer in"):
+            untrained.with_action_steps(bad)
+    from rover_drake.rollout.settings import LoopSettings
+
+    with pytest.raises(ValueError, match="action_steps applies to the Diffusion Policy"):
+        LoopSettings(policy="scripted", action_steps=4)
+
+
 def test_overfits_a_known_answer(overfit):
     result, data, loss_before = overfit
     loss_after = validation_loss(result.model, data, 64)

@@ -29,12 +29,16 @@ from .modeling_diffusion import DiffusionModel, resize_images
 
 
 class DiffusionPolicy:
-    """World-frame chunked base policy: `predict_action(obs, n, rng) -> [n, n_action_steps, 7]`."""
+    """World-frame chunked base policy: `predict_action(obs, n, rng) -> [n, Ta, 7]`.
+
+    `action_steps` (Ta, the executed chunk length) defaults to the config's `n_action_steps`; it is an inference
+    choice (training does not depend on it), so it can be tuned on validation seeds without retraining.
+    """
 
     frame = "world"
 
     def __init__(self, model: DiffusionModel | DiffusionConfig | None = None,
-                 device: str | torch.device | None = None):
+                 device: str | torch.device | None = None, action_steps: int | None = None):
         if model is None or isinstance(model, DiffusionConfig):
             model = DiffusionModel(model, device=device)
         elif not isinstance(model, DiffusionModel):
@@ -44,7 +48,16 @@ class DiffusionPolicy:
         self.model = model.eval()
         self.config = model.config
         self.n_obs_steps = model.config.n_obs_steps
-        self.chunk_length = model.config.n_action_steps
+        longest = model.config.horizon - model.config.n_obs_steps + 1  # predicted actions from the current tick on
+        ta = model.config.n_action_steps if action_steps is None else action_steps
+        if isinstance(ta, bool) or int(ta) != ta or not 1 <= ta <= longest:
+            raise ValueError(f"action_steps must be an integer in [1, {longest}] (horizon {model.config.horizon}, "
+                             f"n_obs_steps {model.config.n_obs_steps}), got {action_steps!r}")
+        self.chunk_length = int(ta)
+
+    def with_action_steps(self, action_steps: int | None) -> "DiffusionPolicy":
+        """The same weights executing `action_steps` per chunk (None: the config's)."""
+        return DiffusionPolicy(self.model, action_steps=action_steps)
 
     @property
     def device(self) -> torch.device:
@@ -99,7 +112,7 @@ class DiffusionPolicy:
     # ----------------------------------------------------------------- predict
     @torch.inference_mode()
     def predict_action(self, obs: Mapping[str, Any], n: int, rng: np.random.Generator) -> np.ndarray:
-        """n proposals `[n, n_action_steps, 7]` (float64, in [-1, 1], finite) for one observation."""
+        """n proposals `[n, Ta, 7]` (Ta = `chunk_length`; float64, in [-1, 1], finite) for one observation."""
         if isinstance(n, bool) or int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n!r}")
         if not isinstance(rng, np.random.Generator):
@@ -111,7 +124,7 @@ class DiffusionPolicy:
         noise = torch.from_numpy(rng.standard_normal((n, cfg.horizon, ACTION_DIM)).astype(np.float32))
         actions = self.model.sample(cond.expand(n, -1), noise)  # [n, Tp, Da]
         start = cfg.n_obs_steps - 1  # the action at the current (last observed) tick
-        chunk = actions[:, start:start + cfg.n_action_steps].double().cpu().numpy()  # [n, Ta, Da]
+        chunk = actions[:, start:start + self.chunk_length].double().cpu().numpy()  # [n, Ta, Da]
         return finite_clipped(chunk)
 
     # --------------------------------------------------------------- save/load
@@ -119,8 +132,9 @@ class DiffusionPolicy:
         return self.model.save_pretrained(folder)
 
     @classmethod
-    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None) -> "DiffusionPolicy":
-        return cls(DiffusionModel.from_pretrained(folder, device=device))
+    def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None,
+                        action_steps: int | None = None) -> "DiffusionPolicy":
+        return cls(DiffusionModel.from_pretrained(folder, device=device), action_steps=action_steps)
 
 
 def finite_clipped(chunk: np.ndarray) -> np.ndarray:
