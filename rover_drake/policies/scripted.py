@@ -21,7 +21,7 @@ class ScriptedNoisyPolicy:
     Args:
         task: a task name or a Task object.
         pose_noise: std of the pose noise in normalized action units (0.3: well above sigma_base = 0.1, so that RoVer has
-            something to fix).
+            something to fix); one number for all six pose dimensions, or six (x, y, z, roll, pitch, yaw).
         bias: a fixed 6-D pose offset added to every proposal (a systematically wrong policy).
         frame: "world", or "local" to emit end-effector-frame deltas (Dita-style), for the frame handling.
         chunk_length: T > 1 emits [n, T, 7] chunks (MoDE-style): the expert action repeated with fresh noise per
@@ -45,8 +45,9 @@ class ScriptedNoisyPolicy:
             task = get_task(task)
         if not callable(getattr(task, "expert_action", None)):
             raise ValueError(f"task must be a task name or a Task with expert_action(scene, obs), got {task!r}")
-        if not (np.isfinite(pose_noise) and pose_noise >= 0):
-            raise ValueError(f"pose_noise must be a finite number >= 0, got {pose_noise!r}")
+        noise = np.asarray(pose_noise, dtype=np.float64)
+        if noise.shape not in ((), (POSE_DIM,)) or not (np.all(np.isfinite(noise)) and np.all(noise >= 0)):
+            raise ValueError(f"pose_noise must be a finite number >= 0 or {POSE_DIM} of them, got {pose_noise!r}")
         if frame not in FRAMES:
             raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         if int(chunk_length) != chunk_length or chunk_length < 1:
@@ -57,7 +58,7 @@ class ScriptedNoisyPolicy:
         if b.shape != (POSE_DIM,) or not np.all(np.isfinite(b)):
             raise ValueError(f"bias must be {POSE_DIM} finite numbers, got {bias!r}")
         self.task = task
-        self.pose_noise = float(pose_noise)
+        self.pose_noise = float(noise) if noise.ndim == 0 else noise
         self.bias = b
         self.frame = frame
         self.chunk_length = int(chunk_length)

@@ -2,8 +2,8 @@
 
     rover-drake collect --task pick_place --condition seen --episodes 50 --out demos/pick_place_seen --seed 0
 
-Episode i runs scene seed S + i. `--action-noise S` (DART) executes the expert plus N(0, S^2) pose noise and records
-the clean expert action at each visited state: corrections from states off the expert's path. Each finished episode is renamed into place whole, so an interrupted run leaves
+Episode i runs scene seed S + i. `--action-noise S` (DART) executes the expert plus N(0, S^2) noise on x, y, z and yaw and
+records the clean expert action at each visited state: corrections from states off the expert's path. Each finished episode is renamed into place whole, so an interrupted run leaves
 only complete episodes, and running the same command again resumes with the first index not yet done.
 """
 
@@ -83,6 +83,7 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     header = {"task": task, "condition": condition, "seed": seed, "image_size": image_size}
     if action_noise > 0:  # only then: folders written before the option existed still resume
         header["action_noise"] = float(action_noise)
+        header["action_noise_dims"] = "x y z yaw"
     root = open_dataset(out, header)
     done = done_indices(root)
     summary = CollectSummary(out=root)
@@ -117,7 +118,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
     parser.add_argument("--scenario", default=None, help="station scenario YAML (default: the packaged one)")
     parser.add_argument("--action-noise", type=float, default=0.0,
-                        help="DART: execute the expert + N(0, S^2) pose noise, record the clean expert action")
+                        help="DART: execute the expert + N(0, S^2) noise on x, y, z, yaw; record the clean expert action")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -162,14 +162,20 @@ def run_episode(
     return result
 
 
+DART_NOISE_DIMS = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])  # x, y, z, roll, pitch, yaw: see run_expert_episode
+
+
 def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: bool = True, record: bool = False,
                        max_steps: int | None = None, scenario: Any = None, meshcat: Any = None,
                        action_noise: float = 0.0) -> EpisodeResult:
     """The task's scripted expert on the scene of `seed`: a base-only loop through `run_episode`.
 
     `render=False` leaves the cameras out (the experts do not look at them; several times faster).
-    `action_noise` > 0 executes the expert's action plus N(0, action_noise^2) pose noise and records the clean
-    expert action at every visited state (DART, Laskey et al. 2017): demonstrations that show how to recover.
+    `action_noise` > 0 executes the expert's action plus N(0, action_noise^2) noise on x, y, z and yaw and records
+    the clean expert action at every visited state (DART, Laskey et al. 2017): demonstrations that show how to
+    recover. Roll and pitch stay noise-free: the expert keeps the gripper level and so does a policy trained on it,
+    so tilt corrections would teach a mistake the policy never makes (and their labels dwarf the demonstrations'
+    roll/pitch range, +-0.04, in the action normalization).
     """
     from rover_drake.policies import ScriptedNoisyPolicy
     from rover_drake.systems.loop import build_loop
@@ -182,6 +188,7 @@ def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: 
     scene = task.sample_scene(seed, condition)
     if not (np.isfinite(action_noise) and action_noise >= 0):
         raise ValueError(f"action_noise must be a finite number >= 0, got {action_noise!r}")
-    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=action_noise), rover=False,
+    noise = action_noise * DART_NOISE_DIMS
+    loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=noise), rover=False,
                       scenario=scenario, meshcat=meshcat, cameras=render)
     return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=action_noise > 0)

@@ -138,6 +138,8 @@ def test_dart_collection_executes_noise_and_records_the_expert(tmp_path):
     n = min(len(clean["state"]), len(dart["state"]))
     assert np.abs(dart["state"][1:n, :3] - clean["state"][1:n, :3]).max() > 1e-3  # the noise moved the arm
     assert np.all(np.abs(dart["action"]) <= 1)
+    # roll and pitch are not perturbed, so their corrections stay as small as in clean demonstrations
+    assert np.abs(dart["action"][:, 3:5]).max() < 0.05
 
     out = tmp_path / "dart"
     s = collect(TASK, COND, 1, out, seed=12, progress=False, action_noise=0.5)

@@ -63,6 +63,17 @@ def test_local_frame_variant_maps_back_to_the_world_expert():
     assert np.allclose(local_to_world(a, rpy_to_matrix(np.float32(rpy))), EXPERT[None], atol=1e-6)
 
 
+def test_per_dimension_pose_noise():
+    """Six stds: a zero std leaves that dimension the expert's; a scalar equals six equal stds, draw for draw."""
+    pol = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=[0.3, 0.3, 0.3, 0.0, 0.0, 0.3], clip=False)
+    a = pol.predict_action(_obs(), 64, np.random.default_rng(0))
+    assert np.array_equal(a[:, 3:5], np.broadcast_to(EXPERT[3:5], (64, 2)))
+    assert np.all(a[:, [0, 1, 2, 5]].std(axis=0) > 0.15)
+    same = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=[0.3] * 6).predict_action(_obs(), 4, np.random.default_rng(1))
+    scalar = ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=0.3).predict_action(_obs(), 4, np.random.default_rng(1))
+    assert np.array_equal(same, scalar)
+
+
 def test_chunked_variant_shape():
     pol = ScriptedNoisyPolicy(FixedTask(EXPERT), chunk_length=4)
     a = pol.predict_action(_obs(), 3, np.random.default_rng(0))
@@ -74,6 +85,8 @@ def test_chunked_variant_shape():
 def test_bad_arguments_raise_clear_errors():
     with pytest.raises(ValueError, match="pose_noise"):
         ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=-1)
+    with pytest.raises(ValueError, match="pose_noise must be a finite number >= 0 or 6 of them"):
+        ScriptedNoisyPolicy(FixedTask(EXPERT), pose_noise=[0.1, 0.2])
     with pytest.raises(ValueError, match="frame"):
         ScriptedNoisyPolicy(FixedTask(EXPERT), frame="camera")
     with pytest.raises(ValueError, match="bias"):
