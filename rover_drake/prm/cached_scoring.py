@@ -60,7 +60,6 @@ def suffix_weights(model, dtype: torch.dtype, prescale_q: bool = False) -> list[
     return layers
 
 
-_layer_norm_out = torch.ops.aten.native_layer_norm.out
 _softmax_out = torch.ops.aten._softmax.out
 
 
@@ -73,8 +72,9 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     prefix and suffix scores share one buffer and one softmax, and the head merge is fused into the
     multiply-adds of the suffix values. Matches the full forward to < 1e-5 (tests/prm/test_prm_model.py).
 
-    Every intermediate lives in one workspace that all layers reuse: a fresh multi-MB tensor per op pays its
-    first-touch page faults on every layer. Matmuls are plain `mm` into the workspace with the bias added after
+    Every intermediate but LayerNorm's output lives in one workspace that all layers reuse: a fresh multi-MB
+    tensor per op pays its first-touch page faults on every layer (`native_layer_norm.out` computes into a
+    temporary and copies, so the functional op, allocation included, is faster). Matmuls are plain `mm` into the workspace with the bias added after
     (MKL's addmm with a broadcast bias, and addmm_ accumulating in place, ran 10-12% below mm on these shapes).
     Only the causal suffix pairs are computed: query token t sees suffix key j only for j <= t.
     """
@@ -86,7 +86,7 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     last = len(weights) - 1
     p = keys.shape[2]
     ffn = weights[0][8].shape[0]
-    sizes = {"ln": n * 3 * hsz, "mean": n * 3, "rstd": n * 3, "scores": nh * n * 3 * (p + 3),
+    sizes = {"scores": nh * n * 3 * (p + 3),
              "probs": nh * n * 3 * (p + 3), "prod": n * 3 * hsz, "heads": n * 3 * hsz, "proj": n * 3 * hsz,
              "mlp": n * 3 * ffn}
     work = {name: act.new_empty(size) for name, size in sizes.items()}
@@ -95,10 +95,7 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
         return work[name][:math.prod(shape)].view(*shape)
 
     def layer_norm(inp: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        shape = inp.shape[:-1]
-        out = buf("ln", *inp.shape)
-        _layer_norm_out(inp, (hsz,), w, b, eps, out0=out, out1=buf("mean", *shape, 1), out2=buf("rstd", *shape, 1))
-        return out
+        return torch.native_layer_norm(inp, (hsz,), w, b, eps)[0]
 
     x = act.new_empty(n, 3, hsz)  # the residual stream: the action token, then the two query tokens
     x[:, 0] = act

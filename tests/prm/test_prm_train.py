@@ -12,12 +12,14 @@ from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.dataset import load_demonstrations, synthetic_steps
 from rover_drake.prm.modeling_prm import RoVerPrm
 from rover_drake.prm.train import train_prm
+from rover_drake.threads import default_threads
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A short run on the synthetic problem (expert action = a fixed function of the state)."""
-    torch.set_num_threads(2)
+    # the cores actually free: 2 threads beside a busy core ran this module 10x slower
+    torch.set_num_threads(default_threads())
     # k_adapt=1 spreads better/worse samples at the anchor-expert distance (still clipped to sigma_base);
     # one resampler latent per camera keeps the sequence short, so ~700 steps fit in ~40 s on 2 cores.
     cfg = PrmConfig.preset("tiny", epochs=5, k_adapt=1.0, batch_size=64, lr=4e-3, resampler_latents=1,
