@@ -9,6 +9,7 @@ import torch
 
 from rover_drake.policies import as_chunks, check_policy
 from rover_drake.policies.diffusion import DiffusionConfig, DiffusionModel, DiffusionPolicy
+from rover_drake.policies.diffusion.modeling_diffusion import random_shift
 from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
 from rover_drake.policies.diffusion.train import train_policy, validation_loss, window_data_from_arrays
 from rover_drake.checkpoints import CheckpointError
@@ -206,6 +207,35 @@ def test_non_finite_proposals_are_repaired_or_raise():
     assert out.max() == 1.0
     with pytest.raises(FloatingPointError):
         finite_clipped(np.full((2, 1, 7), np.inf))
+
+
+def test_random_shift_is_shared_by_the_frames_of_a_window():
+    # Independent shifts of up to 4 px per frame would bury the 1-2 px of motion between the To frames.
+    rng = np.random.default_rng(0)
+    frames = torch.from_numpy(rng.uniform(-1, 1, (6, 1, 3, 16, 16)).astype(np.float32))
+    images = frames.expand(6, 2, 3, 16, 16).reshape(12, 3, 16, 16)  # 6 windows of 2 identical frames
+    out = random_shift(images, 3, torch.Generator().manual_seed(1), group=2).view(6, 2, 3, 16, 16)
+    assert torch.equal(out[:, 0], out[:, 1])
+    assert not torch.equal(out[:, 0], frames[:, 0])  # shifted, for some window
+    padded = torch.nn.functional.pad(frames[:, 0], (3, 3, 3, 3), mode="replicate")
+    for w in range(6):  # each is a crop of the padded image
+        assert any(torch.equal(out[w, 0], padded[w, :, i:i + 16, j:j + 16]) for i in range(7) for j in range(7))
+    with pytest.raises(ValueError, match="groups of 4"):
+        random_shift(images[:10], 3, torch.Generator(), group=4)
+    # the model's augmentation shares it too: identical frames and states give identical per-frame features
+    model = DiffusionModel(DiffusionConfig.preset("tiny", random_shift=3))
+    b, to = 4, model.config.n_obs_steps
+    img = {cam: torch.from_numpy(rng.integers(0, 256, (b, 1, 32, 32, 3), dtype=np.uint8)).expand(b, to, 32, 32, 3)
+           for cam in ("overhead", "wrist")}
+    state = torch.zeros(b, to, 8)
+    with torch.no_grad():
+        cond = model.encode_observations(img, state, ["press the red button"] * b,
+                                         generator=torch.Generator().manual_seed(2), augment=True)
+        plain = model.encode_observations(img, state, ["press the red button"] * b)
+    text = model.text(["press the red button"] * b).shape[-1]
+    per_frame = cond[:, :-text].reshape(b, to, -1)
+    torch.testing.assert_close(per_frame[:, 0], per_frame[:, 1], rtol=0, atol=0)
+    assert not torch.equal(cond, plain)
 
 
 def test_windows_pad_with_the_first_obs_and_last_action():

@@ -60,13 +60,18 @@ def state_features(state: torch.Tensor) -> torch.Tensor:
     return torch.cat([state[..., :3], torch.sin(rpy), torch.cos(rpy), state[..., 6:8]], dim=-1)
 
 
-def random_shift(images: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
-    """Pad `[M, C, S, S]` by `pad` (replicate) and crop back at a random offset per image (DrQ-style shift)."""
+def random_shift(images: torch.Tensor, pad: int, generator: torch.Generator, group: int = 1) -> torch.Tensor:
+    """Pad `[M, C, S, S]` by `pad` (replicate) and crop back at a random offset (DrQ-style shift), one offset per
+    `group` consecutive images: the To frames of one window share it, so the shift cannot hide the motion between
+    them (at 64 px one overhead pixel is about 2 cm, one tick's travel)."""
     if pad <= 0:
         return images
     m, _, s, _ = images.shape
+    if group < 1 or m % group:
+        raise ValueError(f"random_shift: {m} images do not split into groups of {group}")
     padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
-    off = torch.randint(0, 2 * pad + 1, (m, 2), generator=generator, device=generator.device).to(images.device)
+    off = torch.randint(0, 2 * pad + 1, (m // group, 2), generator=generator, device=generator.device)
+    off = off.to(images.device).repeat_interleave(group, dim=0)
     ar = torch.arange(s, device=images.device)
     rows = (off[:, 0:1] + ar)[:, None, :, None].expand(m, images.shape[1], s, s + 2 * pad)
     shifted = padded.gather(2, rows)  # [M, C, S, S+2p]
@@ -364,7 +369,8 @@ class DiffusionModel(nn.Module):
             x = images[cam].to(self.device)
             x = x.reshape(b * to, *x.shape[2:]).permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)  # [B*To,3,S,S]
             if augment and self.config.random_shift:
-                x = random_shift(x, self.config.random_shift, generator or torch.Generator(x.device).manual_seed(0))
+                x = random_shift(x, self.config.random_shift, generator or torch.Generator(x.device).manual_seed(0),
+                                 group=to)
             x = x.contiguous(memory_format=torch.channels_last)
             feats.append(self.encoders[cam](x).reshape(b, to, -1))  # [B, To, F]
         feats.append(self.normalize_state(state.to(self.device, torch.float32)))  # [B, To, Fs]
