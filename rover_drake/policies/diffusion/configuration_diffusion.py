@@ -36,7 +36,8 @@ class DiffusionConfig(JsonConfig):
     encoder_groups: int = 8  # GroupNorm groups (BatchNorm is a poor fit for EMA and small batches; Chi et al.)
     spatial_keypoints: int = 32  # spatial-softmax keypoints per camera (each gives an expected (x, y))
     image_feature_dim: int = 64  # per-camera feature after the linear on the keypoints
-    random_shift: int = 4  # training augmentation: pad by this many pixels (replicate) and random-crop back
+    random_shift: int = 4  # training augmentation: pad by this many pixels (replicate) and random-crop back, one
+    # offset per window (its To frames share it); at 64 px an overhead pixel is about 1.9 cm, a 4 cm cube ~2 px
     # --- text and state ---
     # "words": lower-case words hashed (crc32) into buckets, a [CLS] token, a small bidirectional transformer; the
     # object to act on is named by colour, and which colour plays which role ("the red bowl into the blue bowl")
