@@ -74,8 +74,9 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
 
     Every intermediate but LayerNorm's output lives in one workspace that all layers reuse: a fresh multi-MB
     tensor per op pays its first-touch page faults on every layer (`native_layer_norm.out` computes into a
-    temporary and copies, so the functional op, allocation included, is faster). Matmuls are plain `mm` into the workspace with the bias added after
-    (MKL's addmm with a broadcast bias, and addmm_ accumulating in place, ran 10-12% below mm on these shapes).
+    temporary and copies, so the functional op, allocation included, is faster). Matmuls are plain `mm` into the
+    workspace with the bias added after (MKL's addmm with a broadcast bias, and addmm_ accumulating in place, ran
+    10-12% below mm on these shapes).
     Only the causal suffix pairs are computed: query token t sees suffix key j only for j <= t.
     """
     cfg = model.config
