@@ -87,9 +87,8 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     last = len(weights) - 1
     p = keys.shape[2]
     ffn = weights[0][8].shape[0]
-    sizes = {"scores": nh * n * 3 * (p + 3),
-             "probs": nh * n * 3 * (p + 3), "prod": n * 3 * hsz, "heads": n * 3 * hsz, "proj": n * 3 * hsz,
-             "mlp": n * 3 * ffn}
+    sizes = {"scores": nh * n * 3 * (p + 3), "probs": nh * n * 3 * (p + 3), "prod": n * 3 * hsz,
+             "heads": n * 3 * hsz, "proj": n * 3 * hsz, "mlp": n * 3 * ffn}
     work = {name: act.new_empty(size) for name, size in sizes.items()}
 
     def buf(name: str, *shape: int) -> torch.Tensor:  # a contiguous view at the front of one workspace buffer

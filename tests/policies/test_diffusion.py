@@ -234,7 +234,7 @@ def test_random_shift_is_shared_by_the_frames_of_a_window():
         plain = model.encode_observations(img, state, ["press the red button"] * b)
     text = model.text(["press the red button"] * b).shape[-1]
     per_frame = cond[:, :-text].reshape(b, to, -1)
-    torch.testing.assert_close(per_frame[:, 0], per_frame[:, 1], rtol=0, atol=0)
+    assert torch.equal(per_frame[:, 0], per_frame[:, 1])
     assert not torch.equal(cond, plain)
 
 
