@@ -19,6 +19,8 @@ COMMANDS = {
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
     "analyze-actions": ("rover_drake.eval.action_analysis", "the policy-expert action gap (paper Appendix A.2)"),
     "prm-ranking": ("rover_drake.eval.ranking_share", "the PRM's share of the oracle's gain on policy-like candidates"),
+    "prm-proposals": ("rover_drake.eval.policy_proposals",
+                      "record a base policy's proposals on demonstrations, for the PRM's policy-proposal tuples"),
     "soak": ("rover_drake.rollout.soak", "RoVer episodes back to back: resident-memory growth per episode"),
 }
 BENCHES = {

@@ -52,6 +52,10 @@ class PrmConfig(JsonConfig):
     sigma_min: float = 0.01
     num_better: int = 2
     num_worse: int = 2
+    # --- policy-proposal tuples (ours, policy_tuples.py): where a tick has recorded base-policy proposals, this
+    # share of its tuples is drawn from them instead of around the expert; 0 = the paper's anchors only ---
+    policy_tuple_fraction: float = 0.0
+    policy_expansion_sigma: float = 0.1  # RoVer's random-expansion sigma, so the tuples look like what it ranks
     # --- training ---
     lambda_dir: float = 1.0
     lambda_rew: float = 1.0
@@ -102,6 +106,10 @@ class PrmConfig(JsonConfig):
             raise ValueError("PrmConfig.sigma_base, sigma_min and k_adapt must be > 0")
         if self.sigma_min > self.sigma_base:
             raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
+        if not 0.0 <= self.policy_tuple_fraction <= 1.0:
+            raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
+        if not self.policy_expansion_sigma >= 0:
+            raise ValueError(f"PrmConfig.policy_expansion_sigma must be >= 0, got {self.policy_expansion_sigma}")
         if self.num_better < 0 or self.num_worse < 0 or self.num_better + self.num_worse < 1:
             raise ValueError("PrmConfig.num_better and num_worse must be >= 0 with at least one sample in total")
         if (self.action_dim, self.state_dim, self.dir_dim) != (ACTION_DIM, STATE_DIM, POSE_DIM):

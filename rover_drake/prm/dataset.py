@@ -4,15 +4,27 @@
 `rover_drake.data.EpisodeDataset` (the `collect` output, docs/interfaces.md); `synthetic_steps` builds a problem
 whose answer is known (the expert action is a fixed function of the state, drawn into the images too), for tests
 and for `train-prm --synthetic`.
+
+A base policy's proposals recorded at the ticks of a demonstration folder (`rover-drake prm-proposals`, for the
+policy-proposal tuples of `policy_tuples.py`) live in a folder of their own: `proposals.json` names the
+demonstration folder, the policy and N, and `<episode folder name>.npz` holds `proposals` [T, N, 7] per episode.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
+PROPOSALS_META = "proposals.json"
+
+
+def proposals_file(folder: str | Path, episode_path: str | Path) -> Path:
+    """Where the proposals recorded at one episode's ticks live in a proposals folder."""
+    return Path(folder) / f"{Path(episode_path).name}.npz"
 
 
 @dataclass
@@ -27,6 +39,7 @@ class PrmSteps:
     instructions: list[str]
     episode: np.ndarray  # [N] episode index (for splitting by episode)
     task: np.ndarray | None = None  # [N] task name per tick (per-task metrics); None: one unnamed task
+    proposals: np.ndarray | None = None  # [N, P, 7] a base policy's proposals per tick, NaN rows where none
 
     def __post_init__(self) -> None:
         n = len(self.state)
@@ -43,6 +56,10 @@ class PrmSteps:
             raise ValueError(f"state must be [N, 8] and action [N, 7], got {self.state.shape}, {self.action.shape}")
         if not (np.isfinite(self.state).all() and np.isfinite(self.action).all()):
             raise ValueError("training data contains NaN/inf states or actions")
+        if self.proposals is not None:
+            p = self.proposals
+            if p.ndim != 3 or p.shape[0] != n or p.shape[2] != 7 or p.shape[1] < 1:
+                raise ValueError(f"PrmSteps.proposals must be [N={n}, P, 7], got {p.shape}")
 
     def __len__(self) -> int:
         return len(self.state)
@@ -61,9 +78,17 @@ class PrmSteps:
         }
         return obs, self.action[idx].astype(np.float32)
 
+    @property
+    def has_proposals(self) -> np.ndarray:
+        """[N] bool: the ticks that carry recorded policy proposals."""
+        if self.proposals is None:
+            return np.zeros(len(self), dtype=bool)
+        return np.isfinite(self.proposals).all(axis=(1, 2))
+
     def subset(self, idx: np.ndarray) -> "PrmSteps":
         return PrmSteps(self.overhead[idx], self.wrist[idx], self.state[idx], self.action[idx],
-                        self.instruction_ids[idx], self.instructions, self.episode[idx], self.task[idx])
+                        self.instruction_ids[idx], self.instructions, self.episode[idx], self.task[idx],
+                        None if self.proposals is None else self.proposals[idx])
 
     def by_task(self) -> dict[str, "PrmSteps"]:
         """One subset per task name, sorted by name."""
@@ -83,28 +108,75 @@ class PrmSteps:
         return self.subset(np.flatnonzero(~is_val)), self.subset(np.flatnonzero(is_val))
 
 
+def read_proposals_folders(folders: Sequence[str | Path], roots: Sequence[str | Path]) -> dict[Path, tuple[Path, int]]:
+    """Map each demonstration folder (resolved) to the proposals folder recorded on it and its N, checking that
+    every proposals folder names one of `roots` and that all have the same N."""
+    known = {Path(r).resolve() for r in roots}
+    out: dict[Path, tuple[Path, int]] = {}
+    for folder in map(Path, folders):
+        try:
+            meta = json.loads((folder / PROPOSALS_META).read_text())
+            data, n = Path(meta["data"]).resolve(), int(meta["N"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{folder} is not a proposals folder: {folder / PROPOSALS_META} is missing or "
+                             f"corrupt ({exc}); make one with `rover-drake prm-proposals`") from exc
+        if data not in known:
+            raise ValueError(f"proposals folder {folder} was recorded on {data}, which is not among the "
+                             f"demonstration folders {sorted(map(str, known))}")
+        if data in out:
+            raise ValueError(f"two proposals folders for {data}: {out[data][0]} and {folder}")
+        out[data] = (folder, n)
+    if len({n for _, n in out.values()}) > 1:
+        raise ValueError(f"proposals folders record different N: {sorted({n for _, n in out.values()})}")
+    return out
+
+
+def _episode_proposals(folder: Path, ep, n: int) -> np.ndarray:
+    path = proposals_file(folder, ep.path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            p = f["proposals"]
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise ValueError(f"{path} is missing or corrupt ({exc}); rerun `rover-drake prm-proposals` (it resumes)") \
+            from exc
+    if p.shape != (len(ep), n, 7) or not np.isfinite(p).all():
+        raise ValueError(f"{path} must hold finite proposals of shape {(len(ep), n, 7)}, got {p.shape}")
+    return p.astype(np.float32)
+
+
 def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: float = 0.2, seed: int = 0,
-                        image_size: int | None = None, only_successful: bool = True) -> PrmSteps:
+                        image_size: int | None = None, only_successful: bool = True,
+                        proposals: Sequence[str | Path] = ()) -> PrmSteps:
     """Read `collect`'s episode folders (one or several, e.g. one per task) and keep a random `subsample`
-    fraction of the ticks (the paper: 20%). Episodes are numbered across folders, so splits stay by episode."""
+    fraction of the ticks (the paper: 20%). Episodes are numbered across folders, so splits stay by episode.
+
+    `proposals`: folders of recorded policy proposals (`rover-drake prm-proposals`), each on one of the
+    demonstration folders; their ticks get `PrmSteps.proposals`, the other folders' ticks NaN rows."""
     from rover_drake.data.reader import EpisodeDataset
 
     if not 0.0 < subsample <= 1.0:
         raise ValueError(f"subsample must be in (0, 1], got {subsample}")
     roots = [root] if isinstance(root, (str, Path)) else list(root)
-    episodes = [ep for r in roots for ep in EpisodeDataset(r, only_successful=only_successful)]
+    recorded = read_proposals_folders(proposals, roots)
+    n_prop = next(iter(recorded.values()))[1] if recorded else 0
+    episodes = [(ep, recorded.get(Path(r).resolve())) for r in roots
+                for ep in EpisodeDataset(r, only_successful=only_successful)]
     if not episodes:
         raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in "
                          f"{', '.join(map(str, roots))}")
     rng = np.random.default_rng(seed)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep", "task")}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep", "task",
+                                                          "prop")}
     instructions: list[str] = []
-    for number, ep in enumerate(episodes):
+    for number, (ep, rec) in enumerate(episodes):
         arrays = ep.arrays()
         t = len(ep)
         keep = np.flatnonzero(rng.random(t) < subsample)
         if len(keep) == 0:
             keep = rng.integers(0, t, size=1)
+        if recorded:
+            parts["prop"].append(_episode_proposals(rec[0], ep, n_prop)[keep] if rec is not None
+                                 else np.full((len(keep), n_prop, 7), np.nan, dtype=np.float32))
         if image_size is not None and tuple(arrays["overhead"].shape[1:3]) != (image_size, image_size):
             raise ValueError(f"episode {ep.path} has {arrays['overhead'].shape[1:3]} images but the PRM config "
                              f"expects image_size={image_size}; record with that size or change the config")
@@ -116,7 +188,8 @@ def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: floa
         parts["ep"].append(np.full(len(keep), number))
         parts["task"].append(np.full(len(keep), str(ep.meta.get("task", "")), dtype=object))
     return PrmSteps(*(np.concatenate(parts[k]) for k in ("overhead", "wrist", "state", "action", "ins")),
-                    instructions, np.concatenate(parts["ep"]), np.concatenate(parts["task"]))
+                    instructions, np.concatenate(parts["ep"]), np.concatenate(parts["task"]),
+                    np.concatenate(parts["prop"]) if recorded else None)
 
 
 SYNTHETIC_INSTRUCTIONS = ("move to the red target", "reach the goal", "approach the marker")

@@ -28,9 +28,10 @@ from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_o
 
 from .configuration_prm import PrmConfig
 from .dataset import PrmSteps, load_demonstrations, synthetic_steps
-from .losses import total_loss
+from .losses import preference_mask, total_loss
 from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
 from .modeling_prm import RoVerPrm
+from .policy_tuples import mix_policy_tuples
 from .sampling import direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
@@ -58,12 +59,14 @@ def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
 
 
 def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
-               config: PrmConfig, gen: torch.Generator) -> dict[str, float]:
-    """One optimisation step on a batch of observations: sample tuples, full forward, loss, clip, AdamW."""
-    tup = _tuples(config, expert, gen)
-    rewards, directions = model(obs, tup.actions, share_prefix=config.train_share_prefix)
-    dist = rmse_to_expert(expert, tup.actions)
-    losses = total_loss(rewards, directions, dist, direction_targets(expert, tup.actions),
+               config: PrmConfig, gen: torch.Generator, proposals: torch.Tensor | None = None) -> dict[str, float]:
+    """One optimisation step on a batch of observations: sample tuples (anchors, and policy-proposal tuples where
+    `proposals` [B, P, 7] has rows), full forward, loss, clip, AdamW."""
+    actions = _tuples(config, expert, gen).actions
+    actions = mix_policy_tuples(actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
+    rewards, directions = model(obs, actions, share_prefix=config.train_share_prefix)
+    dist = rmse_to_expert(expert, actions)
+    losses = total_loss(rewards, directions, dist, direction_targets(expert, actions),
                         config.lambda_dir, config.lambda_rew)
     optimizer.zero_grad(set_to_none=True)
     losses["loss"].backward()
@@ -78,11 +81,15 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
 def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345, batch_size: int = 64,
              sweep: int = 16) -> dict[str, float]:
     """Validation on fixed anchor tuples: pairwise accuracy, cosine alignment, angle error (deg), and the
-    Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick)."""
+    Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick).
+    Where ticks carry policy proposals, also on policy-proposal tuples: `val_policy_pairwise_acc` and
+    `val_policy_top1` (how often the top reward is the candidate nearest the expert)."""
     was_training = model.training
     model.eval()
     gen = torch.Generator(device=model.device).manual_seed(seed)
+    pgen = torch.Generator(device=model.device).manual_seed(seed + 1)  # the anchor draws stay as they were
     acc_n = acc_sum = 0.0
+    pol = {"pairs": 0.0, "correct": 0.0, "ticks": 0, "top1": 0}
     cos_parts, ang_parts, mono_parts, weights = [], [], [], []
     try:
         for start in range(0, len(data), batch_size):
@@ -103,26 +110,47 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             ang_parts.append(angle_error_deg(directions[:, :k], u_gt[:, :k]))
             mono_parts.append(monotonicity(rewards[:, k:], dist[:, k:]))
             weights.append(len(idx))
+            has = torch.from_numpy(data.has_proposals[idx]).to(model.device)
+            if bool(has.any()):
+                props = torch.from_numpy(data.proposals[idx]).to(model.device)
+                p_actions = mix_policy_tuples(tup.actions, props, 1.0, config.policy_expansion_sigma, pgen)
+                p_rewards, _ = model(obs, p_actions, share_prefix=True)
+                p_rewards, p_dist = p_rewards[has], rmse_to_expert(expert, p_actions)[has]
+                pairs = int(preference_mask(p_dist).sum())
+                pol["pairs"] += pairs
+                pol["correct"] += pairwise_accuracy(p_rewards, p_dist) * pairs
+                pol["ticks"] += int(has.sum())
+                pol["top1"] += int((p_dist.gather(1, p_rewards.argmax(1, keepdim=True)).squeeze(1)
+                                    <= p_dist.min(1).values).sum())
     finally:
         model.train(was_training)
     w = np.asarray(weights, dtype=float)
-    return {
+    out = {
         "val_pairwise_acc": acc_sum / max(acc_n, 1.0),
         "val_cosine": float(np.average(cos_parts, weights=w)),
         "val_angle_deg": float(np.average(ang_parts, weights=w)),
         "val_spearman": float(np.average(mono_parts, weights=w)),
     }
+    if pol["ticks"]:
+        out["val_policy_pairwise_acc"] = pol["correct"] / max(pol["pairs"], 1.0)
+        out["val_policy_top1"] = pol["top1"] / pol["ticks"]
+        out["val_policy_ticks"] = pol["ticks"]
+    return out
 
 
 def evaluate_by_task(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 12345) -> dict[str, dict]:
     """`evaluate` on each task's validation ticks, and "all": their tick-weighted mean, which is each metric over
-    all ticks on the same draws (every metric is a per-tick mean with the same pairs per tick)."""
+    all ticks on the same draws (every metric is a per-tick mean with the same pairs per tick). The policy-tuple
+    metrics are weighted by the ticks that carry proposals, over the tasks that have them."""
     out = {name: dict(evaluate(model, part, config, seed=seed), ticks=len(part))
            for name, part in data.by_task().items() if len(part)}
-    total = sum(m["ticks"] for m in out.values())
-    out["all"] = {k: sum(m[k] * m["ticks"] for m in out.values()) / total for k in next(iter(out.values()))
-                  if k != "ticks"}
-    out["all"]["ticks"] = total
+    weight = {k: "val_policy_ticks" if k.startswith("val_policy_") else "ticks" for m in out.values() for k in m}
+    agg: dict[str, float] = {}
+    for k, w in weight.items():
+        rows = [m for m in out.values() if k in m]
+        total = sum(m[w] for m in rows)
+        agg[k] = total if k in ("ticks", "val_policy_ticks") else sum(m[k] * m[w] for m in rows) / max(total, 1)
+    out["all"] = agg
     return out
 
 
@@ -205,8 +233,11 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
         for i in bar:
             for g in optimizer.param_groups:
                 g["lr"] = lr_at(step, total, config)
-            obs, expert = train_data.batch(order[i * bs:(i + 1) * bs])
-            stats = train_step(model, optimizer, obs, torch.from_numpy(expert).to(model.device), config, gen)
+            rows = order[i * bs:(i + 1) * bs]
+            obs, expert = train_data.batch(rows)
+            props = None if train_data.proposals is None else torch.from_numpy(train_data.proposals[rows])
+            stats = train_step(model, optimizer, obs, torch.from_numpy(expert).to(model.device), config, gen,
+                               None if props is None else props.to(model.device))
             if not math.isfinite(stats["loss"]):
                 raise FloatingPointError(f"training loss became {stats['loss']} at step {step}; lower the lr")
             for k, v in stats.items():
@@ -237,7 +268,8 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
 
     epochs = [r["epoch"] for r in history]
     panels = [("loss", ["train_loss", "train_loss_rew", "train_loss_dir"]),
-              ("pairwise acc / cosine / spearman", ["val_pairwise_acc", "val_cosine", "val_spearman"]),
+              ("pairwise acc / cosine / spearman", ["val_pairwise_acc", "val_cosine", "val_spearman",
+                                                    "val_policy_pairwise_acc", "val_policy_top1"]),
               ("angle error (deg)", ["val_angle_deg"])]
     fig, axes = plt.subplots(1, len(panels), figsize=(13, 3.6))
     for ax, (title, keys) in zip(axes, panels):
@@ -269,6 +301,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float)
     parser.add_argument("--seed", type=int)
     parser.add_argument("--subsample", type=float, default=0.2, help="fraction of demonstration ticks (paper: 0.2)")
+    parser.add_argument("--proposals", type=Path, nargs="+", default=[],
+                        help="folders of base-policy proposals recorded on some of the --data folders "
+                             "(`rover-drake prm-proposals`), for policy-proposal tuples; set their share with "
+                             "--set policy_tuple_fraction=F")
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
     parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
@@ -292,7 +328,9 @@ def run(args: argparse.Namespace) -> int:
         data = synthetic_steps(args.synthetic_size, image_size=config.image_size, seed=config.seed)
     else:
         data = load_demonstrations(args.data, subsample=args.subsample, seed=config.seed,
-                                   image_size=config.image_size)
+                                   image_size=config.image_size, proposals=args.proposals)
+    if args.proposals and config.policy_tuple_fraction <= 0:
+        print("train-prm: --proposals given but policy_tuple_fraction is 0: the proposals are only validated on")
     train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
     print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
     result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device)
@@ -300,7 +338,8 @@ def run(args: argparse.Namespace) -> int:
     (args.out / VAL_BY_TASK_NAME).write_text(json.dumps(per_task, indent=1) + "\n")
     for name, m in per_task.items():
         print(f"  {name:>12}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
-                                              ("val_pairwise_acc", "val_cosine", "val_angle_deg", "val_spearman")))
+                                              ("val_pairwise_acc", "val_cosine", "val_angle_deg", "val_spearman",
+                                               "val_policy_pairwise_acc", "val_policy_top1") if k in m))
     last = result.history[-1] if result.history else {}
     print(f"train-prm: done; model in {args.out / FINAL}; final "
           + ", ".join(f"{k}={last[k]:.3f}" for k in ("val_pairwise_acc", "val_cosine", "val_spearman") if k in last))
