@@ -146,3 +146,18 @@ def test_button_is_spring_loaded():
     sim.AdvanceTo(0.3)
     assert joint.get_translation(pc) > -0.002  # sprang back out
     assert not task.success(plant, pc, scene)
+
+
+def test_rollout_checks_report_success_per_task():
+    """The training logs' rollout check: episodes cycle over the (task, condition) pairs on validation seeds,
+    and each task's rate is reported beside the overall one."""
+    from rover_drake.rollout.checks import policy_success
+
+    out = policy_success(HoldPolicy(), [("push_button", "seen"), ("stack_bowls", "seen"), ("push_button", "seen")],
+                         episodes=3, max_steps=2)
+    assert out["rollout_episodes"] == 3 and out["rollout_success"] == 0.0  # holding still wins nothing
+    assert {k for k in out if k.startswith("rollout_success_")} == {"rollout_success_push_button",
+                                                                     "rollout_success_stack_bowls"}
+    assert out["rollout_success_push_button"] == out["rollout_success_stack_bowls"] == 0.0
+    with pytest.raises(ValueError, match="task and condition"):
+        policy_success(HoldPolicy(), [("", "")], episodes=1)
