@@ -35,9 +35,8 @@ def sample_policy_tuples(proposals: torch.Tensor, k: int, expansion_sigma: float
         raise ValueError(f"expansion_sigma must be >= 0, got {expansion_sigma}")
     b, p, _ = proposals.shape
     dev, dt = proposals.device, proposals.dtype
-    keys = torch.rand(b, p, generator=generator, device=dev)
     if k <= p:
-        pick = keys.argsort(dim=1)[:, :k]  # k distinct proposals per row
+        pick = torch.rand(b, p, generator=generator, device=dev).argsort(dim=1)[:, :k]  # k distinct per row
     else:
         pick = torch.randint(0, p, (b, k), generator=generator, device=dev)
     cands = torch.gather(proposals, 1, pick.unsqueeze(-1).expand(b, k, proposals.shape[2])).clone()

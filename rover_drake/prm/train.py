@@ -91,6 +91,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     acc_n = acc_sum = 0.0
     pol = {"pairs": 0.0, "correct": 0.0, "ticks": 0, "top1": 0}
     cos_parts, ang_parts, mono_parts, weights = [], [], [], []
+    has_proposals = data.has_proposals  # [N], once: a full pass over the proposals
     try:
         for start in range(0, len(data), batch_size):
             idx = np.arange(start, min(start + batch_size, len(data)))
@@ -110,7 +111,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             ang_parts.append(angle_error_deg(directions[:, :k], u_gt[:, :k]))
             mono_parts.append(monotonicity(rewards[:, k:], dist[:, k:]))
             weights.append(len(idx))
-            has = torch.from_numpy(data.has_proposals[idx]).to(model.device)
+            has = torch.from_numpy(has_proposals[idx]).to(model.device)
             if bool(has.any()):
                 props = torch.from_numpy(data.proposals[idx]).to(model.device)
                 p_actions = mix_policy_tuples(tup.actions, props, 1.0, config.policy_expansion_sigma, pgen)
@@ -235,9 +236,9 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
                 g["lr"] = lr_at(step, total, config)
             rows = order[i * bs:(i + 1) * bs]
             obs, expert = train_data.batch(rows)
-            props = None if train_data.proposals is None else torch.from_numpy(train_data.proposals[rows])
-            stats = train_step(model, optimizer, obs, torch.from_numpy(expert).to(model.device), config, gen,
-                               None if props is None else props.to(model.device))
+            props = None if train_data.proposals is None else torch.from_numpy(train_data.proposals[rows]).to(
+                model.device)
+            stats = train_step(model, optimizer, obs, torch.from_numpy(expert).to(model.device), config, gen, props)
             if not math.isfinite(stats["loss"]):
                 raise FloatingPointError(f"training loss became {stats['loss']} at step {step}; lower the lr")
             for k, v in stats.items():
