@@ -356,3 +356,77 @@ def test_word_instruction_encoder_learns_which_colour_plays_which_role():
     assert (head(enc(texts)).argmax(1) == target).all()
     with pytest.raises(ValueError, match="must be a str"):
         enc([3])
+
+
+def _two_blob_images(n, gen):
+    """`[n, 3, 32, 32]` images with a red and a blue 6 px square at random places, which one is named, and the
+    named square's corner scaled to [-1, 1]."""
+    img = torch.full((n, 3, 32, 32), -1.0)
+    pos = torch.randint(0, 26, (n, 2, 2), generator=gen)  # [n, square, (row, col)]
+    for i in range(n):
+        for b in range(2):
+            r, c = pos[i, b].tolist()
+            img[i, 2 * b, r:r + 6, c:c + 6] = 1.0  # square 0 in the red channel, square 1 in the blue
+    named = torch.randint(0, 2, (n,), generator=gen)
+    return img, named, pos[torch.arange(n), named].float() / 13 - 1
+
+
+@pytest.mark.parametrize("film", [False, True])
+def test_instruction_film_lets_the_keypoints_follow_the_named_object(film):
+    """Regress the named square's place from [image features, instruction feature] with a linear head. Without
+    FiLM the image features cannot depend on the instruction, so a linear head cannot choose between the squares
+    (the error stays near the squares' spread); with FiLM the encoder learns it within 100 steps."""
+    from rover_drake.policies.diffusion.modeling_diffusion import ResNet18Encoder
+
+    torch.manual_seed(0)
+    cfg = DiffusionConfig.preset("tiny", image_film=film)
+    enc, emb = ResNet18Encoder(cfg), torch.nn.Embedding(2, cfg.text_embed_dim)
+    head = torch.nn.Linear(cfg.image_feature_dim + cfg.text_embed_dim, 2)
+    opt = torch.optim.Adam([*enc.parameters(), *emb.parameters(), *head.parameters()], lr=3e-3)
+    gen = torch.Generator().manual_seed(0)
+    (x, named, y), (xv, named_v, yv) = _two_blob_images(512, gen), _two_blob_images(128, gen)
+
+    def predict(images, which):
+        t = emb(which)
+        return head(torch.cat([enc(images, t if film else None), t], dim=1))
+
+    for _ in range(100):
+        i = torch.randint(0, 512, (64,), generator=gen)
+        loss = ((predict(x[i], named[i]) - y[i]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        err = ((predict(xv, named_v) - yv) ** 2).mean().item()
+    assert (err < 0.02) if film else (err > 0.1), err
+    if film:
+        with pytest.raises(ValueError, match="FiLM-conditioned"):
+            enc(xv)
+
+
+def test_image_film_starts_as_the_identity_over_a_warm_start(tmp_path):
+    """A FiLM-conditioned model warm-started from a run without FiLM (its FiLM layers kept fresh) encodes every
+    observation exactly as the source did, so the warm start begins from the trained policy."""
+    config = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2)
+    train, val = window_data_from_arrays(synthetic_episodes(2), config).split_by_episode(0.5, seed=0)
+    kw = dict(progress=False, device="cpu", max_steps_per_epoch=2)
+    src = train_policy(config, train, val, out_dir=tmp_path / "src", **kw)
+    film_cfg = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2, image_film=True)
+    fresh = ["encoders.overhead.film", "encoders.wrist.film"]
+    with pytest.raises(Exception, match="missing|unexpected"):
+        train_policy(film_cfg, train, val, init_from=tmp_path / "src" / "last", max_steps_per_epoch=0,
+                     progress=False, device="cpu")
+    warm = train_policy(film_cfg, train, val, init_from=tmp_path / "src" / "last", init_fresh=fresh,
+                        progress=False, device="cpu", max_steps_per_epoch=0)
+    assert any(k.startswith("encoders.wrist.film.3.") for k in warm.model.state_dict())
+    ep = synthetic_episodes(2)[1]
+    obs = history_obs(ep, 4)
+    images = {cam: torch.from_numpy(obs[cam])[None] for cam in ("overhead", "wrist")}
+    state = torch.from_numpy(obs["state"])[None]
+    src.model.eval(), warm.model.eval()
+    with torch.no_grad():
+        a = src.model.encode_observations(images, state, [obs["instruction"]])
+        b = warm.model.encode_observations(images, state, [obs["instruction"]])
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="image_film"):
+        DiffusionConfig.preset("tiny", image_film="yes")

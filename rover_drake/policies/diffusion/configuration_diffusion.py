@@ -52,6 +52,9 @@ class DiffusionConfig(JsonConfig):
     text_max_words: int = 24  # longer instructions are truncated
     text_max_len: int = 64  # byte encoder: byte tokens (BOS + bytes + EOS)
     text_kernel_size: int = 5  # byte encoder: a 1-D conv over byte embeddings before the mean pool
+    image_film: bool = False  # FiLM every encoder stage on the instruction (RT-1's early fusion), so the keypoints
+    # can follow the named object; with the instruction only in the U-Net's conditioning, run 7 acted on the wrong
+    # block or button. Zero-initialized: a new FiLM starts as the identity over warm-started encoders
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)
@@ -132,6 +135,8 @@ class DiffusionConfig(JsonConfig):
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"DiffusionConfig.prediction_type must be 'epsilon' or 'sample', "
                              f"got {self.prediction_type!r}")
+        if not isinstance(self.image_film, bool):
+            raise ValueError(f"DiffusionConfig.image_film must be true or false, got {self.image_film!r}")
         if self.text_encoder not in ("words", "bytes"):
             raise ValueError(f"DiffusionConfig.text_encoder must be 'words' or 'bytes', got {self.text_encoder!r}")
         if self.text_width % self.text_heads:

@@ -114,9 +114,27 @@ class SpatialSoftmax(nn.Module):
         return (attn @ self.grid).flatten(1)  # [M, K, 2] -> [M, 2K]
 
 
+class StageFilm(nn.Module):
+    """Instruction FiLM of one encoder stage: `h [M, C, h, w]`, `text [M, Dt]` -> `h * (1 + gamma) + beta`.
+
+    The linear starts at zero, so a new FiLM is the identity and can be added to trained encoders."""
+
+    def __init__(self, text_dim: int, channels: int):
+        super().__init__()
+        self.linear = nn.Linear(text_dim, 2 * channels)
+        nn.init.zeros_(self.linear.weight)
+        nn.init.zeros_(self.linear.bias)
+
+    def forward(self, h: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        gamma, beta = self.linear(text)[:, :, None, None].chunk(2, dim=1)  # each [M, C, 1, 1]
+        return h * (1.0 + gamma) + beta
+
+
 class ResNet18Encoder(nn.Module):
     """ResNet-18 topology (stem, BasicBlocks [2, 2, 2, 2] at widths w, 2w, 4w, 8w), GroupNorm, spatial-softmax
-    keypoints and a linear: uint8-derived float images `[M, 3, S, S]` in [-1, 1] -> `[M, image_feature_dim]`."""
+    keypoints and a linear: uint8-derived float images `[M, 3, S, S]` in [-1, 1] -> `[M, image_feature_dim]`.
+
+    With `config.image_film` each of the four stages is FiLM-modulated by the instruction feature `[M, Dt]`."""
 
     def __init__(self, config: DiffusionConfig):
         super().__init__()
@@ -129,12 +147,24 @@ class ResNet18Encoder(nn.Module):
             stride = 1 if i == 0 else 2
             layers += [BasicBlock(c_in, c, stride, g), BasicBlock(c, c, 1, g)]
             c_in = c
-        self.layers = nn.Sequential(*layers)
+        self.layers = nn.Sequential(*layers)  # flat, two blocks per stage (the tensor names of earlier checkpoints)
+        self.film = (nn.ModuleList(StageFilm(config.text_embed_dim, c) for c in widths) if config.image_film
+                     else None)
         self.keypoints = SpatialSoftmax(8 * w, config.spatial_keypoints, config.feature_map_side)
         self.out = nn.Linear(2 * config.spatial_keypoints, config.image_feature_dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.out(self.keypoints(self.layers(self.pool(self.stem(x)))))
+    def forward(self, x: torch.Tensor, text: torch.Tensor | None = None) -> torch.Tensor:
+        h = self.pool(self.stem(x))
+        if self.film is None:
+            h = self.layers(h)
+        else:
+            if text is None or text.shape[0] != x.shape[0]:
+                raise ValueError(f"this encoder is FiLM-conditioned: it needs one instruction feature per image "
+                                 f"([{x.shape[0]}, text_embed_dim]), got "
+                                 f"{None if text is None else tuple(text.shape)}")
+            for stage, film in enumerate(self.film):
+                h = film(self.layers[2 * stage + 1](self.layers[2 * stage](h)), text)
+        return self.out(self.keypoints(h))
 
 
 # ----------------------------------------------------------------------------- text
@@ -364,6 +394,8 @@ class DiffusionModel(nn.Module):
         With `augment` each image gets a random shift of up to `config.random_shift` pixels (drawn from `generator`).
         """
         b, to = state.shape[:2]
+        text = self.text(instructions)  # [B, Dt]
+        per_image = text.repeat_interleave(to, dim=0) if self.config.image_film else None  # [B*To, Dt]
         feats = []
         for cam in CAMERAS:
             x = images[cam].to(self.device)
@@ -372,10 +404,10 @@ class DiffusionModel(nn.Module):
                 x = random_shift(x, self.config.random_shift, generator or torch.Generator(x.device).manual_seed(0),
                                  group=to)
             x = x.contiguous(memory_format=torch.channels_last)
-            feats.append(self.encoders[cam](x).reshape(b, to, -1))  # [B, To, F]
+            feats.append(self.encoders[cam](x, per_image).reshape(b, to, -1))  # [B, To, F]
         feats.append(self.normalize_state(state.to(self.device, torch.float32)))  # [B, To, Fs]
         obs = torch.cat(feats, dim=-1).reshape(b, -1)  # [B, To * (cams * F + Fs)]
-        return torch.cat([obs, self.text(instructions)], dim=-1)  # [B, G]
+        return torch.cat([obs, text], dim=-1)  # [B, G]
 
     # ------------------------------------------------------------------- train
     def compute_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
