@@ -10,6 +10,10 @@ translation or 0.1 rad of rotation per tick). Written: `analysis.json` (per-dime
 deviation, the translation and 6-D gap distributions with tails, a recommended sigma_base) and three PNGs
 (per-dimension histograms; the 3-D translation scatter with its three projections; the gap distribution).
 
+With `--instruction-swap` it also asks whether the policy listens: at the same ticks, with the same noise draws,
+the gap under the episode's own instruction and under another episode's (same task, other words) are compared.
+`instruction_gain` = mean 6-D gap (other) / mean 6-D gap (own) per task: 1.0 when the instruction is ignored.
+
 The recommendation keeps the paper's ratio: it set sigma_base = 0.1 against a median translation gap of 0.17
 (Appendix A.2), i.e. sigma_base = 0.59 x the median gap, "smaller than the median ... keeps most pairs on-manifold".
 """
@@ -89,6 +93,47 @@ def collect_deviations(policy: Any, episodes: Sequence[Any], n: int = 8, stride:
     return {"deviation": np.concatenate(devs), "task": np.asarray(tasks)}
 
 
+def instruction_gain(policy: Any, episodes: Sequence[Any], n: int = 8, stride: int = 2, seed: int = 0,
+                     progress: bool = False) -> dict[str, dict]:
+    """Per task: the mean 6-D gap of the proposals' first actions to the expert's under the episode's own
+    instruction and under the next episode's of the same task that differs, and their ratio (`gain`). Both
+    instructions get the same noise draws at a tick, so a policy that ignores the instruction scores exactly 1."""
+    steps = int(getattr(policy, "n_obs_steps", 1))
+    by_task: dict[str, list] = {}
+    for ep in episodes:
+        by_task.setdefault(ep.meta.get("task", "?"), []).append(ep)
+    out, bar = {}, None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc="instruction swap",
+                   unit="tick")
+    for task, eps in by_task.items():
+        own, other = [], []
+        for i, ep in enumerate(eps):
+            alt = next((e.instruction for e in eps[i + 1:] + eps[:i] if e.instruction != ep.instruction), None)
+            if alt is None:
+                raise ValueError(f"instruction swap: every {task} episode has the instruction {ep.instruction!r}; "
+                                 "it needs episodes with different instructions")
+            arrays = ep.arrays()
+            for t in range(0, len(ep), stride):
+                expert = arrays["action"][t][:POSE_DIM]
+                draw = (seed, ep.index, t)
+                for text, gaps in ((ep.instruction, own), (alt, other)):
+                    obs = policy_observation(arrays, t, text, steps)
+                    obs["expert_action"] = arrays["action"][t]
+                    props = np.asarray(policy.predict_action(obs, n, np.random.default_rng(draw)), dtype=np.float64)
+                    first = props[:, 0, :] if props.ndim == 3 else props
+                    gaps.append(np.linalg.norm(first[:, :POSE_DIM] - expert, axis=1).mean())
+                if bar is not None:
+                    bar.update(1)
+        out[task] = {"gap_own": float(np.mean(own)), "gap_other": float(np.mean(other)),
+                     "instruction_gain": float(np.mean(other) / max(np.mean(own), 1e-12)), "ticks": len(own)}
+    if bar is not None:
+        bar.close()
+    return out
+
+
 def _stats(x: np.ndarray) -> dict:
     q = np.quantile(x, [0.5, 0.9, 0.99])
     return {"mean": float(x.mean()), "median": float(q[0]), "p90": float(q[1]), "p99": float(q[2]),
@@ -165,7 +210,7 @@ def write_plots(deviation: np.ndarray, out: Path, title: str) -> list[Path]:
 
 
 def analyze(policy: Any, data: Sequence[str | Path], out: str | Path, n: int = 8, stride: int = 2, seed: int = 0,
-            label: str = "policy", progress: bool = True) -> dict:
+            label: str = "policy", progress: bool = True, instruction_swap: bool = False) -> dict:
     """Runs the analysis on the episodes under `data` and writes analysis.json and the PNGs into `out`."""
     from rover_drake.data import EpisodeDataset
 
@@ -175,6 +220,9 @@ def analyze(policy: Any, data: Sequence[str | Path], out: str | Path, n: int = 8
     report.update({"policy": label, "N": n, "stride": stride, "episodes": len(episodes),
                    "data": [str(d) for d in data],
                    "seeds": sorted({int(ep.meta["seed"]) for ep in episodes})})
+    if instruction_swap:
+        report["instruction_swap"] = instruction_gain(policy, episodes, n=n, stride=stride, seed=seed,
+                                                      progress=progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "analysis.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -190,6 +238,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--N", type=int, default=8, help="proposals per tick")
     p.add_argument("--stride", type=int, default=2, help="analyze every stride-th tick")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--instruction-swap", action="store_true",
+                   help="also measure whether the policy listens: its gap under another episode's instruction "
+                        "over its gap under its own (1.0: the instruction is ignored)")
     p.add_argument("--out", required=True)
 
 
@@ -204,9 +255,13 @@ def run(args: argparse.Namespace) -> int:
         label = "Diffusion Policy"
     else:
         policy, label = RecordedExpertNoise(args.pose_noise), f"scripted (pose noise {args.pose_noise})"
-    r = analyze(policy, args.data, args.out, n=args.N, stride=args.stride, seed=args.seed, label=label)
+    r = analyze(policy, args.data, args.out, n=args.N, stride=args.stride, seed=args.seed, label=label,
+                instruction_swap=args.instruction_swap)
     g = r["gap_xyz"]
     print(f"{label}: {r['proposals']} proposals; translation gap mean {g['mean']:.3f}, median {g['median']:.3f}, "
           f"p90 {g['p90']:.3f}; recommended sigma_base {r['recommended_sigma_base']} "
           f"(0.1 below the median: {r['sigma_base_0.1_holds']}); wrote {args.out}")
+    for task, g in r.get("instruction_swap", {}).items():
+        print(f"  {task}: gap {g['gap_own']:.3f} with its instruction, {g['gap_other']:.3f} with another's: "
+              f"instruction gain {g['instruction_gain']:.3f}")
     return 0

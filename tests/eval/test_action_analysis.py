@@ -12,7 +12,7 @@ from rover_drake.eval.action_analysis import (RecordedExpertNoise, analyze, poli
 HW = (6, 8)
 
 
-def _dataset(root, episodes=3, T=12):
+def _dataset(root, episodes=3, T=12, instructions=None):
     root = open_dataset(root, {"task": "pick_place", "condition": "seen", "seed": 50000, "image_size": list(HW)})
     rng = np.random.default_rng(0)
     for i in range(episodes):
@@ -20,7 +20,7 @@ def _dataset(root, episodes=3, T=12):
                   "wrist": rng.integers(0, 255, (T, *HW, 3), dtype=np.uint8),
                   "state": rng.normal(size=(T, 8)).astype(np.float32),
                   "action": rng.uniform(-0.5, 0.5, (T, 7)).astype(np.float32), "time": np.arange(T) * 0.1}
-        meta = {"task": "pick_place", "condition": "seen", "seed": 50000 + i, "instruction": "put it there",
+        meta = {"task": "pick_place", "condition": "seen", "seed": 50000 + i, "instruction": (instructions or ["put it there"] * episodes)[i],
                 "steps": T, "success": True, "image_size": list(HW)}
         write_episode(root, i, meta, arrays)
     return root
@@ -56,3 +56,31 @@ def test_summary_of_a_known_deviation():
     r = summarize(d)
     assert r["gap_xyz"]["median"] == pytest.approx(0.3) and r["per_dimension"]["dx"]["mean"] == pytest.approx(0.3)
     assert r["sigma_base_0.1_holds"] is True
+
+
+class _Listener:
+    """Knows each recorded state's instruction: gives the expert action plus noise when told it, and the same
+    noise around the negated expert action when told another: it follows its instruction."""
+
+    frame, chunk_length, n_obs_steps = "world", 1, 1
+
+    def __init__(self, root):
+        self.told = {ep.arrays()["state"][t].tobytes(): ep.instruction for ep in EpisodeDataset(root)
+                     for t in range(len(ep))}
+
+    def predict_action(self, obs, n, rng):
+        sign = 1 if self.told[np.asarray(obs["state"]).tobytes()] == obs["instruction"] else -1
+        return sign * np.asarray(obs["expert_action"], dtype=np.float64)[None] + rng.normal(0.0, 0.05, (n, 7))
+
+
+def test_instruction_swap_is_one_for_a_policy_that_ignores_words(tmp_path):
+    root = _dataset(tmp_path / "d", instructions=["put it there", "put it here", "put it there"])
+    deaf = analyze(RecordedExpertNoise(0.2), [root], tmp_path / "a", n=4, stride=3, progress=False,
+                   instruction_swap=True)["instruction_swap"]["pick_place"]
+    assert deaf["instruction_gain"] == 1.0 and deaf["ticks"] == 3 * 4  # paired draws: exactly equal gaps
+    told = analyze(_Listener(root), [root], tmp_path / "b", n=4, stride=3, progress=False,
+                   instruction_swap=True)["instruction_swap"]["pick_place"]
+    assert told["instruction_gain"] > 3 and told["gap_own"] < 0.15
+    with pytest.raises(ValueError, match="different instructions"):
+        analyze(RecordedExpertNoise(0.1), [_dataset(tmp_path / "same")], tmp_path / "c", n=2, progress=False,
+                instruction_swap=True)
