@@ -430,3 +430,55 @@ def test_image_film_starts_as_the_identity_over_a_warm_start(tmp_path):
     torch.testing.assert_close(a, b, rtol=0, atol=0)
     with pytest.raises(ValueError, match="image_film"):
         DiffusionConfig.preset("tiny", image_film="yes")
+
+
+def test_grounding_targets_follow_the_named_object_until_it_is_grasped():
+    from rover_drake.policies.diffusion.modeling_diffusion import grounding_targets
+
+    scene = {"objects": [{"name": "block_0", "position": [0.56, -0.26, 0.77]},
+                         {"name": "block_1", "position": [0.40, -0.30, 0.77]},
+                         {"name": "square_1", "position": [0.46, -0.16, 0.75], "fixed": True}],
+             "target": {"object": "block_0", "place": "square_1"}}
+    state = np.zeros((5, 8), np.float32)
+    state[:, 6] = 1
+    state[3:, 6], state[3:, 7] = 0, 1  # closes at tick 3
+    targets, mask = grounding_targets(scene, state)
+    np.testing.assert_allclose(targets[0], [1.0, 0.0, 0.0, 1.0], atol=1e-6)  # 10 cm per unit around (0.46, -0.26)
+    assert mask[:3].all() and not mask[3:, :2].any() and mask[:, 2:].all()
+    button = {"objects": [{"name": "panel_0", "position": [0.36, -0.36, 0.8], "fixed": True}],
+              "target": {"object": "panel_0"}}
+    targets, mask = grounding_targets(button, state)
+    np.testing.assert_allclose(targets[:, :2], targets[:, 2:])
+    assert mask.all()
+    with pytest.raises(ValueError, match="not in the scene"):
+        grounding_targets(dict(scene, target={"object": "block_9"}), state)
+
+
+def test_grounding_loss_is_added_logged_and_learned():
+    """With grounding_weight the loss is diffusion + weight x the masked head error, the log reports both and the
+    validation error in cm, and the head's error falls in training; data without targets is refused."""
+    eps = synthetic_episodes(2)
+    for e, ep in enumerate(eps):  # each episode names a place of its own
+        ep["grounding"] = np.tile(np.float32([0.5, -0.5, 1.0 - 2 * e, 0.3]), (L, 1))
+        ep["grounding_mask"] = np.ones((L, 4), np.float32)
+    config = DiffusionConfig.preset("tiny", epochs=4, batch_size=16, image_film=True, grounding_weight=2.0)
+    data = window_data_from_arrays(eps, config)
+    torch.manual_seed(0)
+    model = DiffusionModel(config, device="cpu")
+    images, state, text, actions = data.batch(range(8))
+    parts = {}
+    gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    total = model.compute_loss(images, state, text, actions, generator=gen(), grounding=data.grounding_batch(range(8)),
+                               parts=parts)
+    alone = model.compute_loss(images, state, text, actions, generator=gen())
+    assert parts["diffusion"] == pytest.approx(float(alone.detach()), rel=1e-6)
+    assert float(total.detach()) == pytest.approx(parts["diffusion"] + 2.0 * parts["grounding"], rel=1e-5)
+    result = train_policy(config, data, data.subset([0, 1]), progress=False, device="cpu")
+    rows = result.history
+    assert rows[-1]["train_grounding_loss"] < 0.5 * rows[0]["train_grounding_loss"]
+    assert rows[-1]["val_place_error_cm"] < rows[0]["val_place_error_cm"] and "val_object_error_cm" in rows[-1]
+    bare = window_data_from_arrays(synthetic_episodes(2), config)
+    with pytest.raises(ValueError, match="grounding targets"):
+        train_policy(config, bare, bare, progress=False, device="cpu")
+    with pytest.raises(ValueError, match="needs image_film"):
+        DiffusionConfig.preset("tiny", grounding_weight=1.0)

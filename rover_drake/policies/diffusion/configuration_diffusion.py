@@ -55,6 +55,10 @@ class DiffusionConfig(JsonConfig):
     image_film: bool = False  # FiLM every encoder stage on the instruction (RT-1's early fusion), so the keypoints
     # can follow the named object; with the instruction only in the U-Net's conditioning, run 7 acted on the wrong
     # block or button. Zero-initialized: a new FiLM starts as the identity over warm-started encoders
+    grounding_weight: float = 0.0  # > 0 adds an auxiliary loss (ours): a linear head on the current overhead
+    # feature predicts the table xy of the named object (until first grasped) and of its place, read from the
+    # demonstrations' scene. Only FiLM lets that feature depend on the words, so it gives the FiLM a direct,
+    # consistent gradient; the diffusion loss alone moved it little (run 8). 0: no head
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)
@@ -135,6 +139,12 @@ class DiffusionConfig(JsonConfig):
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"DiffusionConfig.prediction_type must be 'epsilon' or 'sample', "
                              f"got {self.prediction_type!r}")
+        if isinstance(self.grounding_weight, bool) or not isinstance(self.grounding_weight, (int, float)) \
+                or not self.grounding_weight >= 0:
+            raise ValueError(f"DiffusionConfig.grounding_weight must be a number >= 0, got {self.grounding_weight!r}")
+        if self.grounding_weight > 0 and not self.image_film:
+            raise ValueError("DiffusionConfig.grounding_weight > 0 needs image_film=true: without FiLM the overhead "
+                             "feature cannot depend on the instruction, so it cannot locate the named object")
         if not isinstance(self.image_film, bool):
             raise ValueError(f"DiffusionConfig.image_film must be true or false, got {self.image_film!r}")
         if self.text_encoder not in ("words", "bytes"):

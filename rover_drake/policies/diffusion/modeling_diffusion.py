@@ -319,6 +319,38 @@ class ConditionalUnet1D(nn.Module):
         return self.final(h).transpose(1, 2)  # [B, Tp, Da]
 
 
+# ----------------------------------------------------------------------------- grounding targets
+# Table xy of the named object and place, normalized around the seen region's centre (tasks/README.md: x 0.38-0.54,
+# y -0.40..-0.12 m), 10 cm per unit, so the targets are of order 1.
+GROUNDING_CENTER = (0.46, -0.26)
+GROUNDING_SCALE = 0.10
+GROUNDING_DIM = 4  # object x, y, place x, y
+
+
+def grounding_targets(scene: dict, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A recorded episode's grounding targets and mask, both `[T, 4]` float32 (object xy, place xy, normalized).
+
+    `scene` is the episode meta's scene (objects with their start positions, `target` naming the object and, for
+    tasks with one, the place); `state [T, 8]` gives the gripper. The object counts only until the gripper first
+    closes (it moves with the hand after that); a task without a place (push_button) uses the object for both."""
+    by_name = {o["name"]: o for o in scene["objects"]}
+    target = scene["target"]
+    try:
+        obj = by_name[target["object"]]["position"][:2]
+        place = by_name[target.get("place", target["object"])]["position"][:2]
+    except KeyError as exc:
+        raise ValueError(f"scene target {target} names an object not in the scene ({exc})") from exc
+    t = len(state)
+    xy = (np.asarray([*obj, *place], dtype=np.float64) - np.tile(GROUNDING_CENTER, 2)) / GROUNDING_SCALE
+    targets = np.repeat(xy[None].astype(np.float32), t, axis=0)
+    mask = np.ones((t, GROUNDING_DIM), dtype=np.float32)
+    if by_name[target["object"]].get("fixed") is not True and "place" in target:
+        closed = np.flatnonzero(np.asarray(state)[:, 7] > 0.5)
+        if len(closed):
+            mask[closed[0]:, :2] = 0.0  # grasped from here on: no longer at its start position
+    return targets, mask
+
+
 # ----------------------------------------------------------------------------- the whole model
 def _schedulers(config: DiffusionConfig):
     from diffusers import DDIMScheduler, DDPMScheduler
@@ -340,6 +372,7 @@ class DiffusionModel(nn.Module):
         self.encoders = nn.ModuleDict({cam: ResNet18Encoder(config) for cam in CAMERAS})
         self.text = InstructionEncoder(config)
         self.unet = ConditionalUnet1D(config)
+        self.grounding = nn.Linear(config.image_feature_dim, GROUNDING_DIM) if config.grounding_weight > 0 else None
         # Per-dimension min/max of the training data; identity ([-1, 1]) until set_normalization is called.
         self.register_buffer("action_min", -torch.ones(ACTION_DIM))
         self.register_buffer("action_max", torch.ones(ACTION_DIM))
@@ -410,11 +443,28 @@ class DiffusionModel(nn.Module):
         return torch.cat([obs, text], dim=-1)  # [B, G]
 
     # ------------------------------------------------------------------- train
+    def predict_grounding(self, global_cond: torch.Tensor) -> torch.Tensor:
+        """`[B, G]` -> `[B, 4]`: the grounding head on the current tick's overhead feature (see grounding_weight)."""
+        if self.grounding is None:
+            raise ValueError("this model has no grounding head (DiffusionConfig.grounding_weight = 0)")
+        start = (self.config.n_obs_steps - 1) * self.config.obs_feature_dim  # the current tick; overhead first
+        return self.grounding(global_cond[:, start:start + self.config.image_feature_dim])
+
     def compute_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
-                     actions: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+                     actions: torch.Tensor, generator: torch.Generator | None = None,
+                     grounding: tuple[torch.Tensor, torch.Tensor] | None = None,
+                     parts: dict[str, float] | None = None) -> torch.Tensor:
         """DDPM loss on a batch: `actions [B, Tp, 7]` (raw), the rest as in `encode_observations`; images are
-        augmented in training mode only. `generator` drives the augmentation, noise and timesteps."""
+        augmented in training mode only. `generator` drives the augmentation, noise and timesteps.
+
+        `grounding` = (targets, mask), each `[B, 4]`, adds grounding_weight x the masked mean squared error of the
+        grounding head (when the model has one). `parts`, if given, receives the two terms as floats."""
         cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
+        aux = None
+        if grounding is not None and self.grounding is not None:
+            target, mask = (g.to(self.device, torch.float32) for g in grounding)
+            err = (self.predict_grounding(cond) - target) ** 2 * mask
+            aux = err.sum() / mask.sum().clamp(min=1.0)
         x0 = self.normalize_actions(actions.to(self.device, torch.float32))  # [B, Tp, Da] in about [-1, 1]
         k = self.config.train_noise_samples
         if k > 1:  # K (noise, timestep) draws per encoded observation: [B*K, ...], the encoders run once
@@ -424,8 +474,12 @@ class DiffusionModel(nn.Module):
         t = torch.randint(0, self.config.num_train_timesteps, (x0.shape[0],), device=self.device, **gen_kw)
         noisy = self.noise_scheduler.add_noise(x0, noise, t)
         pred = self.unet(noisy, t, cond)
-        target = noise if self.config.prediction_type == "epsilon" else x0
-        return F.mse_loss(pred, target)
+        loss = F.mse_loss(pred, noise if self.config.prediction_type == "epsilon" else x0)
+        if parts is not None:
+            parts["diffusion"] = float(loss.detach())
+            if aux is not None:
+                parts["grounding"] = float(aux.detach())
+        return loss if aux is None else loss + self.config.grounding_weight * aux
 
     # ------------------------------------------------------------------ sample
     @torch.no_grad()

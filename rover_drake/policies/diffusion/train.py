@@ -41,7 +41,7 @@ from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NA
 from rover_drake.interfaces import CAMERAS
 
 from .configuration_diffusion import DiffusionConfig
-from .modeling_diffusion import DiffusionModel, resize_images
+from .modeling_diffusion import GROUNDING_SCALE, DiffusionModel, grounding_targets, resize_images
 from .policy_diffusion import DiffusionPolicy
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
@@ -62,6 +62,8 @@ class WindowData:
     instructions: list[str]
     sources: list[tuple[str, str]]  # (task, condition) per episode
     config: DiffusionConfig
+    grounding: np.ndarray | None = None  # [M, 4] float32 per tick: named object and place xy (grounding_targets)
+    grounding_mask: np.ndarray | None = None  # [M, 4] float32: 1 where the target counts
     windows: np.ndarray = field(init=False)  # [W, 2]: (episode, first tick of the window; may be negative)
 
     def __post_init__(self) -> None:
@@ -97,6 +99,16 @@ class WindowData:
         return (images, torch.from_numpy(self.state[obs_ticks]), [self.instructions[e] for e in ep],
                 torch.from_numpy(self.action[ticks]))
 
+    def grounding_batch(self, idx: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Windows `idx` -> the grounding (targets, mask), each `[B, 4]`, at each window's current tick; None when
+        these episodes carry no grounding targets."""
+        if self.grounding is None:
+            return None
+        w = self.windows[np.asarray(idx)]
+        ep = w[:, 0]
+        now = np.clip(w[:, 1] + self.config.n_obs_steps - 1, 0, self.lengths[ep] - 1) + self.starts[ep]
+        return torch.from_numpy(self.grounding[now]), torch.from_numpy(self.grounding_mask[now])
+
     def subset(self, episodes: Sequence[int]) -> "WindowData":
         episodes = list(episodes)
         rows = np.concatenate([np.arange(self.starts[e], self.starts[e] + self.lengths[e]) for e in episodes]) \
@@ -105,7 +117,8 @@ class WindowData:
         return WindowData(self.overhead[rows], self.wrist[rows], self.state[rows], self.action[rows],
                           np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) if episodes else lengths,
                           lengths, [self.instructions[e] for e in episodes], [self.sources[e] for e in episodes],
-                          self.config)
+                          self.config, None if self.grounding is None else self.grounding[rows],
+                          None if self.grounding_mask is None else self.grounding_mask[rows])
 
     def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["WindowData", "WindowData"]:
         """Hold out whole episodes (at least one when there are two or more and val_fraction > 0)."""
@@ -119,10 +132,18 @@ class WindowData:
 
 def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig) -> WindowData:
     """Episodes given as dicts of arrays (`overhead`, `wrist` [T, H, W, 3] uint8, `state` [T, 8], `action` [T, 7])
-    plus `instruction` (and optional `task`, `condition`)."""
+    plus `instruction` (and optional `task`, `condition`, and `grounding`, `grounding_mask` [T, 4]: all episodes
+    or none)."""
     if not episodes:
         raise ValueError("no episodes to train on")
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action")}
+    keys = ["overhead", "wrist", "state", "action"]
+    with_grounding = ["grounding" in ep for ep in episodes]
+    if any(with_grounding):
+        if not all(with_grounding):
+            raise ValueError(f"{with_grounding.count(False)} of {len(episodes)} episodes lack grounding targets: "
+                             "give them for all episodes or none")
+        keys += ["grounding", "grounding_mask"]
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     lengths, instr, sources = [], [], []
     for i, ep in enumerate(episodes):
         for k in cols:
@@ -134,19 +155,19 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
                 raise ValueError(f"episode {i}: {k} has {len(ep[k])} ticks but action has {length}")
         for cam in CAMERAS:
             cols[cam].append(resize_images(np.asarray(ep[cam], dtype=np.uint8), config.image_size).numpy())
-        cols["state"].append(np.asarray(ep["state"], dtype=np.float32))
-        cols["action"].append(np.asarray(ep["action"], dtype=np.float32))
+        for k in keys[2:]:
+            cols[k].append(np.asarray(ep[k], dtype=np.float32))
         lengths.append(length)
         instr.append(str(ep["instruction"]))
         sources.append((str(ep.get("task", "")), str(ep.get("condition", ""))))
     lengths = np.asarray(lengths, dtype=np.int64)
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    for k in ("state", "action"):
+    for k in keys[2:]:
         if not np.all(np.isfinite(arrays[k])):
             raise ValueError(f"the demonstrations' {k} contain NaN or inf")
     return WindowData(arrays["overhead"], arrays["wrist"], arrays["state"], arrays["action"], starts, lengths,
-                      instr, sources, config)
+                      instr, sources, config, arrays.get("grounding"), arrays.get("grounding_mask"))
 
 
 def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, progress: bool = True) -> WindowData:
@@ -164,6 +185,12 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
                              "wrist": resize_images(a["wrist"], config.image_size).numpy(),
                              "state": a["state"], "action": a["action"], "instruction": ep.instruction,
                              "task": ep.meta["task"], "condition": ep.meta["condition"]})
+            if config.grounding_weight > 0:
+                if "scene" not in ep.meta:
+                    raise ValueError(f"{ep.path}/meta.json has no scene, which grounding_weight > 0 needs "
+                                     "(episodes written by `rover-drake collect` have one)")
+                episodes[-1]["grounding"], episodes[-1]["grounding_mask"] = grounding_targets(ep.meta["scene"],
+                                                                                            a["state"])
     if not episodes:
         raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
     return window_data_from_arrays(episodes, config)
@@ -234,6 +261,31 @@ def validation_loss(model: DiffusionModel, data: WindowData, batch_size: int, se
     finally:
         model.train(was)
     return total / len(data)
+
+
+@torch.no_grad()
+def validation_grounding_cm(model: DiffusionModel, data: WindowData, batch_size: int) -> dict[str, float]:
+    """Mean table-plane error (cm) of the grounding head over the validation windows, for the named object (while
+    it counts) and the place: how well the overhead feature locates what the instruction names."""
+    if model.grounding is None or data.grounding is None or len(data) == 0:
+        return {}
+    was = model.training
+    model.eval()
+    sums, counts = np.zeros(2), np.zeros(2)
+    try:
+        for s in range(0, len(data), batch_size):
+            idx = np.arange(s, min(s + batch_size, len(data)))
+            images, state, text, _ = data.batch(idx)
+            target, mask = data.grounding_batch(idx)
+            pred = model.predict_grounding(model.encode_observations(images, state, text)).cpu()
+            err = torch.linalg.norm((pred - target).reshape(-1, 2, 2), dim=-1).numpy()  # [B, 2]: object, place
+            keep = mask.reshape(-1, 2, 2)[..., 0].numpy() > 0
+            sums += (err * keep).sum(0)
+            counts += keep.sum(0)
+    finally:
+        model.train(was)
+    cm = 100.0 * GROUNDING_SCALE * sums / np.maximum(counts, 1)
+    return {"val_object_error_cm": float(cm[0]), "val_place_error_cm": float(cm[1])}
 
 
 # ----------------------------------------------------------------------------- checkpoints
@@ -308,6 +360,9 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
     start_epoch, step, history = 0, 0, []
     if resume and init_from is not None:
         raise ValueError("resume continues a run and init_from starts one: give one of them")
+    if config.grounding_weight > 0 and train_data.grounding is None:
+        raise ValueError("grounding_weight > 0 needs grounding targets in the training data (load_demonstrations "
+                         "reads them from each episode's scene)")
     if resume:
         if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():
             raise FileNotFoundError(f"nothing to resume: {out}/{LAST}/{TRAINER_STATE_NAME} does not exist")
@@ -361,12 +416,16 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
         order = np.random.default_rng([config.seed, epoch]).permutation(n)
         model.train()
         t0 = time.time()
-        loss_sum = 0.0
+        loss_sum, aux_sum = 0.0, 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
                    leave=False)
         for i in bar:
-            images, state, text, actions = train_data.batch(order[i * bs:(i + 1) * bs])
-            loss = model.compute_loss(images, state, text, actions, generator=gen)
+            idx = order[i * bs:(i + 1) * bs]
+            images, state, text, actions = train_data.batch(idx)
+            parts: dict[str, float] = {}
+            loss = model.compute_loss(images, state, text, actions, generator=gen, parts=parts,
+                                      grounding=train_data.grounding_batch(idx) if model.grounding is not None
+                                      else None)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"training loss became {float(loss)} at step {step}; lower the lr")
             optimizer.zero_grad(set_to_none=True)
@@ -375,7 +434,8 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
             optimizer.step()
             scheduler.step()
             ema.update(model)
-            loss_sum += float(loss.detach())
+            loss_sum += parts["diffusion"]  # the diffusion term alone, comparable across runs and with val_loss
+            aux_sum += parts.get("grounding", 0.0)
             step += 1
             bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
         bar.close()
@@ -384,6 +444,9 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
                                "train_loss": loss_sum / max(steps_per_epoch, 1),
                                "val_loss": validation_loss(ema.model, val_data, bs),
                                "epoch_s": train_s, "step_s": train_s / max(steps_per_epoch, 1)}
+        if model.grounding is not None:
+            row["train_grounding_loss"] = aux_sum / max(steps_per_epoch, 1)
+            row.update(validation_grounding_cm(ema.model, val_data, bs))
         if rollout is not None and rollout_every and (epoch + 1) % rollout_every == 0:
             row.update(rollout(DiffusionPolicy(ema.model), train_data.sources))
         history.append(row)
