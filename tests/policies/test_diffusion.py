@@ -432,26 +432,38 @@ def test_image_film_starts_as_the_identity_over_a_warm_start(tmp_path):
         DiffusionConfig.preset("tiny", image_film="yes")
 
 
-def test_grounding_targets_follow_the_named_object_until_it_is_grasped():
+def test_grounding_targets_name_the_object_and_place_at_the_first_tick():
     from rover_drake.policies.diffusion.modeling_diffusion import grounding_targets
 
     scene = {"objects": [{"name": "block_0", "position": [0.56, -0.26, 0.77]},
                          {"name": "block_1", "position": [0.40, -0.30, 0.77]},
                          {"name": "square_1", "position": [0.46, -0.16, 0.75], "fixed": True}],
              "target": {"object": "block_0", "place": "square_1"}}
-    state = np.zeros((5, 8), np.float32)
-    state[:, 6] = 1
-    state[3:, 6], state[3:, 7] = 0, 1  # closes at tick 3
-    targets, mask = grounding_targets(scene, state)
+    targets, mask = grounding_targets(scene, 5)
     np.testing.assert_allclose(targets[0], [1.0, 0.0, 0.0, 1.0], atol=1e-6)  # 10 cm per unit around (0.46, -0.26)
-    assert mask[:3].all() and not mask[3:, :2].any() and mask[:, 2:].all()
+    assert targets.shape == mask.shape == (5, 4) and mask[0].all() and not mask[1:].any()
     button = {"objects": [{"name": "panel_0", "position": [0.36, -0.36, 0.8], "fixed": True}],
               "target": {"object": "panel_0"}}
-    targets, mask = grounding_targets(button, state)
+    targets, _ = grounding_targets(button, 3)
     np.testing.assert_allclose(targets[:, :2], targets[:, 2:])
-    assert mask.all()
     with pytest.raises(ValueError, match="not in the scene"):
-        grounding_targets(dict(scene, target={"object": "block_9"}), state)
+        grounding_targets(dict(scene, target={"object": "block_9"}), 5)
+
+
+def test_start_windows_fill_their_share_of_every_batch():
+    from rover_drake.policies.diffusion.train import epoch_order
+
+    config = DiffusionConfig.preset("tiny", start_window_fraction=0.25)
+    data = window_data_from_arrays(synthetic_episodes(3), config)
+    firsts = data.first_windows()
+    assert len(firsts) == 3 and (data.windows[firsts, 1] == -(config.n_obs_steps - 1)).all()
+    order = epoch_order(config, 0, len(data), 8, 3, firsts).reshape(3, 8)
+    assert np.isin(order[:, 6:], firsts).all()  # round(0.25 * 8) = 2 per batch
+    plain = epoch_order(DiffusionConfig.preset("tiny"), 0, len(data), 8, 3, firsts)
+    assert sorted(plain) == list(range(len(data)))  # 0: a plain permutation
+    np.testing.assert_array_equal(order.reshape(-1)[:6], plain[:6])  # the same seeded permutation underneath
+    with pytest.raises(ValueError, match="start_window_fraction"):
+        DiffusionConfig.preset("tiny", start_window_fraction=1.0)
 
 
 def test_grounding_loss_is_added_logged_and_learned():

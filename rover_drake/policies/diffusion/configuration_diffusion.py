@@ -56,9 +56,10 @@ class DiffusionConfig(JsonConfig):
     # can follow the named object; with the instruction only in the U-Net's conditioning, run 7 acted on the wrong
     # block or button. Zero-initialized: a new FiLM starts as the identity over warm-started encoders
     grounding_weight: float = 0.0  # > 0 adds an auxiliary loss (ours): a linear head on the current overhead
-    # feature predicts the table xy of the named object (until first grasped) and of its place, read from the
-    # demonstrations' scene. Only FiLM lets that feature depend on the words, so it gives the FiLM a direct,
-    # consistent gradient; the diffusion loss alone moved it little (run 8). 0: no head
+    # feature predicts the table xy of the named object and its place (from the demonstrations' scene) at each
+    # episode's first tick, the one tick where only the words tell which object: later, the arm's motion toward
+    # it tells too (run 9, trained on every tick, located them to 2 cm overall but 10 cm at the first tick).
+    # Only FiLM lets that feature depend on the words. 0: no head
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)
@@ -82,6 +83,9 @@ class DiffusionConfig(JsonConfig):
     grad_clip: float = 1.0
     train_noise_samples: int = 1  # (noise, timestep) draws per encoded window; >1 cuts the loss variance for the
     # price of U-Net passes only (the encoders run once); 1 is Chi et al.'s standard
+    start_window_fraction: float = 0.0  # share of each batch drawn from the episodes' first windows (ours). The
+    # choice of object is made there, from the words alone, and then carried on by the motion; uniform windows
+    # give it 3% of the samples (one of ~34 per episode)
     ema_power: float = 0.75  # EMA decay = 1 - (1 + step)^-power, capped at ema_max_decay (Chi et al.'s EMA)
     ema_max_decay: float = 0.9999
     epochs: int = 100
@@ -142,6 +146,10 @@ class DiffusionConfig(JsonConfig):
         if isinstance(self.grounding_weight, bool) or not isinstance(self.grounding_weight, (int, float)) \
                 or not self.grounding_weight >= 0:
             raise ValueError(f"DiffusionConfig.grounding_weight must be a number >= 0, got {self.grounding_weight!r}")
+        if isinstance(self.start_window_fraction, bool) or not isinstance(self.start_window_fraction, (int, float)) \
+                or not 0.0 <= self.start_window_fraction < 1.0:
+            raise ValueError(f"DiffusionConfig.start_window_fraction must be in [0, 1), "
+                             f"got {self.start_window_fraction!r}")
         if self.grounding_weight > 0 and not self.image_film:
             raise ValueError("DiffusionConfig.grounding_weight > 0 needs image_film=true: without FiLM the overhead "
                              "feature cannot depend on the instruction, so it cannot locate the named object")

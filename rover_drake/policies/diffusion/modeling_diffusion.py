@@ -327,12 +327,12 @@ GROUNDING_SCALE = 0.10
 GROUNDING_DIM = 4  # object x, y, place x, y
 
 
-def grounding_targets(scene: dict, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A recorded episode's grounding targets and mask, both `[T, 4]` float32 (object xy, place xy, normalized).
+def grounding_targets(scene: dict, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """A recorded episode's grounding targets and mask, both `[steps, 4]` float32 (object xy, place xy, normalized).
 
     `scene` is the episode meta's scene (objects with their start positions, `target` naming the object and, for
-    tasks with one, the place); `state [T, 8]` gives the gripper. The object counts only until the gripper first
-    closes (it moves with the hand after that); a task without a place (push_button) uses the object for both."""
+    tasks with one, the place; push_button has none and uses the object for both). Only the first tick counts:
+    there the arm is at home, so nothing but the instruction says which object is meant."""
     by_name = {o["name"]: o for o in scene["objects"]}
     target = scene["target"]
     try:
@@ -340,14 +340,10 @@ def grounding_targets(scene: dict, state: np.ndarray) -> tuple[np.ndarray, np.nd
         place = by_name[target.get("place", target["object"])]["position"][:2]
     except KeyError as exc:
         raise ValueError(f"scene target {target} names an object not in the scene ({exc})") from exc
-    t = len(state)
     xy = (np.asarray([*obj, *place], dtype=np.float64) - np.tile(GROUNDING_CENTER, 2)) / GROUNDING_SCALE
-    targets = np.repeat(xy[None].astype(np.float32), t, axis=0)
-    mask = np.ones((t, GROUNDING_DIM), dtype=np.float32)
-    if by_name[target["object"]].get("fixed") is not True and "place" in target:
-        closed = np.flatnonzero(np.asarray(state)[:, 7] > 0.5)
-        if len(closed):
-            mask[closed[0]:, :2] = 0.0  # grasped from here on: no longer at its start position
+    targets = np.repeat(xy[None].astype(np.float32), steps, axis=0)
+    mask = np.zeros((steps, GROUNDING_DIM), dtype=np.float32)
+    mask[0] = 1.0
     return targets, mask
 
 

@@ -99,6 +99,10 @@ class WindowData:
         return (images, torch.from_numpy(self.state[obs_ticks]), [self.instructions[e] for e in ep],
                 torch.from_numpy(self.action[ticks]))
 
+    def first_windows(self) -> np.ndarray:
+        """`[E]` the index of each episode's first window (its first tick as the current observation)."""
+        return np.flatnonzero(self.windows[:, 1] == -(self.config.n_obs_steps - 1))
+
     def grounding_batch(self, idx: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Windows `idx` -> the grounding (targets, mask), each `[B, 4]`, at each window's current tick; None when
         these episodes carry no grounding targets."""
@@ -190,7 +194,7 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
                     raise ValueError(f"{ep.path}/meta.json has no scene, which grounding_weight > 0 needs "
                                      "(episodes written by `rover-drake collect` have one)")
                 episodes[-1]["grounding"], episodes[-1]["grounding_mask"] = grounding_targets(ep.meta["scene"],
-                                                                                            a["state"])
+                                                                                            len(a["state"]))
     if not episodes:
         raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
     return window_data_from_arrays(episodes, config)
@@ -232,6 +236,19 @@ def lr_lambda(config: DiffusionConfig, total_steps: int):
         return 0.5 * (1.0 + math.cos(math.pi * progress))
 
     return f
+
+
+def epoch_order(config: DiffusionConfig, epoch: int, n: int, bs: int, steps: int, firsts: np.ndarray) -> np.ndarray:
+    """The window indices of one epoch's batches, `steps * bs` long: a permutation of the `n` windows, seeded by
+    (seed, epoch), whose last round(start_window_fraction * bs) of each batch are random first windows (`firsts`)."""
+    order = np.random.default_rng([config.seed, epoch]).permutation(n)
+    k = int(round(config.start_window_fraction * bs))
+    if k == 0 or len(firsts) == 0:
+        return order
+    pick = np.random.default_rng([config.seed, epoch, 1]).integers(0, len(firsts), (steps, k))
+    order = order[:steps * bs].reshape(steps, bs)
+    order[:, bs - k:] = np.asarray(firsts)[pick]
+    return order.reshape(-1)
 
 
 def make_optimizer(model: DiffusionModel, config: DiffusionConfig) -> torch.optim.AdamW:
@@ -413,7 +430,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
     for epoch in range(start_epoch, config.epochs):
         # Per-epoch seeds: a resumed run draws exactly what the uninterrupted one would have.
         gen = torch.Generator(device=model.device).manual_seed(config.seed * 100003 + epoch)
-        order = np.random.default_rng([config.seed, epoch]).permutation(n)
+        order = epoch_order(config, epoch, n, bs, steps_per_epoch, train_data.first_windows())
         model.train()
         t0 = time.time()
         loss_sum, aux_sum = 0.0, 0.0
