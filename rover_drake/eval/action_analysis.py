@@ -12,7 +12,9 @@ deviation, the translation and 6-D gap distributions with tails, a recommended s
 
 With `--instruction-swap` it also asks whether the policy listens: at the same ticks, with the same noise draws,
 the gap under the episode's own instruction and under another episode's (same task, other words) are compared.
-`instruction_gain` = mean 6-D gap (other) / mean 6-D gap (own) per task: 1.0 when the instruction is ignored.
+`instruction_gain` = mean 6-D gap (other) / mean 6-D gap (own) per task: 1.0 when the instruction is ignored;
+`instruction_gain_first_tick` the same at each episode's first tick, where the arm is still at home and only the
+words say which object is meant (later the policy's own motion says it too).
 
 The recommendation keeps the paper's ratio: it set sigma_base = 0.1 against a median translation gap of 0.17
 (Appendix A.2), i.e. sigma_base = 0.59 x the median gap, "smaller than the median ... keeps most pairs on-manifold".
@@ -109,7 +111,7 @@ def instruction_gain(policy: Any, episodes: Sequence[Any], n: int = 8, stride: i
         bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc="instruction swap",
                    unit="tick")
     for task, eps in by_task.items():
-        own, other = [], []
+        own, other, firsts = [], [], []
         for i, ep in enumerate(eps):
             alt = next((e.instruction for e in eps[i + 1:] + eps[:i] if e.instruction != ep.instruction), None)
             if alt is None:
@@ -123,12 +125,17 @@ def instruction_gain(policy: Any, episodes: Sequence[Any], n: int = 8, stride: i
                     obs = policy_observation(arrays, t, text, steps)
                     obs["expert_action"] = arrays["action"][t]
                     props = np.asarray(policy.predict_action(obs, n, np.random.default_rng(draw)), dtype=np.float64)
-                    first = props[:, 0, :] if props.ndim == 3 else props
-                    gaps.append(np.linalg.norm(first[:, :POSE_DIM] - expert, axis=1).mean())
+                    act = props[:, 0, :] if props.ndim == 3 else props
+                    gaps.append(np.linalg.norm(act[:, :POSE_DIM] - expert, axis=1).mean())
+                if t == 0:
+                    firsts.append(len(own) - 1)
                 if bar is not None:
                     bar.update(1)
-        out[task] = {"gap_own": float(np.mean(own)), "gap_other": float(np.mean(other)),
-                     "instruction_gain": float(np.mean(other) / max(np.mean(own), 1e-12)), "ticks": len(own)}
+        out[task] = {"ticks": len(own)}
+        for suffix, rows in (("", slice(None)), ("_first_tick", firsts)):
+            a, b = np.asarray(own)[rows].mean(), np.asarray(other)[rows].mean()
+            out[task].update({f"gap_own{suffix}": float(a), f"gap_other{suffix}": float(b),
+                              f"instruction_gain{suffix}": float(b / max(a, 1e-12))})
     if bar is not None:
         bar.close()
     return out
@@ -263,5 +270,7 @@ def run(args: argparse.Namespace) -> int:
           f"(0.1 below the median: {r['sigma_base_0.1_holds']}); wrote {args.out}")
     for task, g in r.get("instruction_swap", {}).items():
         print(f"  {task}: gap {g['gap_own']:.3f} with its instruction, {g['gap_other']:.3f} with another's: "
-              f"instruction gain {g['instruction_gain']:.3f}")
+              f"instruction gain {g['instruction_gain']:.3f}; at the first tick "
+              f"{g['gap_own_first_tick']:.3f} and {g['gap_other_first_tick']:.3f}, gain "
+              f"{g['instruction_gain_first_tick']:.3f}")
     return 0

@@ -78,9 +78,10 @@ def test_instruction_swap_is_one_for_a_policy_that_ignores_words(tmp_path):
     deaf = analyze(RecordedExpertNoise(0.2), [root], tmp_path / "a", n=4, stride=3, progress=False,
                    instruction_swap=True)["instruction_swap"]["pick_place"]
     assert deaf["instruction_gain"] == 1.0 and deaf["ticks"] == 3 * 4  # paired draws: exactly equal gaps
+    assert deaf["instruction_gain_first_tick"] == 1.0
     told = analyze(_Listener(root), [root], tmp_path / "b", n=4, stride=3, progress=False,
                    instruction_swap=True)["instruction_swap"]["pick_place"]
-    assert told["instruction_gain"] > 3 and told["gap_own"] < 0.15
+    assert told["instruction_gain"] > 3 and told["gap_own"] < 0.15 and told["instruction_gain_first_tick"] > 3
     with pytest.raises(ValueError, match="different instructions"):
         analyze(RecordedExpertNoise(0.1), [_dataset(tmp_path / "same")], tmp_path / "c", n=2, progress=False,
                 instruction_swap=True)
