@@ -5,3 +5,7 @@ from rover_drake.threads import default_threads  # the standard library only: to
 # torch threads: the cores actually free (2 on a quiet 2-core CI machine, 1 when another process holds a core;
 # OpenMP threads on a busy core slowed torch 40-50x). Set before any test imports torch.
 os.environ.setdefault("OMP_NUM_THREADS", str(default_threads()))
+
+# Tests that name no base policy exercise the scripted one (fast, and its outcomes are known); the shipped
+# Diffusion Policy's own tests name it. Subprocesses (determinism, Ray) inherit this.
+os.environ.setdefault("ROVER_DRAKE_DEFAULT_POLICY", "scripted")

@@ -107,8 +107,19 @@ def _load_dp(folder: str):
     return DiffusionPolicy.from_pretrained(folder)
 
 
+DEFAULT_POLICY_ENV = "ROVER_DRAKE_DEFAULT_POLICY"
+
+
 def default_policy_kind() -> str:
-    """"dp" where the shipped Diffusion Policy exists, else "scripted"."""
+    """"dp" where the shipped Diffusion Policy exists, else "scripted"; the environment variable
+    ROVER_DRAKE_DEFAULT_POLICY (dp or scripted) overrides it, e.g. for a test suite about the scripted base."""
+    import os
+
+    forced = os.environ.get(DEFAULT_POLICY_ENV)
+    if forced:
+        if forced not in POLICIES:
+            raise ValueError(f"{DEFAULT_POLICY_ENV}={forced!r}: expected one of {POLICIES}")
+        return forced
     return "dp" if dp_checkpoint() is not None else "scripted"
 
 
