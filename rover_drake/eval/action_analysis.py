@@ -30,6 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rover_drake.interfaces import CAMERAS, OBS_INSTRUCTION, OBS_STATE, OBS_TIME, POSE_DIM
+from rover_drake.policies.base import as_chunks
 
 PAPER_SIGMA_BASE = 0.1
 PAPER_MEDIAN_GAP = 0.17  # the paper's median translation gap (Appendix A.2)
@@ -65,6 +66,11 @@ def policy_observation(arrays: dict, t: int, instruction: str, n_obs_steps: int)
     return obs
 
 
+def first_actions(policy: Any, obs: dict, n: int, rng: np.random.Generator) -> np.ndarray:
+    """The first action of each of the policy's n proposals at `obs`: float64 `[n, 7]` (shape checked)."""
+    return as_chunks(policy.predict_action(obs, n, rng), n, int(getattr(policy, "chunk_length", 1)))[:, 0, :]
+
+
 def collect_deviations(policy: Any, episodes: Sequence[Any], n: int = 8, stride: int = 2, seed: int = 0,
                        progress: bool = False) -> dict[str, np.ndarray]:
     """Per-proposal deviations [P, 6] (first action of each proposal minus the expert's) and their task labels."""
@@ -82,8 +88,7 @@ def collect_deviations(policy: Any, episodes: Sequence[Any], n: int = 8, stride:
         for t in range(0, len(ep), stride):
             obs = policy_observation(arrays, t, ep.instruction, steps)
             obs["expert_action"] = arrays["action"][t]  # read only by RecordedExpertNoise
-            props = np.asarray(policy.predict_action(obs, n, rng), dtype=np.float64)
-            first = props[:, 0, :] if props.ndim == 3 else props
+            first = first_actions(policy, obs, n, rng)
             devs.append(first[:, :POSE_DIM] - arrays["action"][t][:POSE_DIM])
             tasks += [ep.meta.get("task", "?")] * len(first)
             if bar is not None:
@@ -124,8 +129,7 @@ def instruction_gain(policy: Any, episodes: Sequence[Any], n: int = 8, stride: i
                 for text, gaps in ((ep.instruction, own), (alt, other)):
                     obs = policy_observation(arrays, t, text, steps)
                     obs["expert_action"] = arrays["action"][t]
-                    props = np.asarray(policy.predict_action(obs, n, np.random.default_rng(draw)), dtype=np.float64)
-                    act = props[:, 0, :] if props.ndim == 3 else props
+                    act = first_actions(policy, obs, n, np.random.default_rng(draw))
                     gaps.append(np.linalg.norm(act[:, :POSE_DIM] - expert, axis=1).mean())
                 if t == 0:
                     firsts.append(len(own) - 1)

@@ -27,7 +27,7 @@ import numpy as np
 from rover_drake.prm.dataset import PROPOSALS_META, proposals_file
 from rover_drake.tts.gripper import apply_gripper, gripper_vote
 
-from .action_analysis import policy_observation
+from .action_analysis import first_actions, policy_observation
 
 
 def episode_proposals(policy: Any, arrays: dict, instruction: str, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -35,8 +35,7 @@ def episode_proposals(policy: Any, arrays: dict, instruction: str, n: int, rng: 
     steps = int(getattr(policy, "n_obs_steps", 1))
     out = np.empty((len(arrays["state"]), n, 7), dtype=np.float32)
     for t in range(len(out)):
-        props = np.asarray(policy.predict_action(policy_observation(arrays, t, instruction, steps), n, rng))
-        props = props[:, 0, :] if props.ndim == 3 else props
+        props = first_actions(policy, policy_observation(arrays, t, instruction, steps), n, rng)
         out[t] = apply_gripper(props, gripper_vote(props))
     if not np.isfinite(out).all():
         raise FloatingPointError("the policy returned non-finite proposals")

@@ -34,7 +34,7 @@ import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
 
-from .action_analysis import RecordedExpertNoise, policy_observation
+from .action_analysis import RecordedExpertNoise, first_actions, policy_observation
 from .selectors import pose_distance, spearman
 
 RULES = ("prm", "consensus")
@@ -104,8 +104,7 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
             expert = np.asarray(arrays["action"][t], dtype=np.float64)
             obs = policy_observation(arrays, t, ep.instruction, steps)
             obs["expert_action"] = expert  # read only by RecordedExpertNoise
-            props = np.asarray(source.predict_action(obs, n, rng), dtype=np.float64)
-            props = props[:, 0, :] if props.ndim == 3 else props
+            props = first_actions(source, obs, n, rng)
             handle = PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1)))
             res = rover_select(props, handle.score, config, rng)
             for key in (task, "all"):
