@@ -432,22 +432,21 @@ def test_image_film_starts_as_the_identity_over_a_warm_start(tmp_path):
         DiffusionConfig.preset("tiny", image_film="yes")
 
 
-def test_grounding_targets_name_the_object_and_place_at_the_first_tick():
+def test_grounding_targets_name_the_object_and_its_place():
     from rover_drake.policies.diffusion.modeling_diffusion import grounding_targets
 
     scene = {"objects": [{"name": "block_0", "position": [0.56, -0.26, 0.77]},
                          {"name": "block_1", "position": [0.40, -0.30, 0.77]},
                          {"name": "square_1", "position": [0.46, -0.16, 0.75], "fixed": True}],
              "target": {"object": "block_0", "place": "square_1"}}
-    targets, mask = grounding_targets(scene, 5)
-    np.testing.assert_allclose(targets[0], [1.0, 0.0, 0.0, 1.0], atol=1e-6)  # 10 cm per unit around (0.46, -0.26)
-    assert targets.shape == mask.shape == (5, 4) and mask[0].all() and not mask[1:].any()
+    targets = grounding_targets(scene)
+    np.testing.assert_allclose(targets, [1.0, 0.0, 0.0, 1.0], atol=1e-6)  # 10 cm per unit around (0.46, -0.26)
     button = {"objects": [{"name": "panel_0", "position": [0.36, -0.36, 0.8], "fixed": True}],
               "target": {"object": "panel_0"}}
-    targets, _ = grounding_targets(button, 3)
-    np.testing.assert_allclose(targets[:, :2], targets[:, 2:])
+    targets = grounding_targets(button)
+    np.testing.assert_allclose(targets[:2], targets[2:])
     with pytest.raises(ValueError, match="not in the scene"):
-        grounding_targets(dict(scene, target={"object": "block_9"}), 5)
+        grounding_targets(dict(scene, target={"object": "block_9"}))
 
 
 def test_start_windows_fill_their_share_of_every_batch():
@@ -471,10 +470,14 @@ def test_grounding_loss_is_added_logged_and_learned():
     validation error in cm, and the head's error falls in training; data without targets is refused."""
     eps = synthetic_episodes(2)
     for e, ep in enumerate(eps):  # each episode names a place of its own
-        ep["grounding"] = np.tile(np.float32([0.5, -0.5, 1.0 - 2 * e, 0.3]), (L, 1))
-        ep["grounding_mask"] = np.ones((L, 4), np.float32)
-    config = DiffusionConfig.preset("tiny", epochs=4, batch_size=16, image_film=True, grounding_weight=2.0)
+        ep["grounding"] = np.float32([0.5, -0.5, 1.0 - 2 * e, 0.3])
+    config = DiffusionConfig.preset("tiny", epochs=4, batch_size=16, image_film=True, grounding_weight=2.0,
+                                    start_window_fraction=0.25)
     data = window_data_from_arrays(eps, config)
+    _, mask = data.grounding_batch(range(len(data)))
+    # only the first tick counts: there nothing but the words says which object is meant
+    assert mask.shape == (len(data),) and np.flatnonzero(mask.numpy()).tolist() == data.first_windows().tolist()
+    assert data.subset([1]).grounding.tolist() == [eps[1]["grounding"].tolist()]
     torch.manual_seed(0)
     model = DiffusionModel(config, device="cpu")
     images, state, text, actions = data.batch(range(8))

@@ -143,6 +143,8 @@ class DiffusionConfig(JsonConfig):
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"DiffusionConfig.prediction_type must be 'epsilon' or 'sample', "
                              f"got {self.prediction_type!r}")
+        if not isinstance(self.image_film, bool):
+            raise ValueError(f"DiffusionConfig.image_film must be true or false, got {self.image_film!r}")
         if isinstance(self.grounding_weight, bool) or not isinstance(self.grounding_weight, (int, float)) \
                 or not self.grounding_weight >= 0:
             raise ValueError(f"DiffusionConfig.grounding_weight must be a number >= 0, got {self.grounding_weight!r}")
@@ -153,8 +155,6 @@ class DiffusionConfig(JsonConfig):
         if self.grounding_weight > 0 and not self.image_film:
             raise ValueError("DiffusionConfig.grounding_weight > 0 needs image_film=true: without FiLM the overhead "
                              "feature cannot depend on the instruction, so it cannot locate the named object")
-        if not isinstance(self.image_film, bool):
-            raise ValueError(f"DiffusionConfig.image_film must be true or false, got {self.image_film!r}")
         if self.text_encoder not in ("words", "bytes"):
             raise ValueError(f"DiffusionConfig.text_encoder must be 'words' or 'bytes', got {self.text_encoder!r}")
         if self.text_width % self.text_heads:

@@ -327,12 +327,11 @@ GROUNDING_SCALE = 0.10
 GROUNDING_DIM = 4  # object x, y, place x, y
 
 
-def grounding_targets(scene: dict, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """A recorded episode's grounding targets and mask, both `[steps, 4]` float32 (object xy, place xy, normalized).
-
-    `scene` is the episode meta's scene (objects with their start positions, `target` naming the object and, for
-    tasks with one, the place; push_button has none and uses the object for both). Only the first tick counts:
-    there the arm is at home, so nothing but the instruction says which object is meant."""
+def grounding_targets(scene: dict) -> np.ndarray:
+    """A recorded episode's grounding targets, float32 `[4]`: the named object's and its place's start xy,
+    normalized. `scene` is the episode meta's scene (objects with their start positions, `target` naming the
+    object and, for tasks with one, the place; push_button has none and uses the object for both). They count at
+    the episode's first tick only (`WindowData.grounding_batch`)."""
     by_name = {o["name"]: o for o in scene["objects"]}
     target = scene["target"]
     try:
@@ -341,10 +340,7 @@ def grounding_targets(scene: dict, steps: int) -> tuple[np.ndarray, np.ndarray]:
     except KeyError as exc:
         raise ValueError(f"scene target {target} names an object not in the scene ({exc})") from exc
     xy = (np.asarray([*obj, *place], dtype=np.float64) - np.tile(GROUNDING_CENTER, 2)) / GROUNDING_SCALE
-    targets = np.repeat(xy[None].astype(np.float32), steps, axis=0)
-    mask = np.zeros((steps, GROUNDING_DIM), dtype=np.float32)
-    mask[0] = 1.0
-    return targets, mask
+    return xy.astype(np.float32)
 
 
 # ----------------------------------------------------------------------------- the whole model
@@ -453,13 +449,13 @@ class DiffusionModel(nn.Module):
         """DDPM loss on a batch: `actions [B, Tp, 7]` (raw), the rest as in `encode_observations`; images are
         augmented in training mode only. `generator` drives the augmentation, noise and timesteps.
 
-        `grounding` = (targets, mask), each `[B, 4]`, adds grounding_weight x the masked mean squared error of the
-        grounding head (when the model has one). `parts`, if given, receives the two terms as floats."""
+        `grounding` = (targets `[B, 4]`, mask `[B]`) adds grounding_weight x the grounding head's mean squared
+        error over the rows the mask keeps (when the model has one). `parts`, if given, receives the two terms as floats."""
         cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
         aux = None
         if grounding is not None and self.grounding is not None:
             target, mask = (g.to(self.device, torch.float32) for g in grounding)
-            err = (self.predict_grounding(cond) - target) ** 2 * mask
+            err = ((self.predict_grounding(cond) - target) ** 2).mean(dim=1) * mask  # [B]
             aux = err.sum() / mask.sum().clamp(min=1.0)
         x0 = self.normalize_actions(actions.to(self.device, torch.float32))  # [B, Tp, Da] in about [-1, 1]
         k = self.config.train_noise_samples

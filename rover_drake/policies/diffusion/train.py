@@ -62,8 +62,7 @@ class WindowData:
     instructions: list[str]
     sources: list[tuple[str, str]]  # (task, condition) per episode
     config: DiffusionConfig
-    grounding: np.ndarray | None = None  # [M, 4] float32 per tick: named object and place xy (grounding_targets)
-    grounding_mask: np.ndarray | None = None  # [M, 4] float32: 1 where the target counts
+    grounding: np.ndarray | None = None  # [E, 4] float32 per episode: named object and place xy (grounding_targets)
     windows: np.ndarray = field(init=False)  # [W, 2]: (episode, first tick of the window; may be negative)
 
     def __post_init__(self) -> None:
@@ -99,19 +98,23 @@ class WindowData:
         return (images, torch.from_numpy(self.state[obs_ticks]), [self.instructions[e] for e in ep],
                 torch.from_numpy(self.action[ticks]))
 
+    def is_first_window(self, idx: Sequence[int]) -> np.ndarray:
+        """`[B]` bool: whether each window has its episode's first tick as the current observation."""
+        return self.windows[np.asarray(idx), 1] == -(self.config.n_obs_steps - 1)
+
     def first_windows(self) -> np.ndarray:
-        """`[E]` the index of each episode's first window (its first tick as the current observation)."""
-        return np.flatnonzero(self.windows[:, 1] == -(self.config.n_obs_steps - 1))
+        """`[E]` the index of each episode's first window."""
+        return np.flatnonzero(self.is_first_window(np.arange(len(self))))
 
     def grounding_batch(self, idx: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """Windows `idx` -> the grounding (targets, mask), each `[B, 4]`, at each window's current tick; None when
-        these episodes carry no grounding targets."""
+        """Windows `idx` -> their episodes' grounding targets `[B, 4]` and a mask `[B]` that keeps the first windows
+        only: there the arm is at home, so nothing but the words says which object is meant (later its motion
+        does). None when these episodes carry no grounding targets."""
         if self.grounding is None:
             return None
-        w = self.windows[np.asarray(idx)]
-        ep = w[:, 0]
-        now = np.clip(w[:, 1] + self.config.n_obs_steps - 1, 0, self.lengths[ep] - 1) + self.starts[ep]
-        return torch.from_numpy(self.grounding[now]), torch.from_numpy(self.grounding_mask[now])
+        idx = np.asarray(idx)
+        return (torch.from_numpy(self.grounding[self.windows[idx, 0]]),
+                torch.from_numpy(self.is_first_window(idx).astype(np.float32)))
 
     def subset(self, episodes: Sequence[int]) -> "WindowData":
         episodes = list(episodes)
@@ -121,8 +124,7 @@ class WindowData:
         return WindowData(self.overhead[rows], self.wrist[rows], self.state[rows], self.action[rows],
                           np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) if episodes else lengths,
                           lengths, [self.instructions[e] for e in episodes], [self.sources[e] for e in episodes],
-                          self.config, None if self.grounding is None else self.grounding[rows],
-                          None if self.grounding_mask is None else self.grounding_mask[rows])
+                          self.config, None if self.grounding is None else self.grounding[episodes])
 
     def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["WindowData", "WindowData"]:
         """Hold out whole episodes (at least one when there are two or more and val_fraction > 0)."""
@@ -136,18 +138,19 @@ class WindowData:
 
 def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig) -> WindowData:
     """Episodes given as dicts of arrays (`overhead`, `wrist` [T, H, W, 3] uint8, `state` [T, 8], `action` [T, 7])
-    plus `instruction` (and optional `task`, `condition`, and `grounding`, `grounding_mask` [T, 4]: all episodes
-    or none)."""
+    plus `instruction` (and optional `task`, `condition`, and `grounding` [4]: all episodes or none)."""
     if not episodes:
         raise ValueError("no episodes to train on")
-    keys = ["overhead", "wrist", "state", "action"]
     with_grounding = ["grounding" in ep for ep in episodes]
+    grounding = None
     if any(with_grounding):
         if not all(with_grounding):
             raise ValueError(f"{with_grounding.count(False)} of {len(episodes)} episodes lack grounding targets: "
                              "give them for all episodes or none")
-        keys += ["grounding", "grounding_mask"]
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+        grounding = np.stack([np.asarray(ep["grounding"], dtype=np.float32).reshape(4) for ep in episodes])
+        if not np.all(np.isfinite(grounding)):
+            raise ValueError("the demonstrations' grounding targets contain NaN or inf")
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action")}
     lengths, instr, sources = [], [], []
     for i, ep in enumerate(episodes):
         for k in cols:
@@ -159,19 +162,19 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
                 raise ValueError(f"episode {i}: {k} has {len(ep[k])} ticks but action has {length}")
         for cam in CAMERAS:
             cols[cam].append(resize_images(np.asarray(ep[cam], dtype=np.uint8), config.image_size).numpy())
-        for k in keys[2:]:
-            cols[k].append(np.asarray(ep[k], dtype=np.float32))
+        cols["state"].append(np.asarray(ep["state"], dtype=np.float32))
+        cols["action"].append(np.asarray(ep["action"], dtype=np.float32))
         lengths.append(length)
         instr.append(str(ep["instruction"]))
         sources.append((str(ep.get("task", "")), str(ep.get("condition", ""))))
     lengths = np.asarray(lengths, dtype=np.int64)
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    for k in keys[2:]:
+    for k in ("state", "action"):
         if not np.all(np.isfinite(arrays[k])):
             raise ValueError(f"the demonstrations' {k} contain NaN or inf")
     return WindowData(arrays["overhead"], arrays["wrist"], arrays["state"], arrays["action"], starts, lengths,
-                      instr, sources, config, arrays.get("grounding"), arrays.get("grounding_mask"))
+                      instr, sources, config, grounding)
 
 
 def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, progress: bool = True) -> WindowData:
@@ -193,8 +196,7 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
                 if "scene" not in ep.meta:
                     raise ValueError(f"{ep.path}/meta.json has no scene, which grounding_weight > 0 needs "
                                      "(episodes written by `rover-drake collect` have one)")
-                episodes[-1]["grounding"], episodes[-1]["grounding_mask"] = grounding_targets(ep.meta["scene"],
-                                                                                            len(a["state"]))
+                episodes[-1]["grounding"] = grounding_targets(ep.meta["scene"])
     if not episodes:
         raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
     return window_data_from_arrays(episodes, config)
@@ -282,8 +284,8 @@ def validation_loss(model: DiffusionModel, data: WindowData, batch_size: int, se
 
 @torch.no_grad()
 def validation_grounding_cm(model: DiffusionModel, data: WindowData, batch_size: int) -> dict[str, float]:
-    """Mean table-plane error (cm) of the grounding head over the validation windows, for the named object (while
-    it counts) and the place: how well the overhead feature locates what the instruction names."""
+    """Mean table-plane error (cm) of the grounding head at the validation episodes' first ticks, for the named
+    object and its place: how well the overhead feature locates what the instruction names."""
     if model.grounding is None or data.grounding is None or len(data) == 0:
         return {}
     was = model.training
@@ -296,7 +298,7 @@ def validation_grounding_cm(model: DiffusionModel, data: WindowData, batch_size:
             target, mask = data.grounding_batch(idx)
             pred = model.predict_grounding(model.encode_observations(images, state, text)).cpu()
             err = torch.linalg.norm((pred - target).reshape(-1, 2, 2), dim=-1).numpy()  # [B, 2]: object, place
-            keep = mask.reshape(-1, 2, 2)[..., 0].numpy() > 0
+            keep = mask.numpy()[:, None] > 0
             sums += (err * keep).sum(0)
             counts += keep.sum(0)
     finally:
@@ -441,8 +443,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
             images, state, text, actions = train_data.batch(idx)
             parts: dict[str, float] = {}
             loss = model.compute_loss(images, state, text, actions, generator=gen, parts=parts,
-                                      grounding=train_data.grounding_batch(idx) if model.grounding is not None
-                                      else None)
+                                      grounding=train_data.grounding_batch(idx))
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"training loss became {float(loss)} at step {step}; lower the lr")
             optimizer.zero_grad(set_to_none=True)
