@@ -290,20 +290,18 @@ def validation_grounding_cm(model: DiffusionModel, data: WindowData, batch_size:
         return {}
     was = model.training
     model.eval()
-    sums, counts = np.zeros(2), np.zeros(2)
+    firsts = data.first_windows()  # the only windows the mask keeps: encode just those
+    err_sum = np.zeros(2)
     try:
-        for s in range(0, len(data), batch_size):
-            idx = np.arange(s, min(s + batch_size, len(data)))
+        for s in range(0, len(firsts), batch_size):
+            idx = firsts[s:s + batch_size]
             images, state, text, _ = data.batch(idx)
-            target, mask = data.grounding_batch(idx)
+            target, _ = data.grounding_batch(idx)
             pred = model.predict_grounding(model.encode_observations(images, state, text)).cpu()
-            err = torch.linalg.norm((pred - target).reshape(-1, 2, 2), dim=-1).numpy()  # [B, 2]: object, place
-            keep = mask.numpy()[:, None] > 0
-            sums += (err * keep).sum(0)
-            counts += keep.sum(0)
+            err_sum += torch.linalg.norm((pred - target).reshape(-1, 2, 2), dim=-1).sum(0).numpy()  # object, place
     finally:
         model.train(was)
-    cm = 100.0 * GROUNDING_SCALE * sums / np.maximum(counts, 1)
+    cm = 100.0 * GROUNDING_SCALE * err_sum / max(len(firsts), 1)
     return {"val_object_error_cm": float(cm[0]), "val_place_error_cm": float(cm[1])}
 
 
