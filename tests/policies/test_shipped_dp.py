@@ -37,18 +37,22 @@ def test_the_checkpoint_is_small_and_complete(shipped):
     assert float(shipped.model.action_max[0]) > float(shipped.model.action_min[0])  # statistics were saved
 
 
+@pytest.fixture(scope="module")
+def push_button_env():
+    from rover_drake.gym import make_env
+
+    env = make_env("push_button", "seen", seed_range="val")  # one diagram, reset per seed
+    yield env
+    env.close()
+
+
 @pytest.mark.parametrize("seed", [50_000, 50_001, 50_002])
-def test_it_heads_for_the_button_it_is_told_to_push(shipped, seed):
+def test_it_heads_for_the_button_it_is_told_to_push(shipped, push_button_env, seed):
     """At the first tick the arm is at home: only the words say which of the two buttons is meant. The mean
     proposal's xy step points at the named button, and at the other one when the instruction names that one."""
-    from rover_drake.gym import make_env
     from rover_drake.tasks import get_task
 
-    env = make_env("push_button", "seen", seed_range="val")
-    try:
-        obs, info = env.reset(seed=seed)
-    finally:
-        env.close()
+    obs, info = push_button_env.reset(seed=seed)
     scene = get_task("push_button").sample_scene(seed, "seen")
     named = scene.object(scene.target["object"])
     other = next(o for o in scene.objects if o.name != named.name and o.kind == named.kind)
