@@ -29,7 +29,7 @@ def score_feature_cache(model, cache: PerceptionCache, actions: Any,
             chunk = a[start:start + chunk_size]
             suffix = model._suffix_embeds(model.action_encode(chunk))
             prefix = cache.prefix_embeds.unsqueeze(0).expand(chunk.shape[0], -1, -1)
-            r, d = model._transformer(prefix, suffix)
+            r, d, _ = model._transformer(prefix, suffix)
             rewards.append(r)
             dirs.append(d)
     finally:

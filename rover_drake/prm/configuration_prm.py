@@ -59,6 +59,11 @@ class PrmConfig(JsonConfig):
     # --- training ---
     lambda_dir: float = 1.0
     lambda_rew: float = 1.0
+    # ours: weight of an auxiliary regression of the expert's 6-D pose action from the observation prefix (a
+    # linear head on the last prefix token). RoVer must order candidates a few hundredths apart, which needs the
+    # prefix to encode where the expert goes that precisely; ranking losses alone teach it slowly. 0 = the
+    # paper's loss, and no head.
+    lambda_expert: float = 0.0
     lr: float = 3e-4
     weight_decay: float = 0.01
     grad_clip: float = 1.0
@@ -108,6 +113,8 @@ class PrmConfig(JsonConfig):
             raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
+        if not self.lambda_expert >= 0:
+            raise ValueError(f"PrmConfig.lambda_expert must be >= 0, got {self.lambda_expert}")
         if not self.policy_expansion_sigma >= 0:
             raise ValueError(f"PrmConfig.policy_expansion_sigma must be >= 0, got {self.policy_expansion_sigma}")
         if self.num_better < 0 or self.num_worse < 0 or self.num_better + self.num_worse < 1:

@@ -24,6 +24,11 @@ def direction_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (1.0 - (F.normalize(pred, dim=-1) * target).sum(-1)).mean()
 
 
+def expert_loss(pred: torch.Tensor, expert_pose: torch.Tensor) -> torch.Tensor:
+    """Mean squared error of the prefix's expert-pose estimate [B, 6] (the auxiliary `lambda_expert` term)."""
+    return F.mse_loss(pred.float(), expert_pose.float())
+
+
 def total_loss(rewards: torch.Tensor, directions: torch.Tensor, dist: torch.Tensor, u_gt: torch.Tensor,
                lambda_dir: float = 1.0, lambda_rew: float = 1.0) -> dict[str, torch.Tensor]:
     """L_total = lambda_dir L_dir + lambda_rew L_rew; returns the three terms."""

@@ -171,6 +171,8 @@ class RoVerPrm(nn.Module):
         self.reward_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, h // 4), nn.GELU(),
                                          nn.Linear(h // 4, 1))
         self.direction_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, cfg.dir_dim))
+        # auxiliary, training only (PrmConfig.lambda_expert): the expert's pose action from the last prefix token
+        self.expert_head = nn.Linear(h, cfg.dir_dim) if cfg.lambda_expert > 0 else None
         self.register_buffer("image_mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("image_std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
         # GPT-2 init (std 0.02) inside the backbone; the small input/output MLPs keep PyTorch's fan-in init, whose
@@ -365,18 +367,27 @@ class RoVerPrm(nn.Module):
         direction = F.normalize(self.direction_head(h_dir).float(), dim=-1, eps=1e-12)
         return reward.float(), direction
 
-    def _transformer(self, prefix: torch.Tensor, suffix: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Full causal transformer over [prefix; suffix] sequences: prefix [N, P, H], suffix [N, 3, H]."""
+    def _expert(self, h_prefix_last: torch.Tensor) -> torch.Tensor:
+        """The auxiliary expert-pose estimate from the last prefix token's final hidden state: [N, H] -> [N, 6]."""
+        if self.expert_head is None:
+            raise ValueError("this PRM has no expert head: it was built with PrmConfig.lambda_expert = 0")
+        return self.expert_head(self.ln_f(h_prefix_last)).float()
+
+    def _transformer(self, prefix: torch.Tensor, suffix: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Full causal transformer over [prefix; suffix] sequences: prefix [N, P, H], suffix [N, 3, H] ->
+        (rewards [N], directions [N, 6], the last prefix token's final hidden state [N, H])."""
         x = torch.cat([prefix, suffix], dim=1)
         for block in self.blocks:
             x = block(x)
+        h_last = x[:, prefix.shape[1] - 1]
         x = self.ln_f(x[:, -2:])
-        return self._heads(x[:, 0], x[:, 1])
+        return (*self._heads(x[:, 0], x[:, 1]), h_last)
 
     # --------------------------------------------------------------- forward
-    def forward(self, obs_batch: Mapping[str, Any], actions: Any,
-                share_prefix: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6].
+    def forward(self, obs_batch: Mapping[str, Any], actions: Any, share_prefix: bool = False,
+                return_expert: bool = False) -> tuple[torch.Tensor, ...]:
+        """Uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6]
+        (and, with `return_expert`, the auxiliary expert-pose estimate [B, 6]; needs PrmConfig.lambda_expert > 0).
 
         Default: every (observation, candidate) pair runs its whole sequence through the transformer.
         `share_prefix=True` runs each observation's prefix once and its K suffixes against it (the same function,
@@ -388,15 +399,19 @@ class RoVerPrm(nn.Module):
         k = a.shape[1]
         suffix = self._suffix_embeds(self.action_encode(a))  # [B, K, 3, H]
         if share_prefix:
-            reward, direction = self._transformer_shared(prefix, suffix.reshape(b * k, 3, -1), k)
+            reward, direction, h_last = self._transformer_shared(prefix, suffix.reshape(b * k, 3, -1), k,
+                                                                 full_prefix=return_expert)
         else:
             prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
-            reward, direction = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
-        return reward.view(b, k), direction.view(b, k, -1)
+            reward, direction, h_last = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
+            h_last = h_last.view(b, k, -1)[:, 0]  # causal: the same for an observation's K sequences
+        out = (reward.view(b, k), direction.view(b, k, -1))
+        return (*out, self._expert(h_last)) if return_expert else out
 
-    def _transformer_shared(self, prefix: torch.Tensor, suffix: torch.Tensor,
-                            k: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """prefix [B, P, H] once, suffix [B*K, 3, H] attending to its observation's prefix keys/values."""
+    def _transformer_shared(self, prefix: torch.Tensor, suffix: torch.Tensor, k: int,
+                            full_prefix: bool = False) -> tuple[torch.Tensor, ...]:
+        """prefix [B, P, H] once, suffix [B*K, 3, H] attending to its observation's prefix keys/values ->
+        (rewards, directions, the last prefix token's final hidden state [B, H], or None unless `full_prefix`)."""
         p = prefix.shape[1]
         mask = torch.ones(3, p + 3, dtype=torch.bool, device=prefix.device)
         mask[:, p:] = torch.ones(3, 3, dtype=torch.bool, device=prefix.device).tril()
@@ -410,10 +425,10 @@ class RoVerPrm(nn.Module):
             att_s = F.scaled_dot_product_attention(qs, torch.cat([kp_k, ks], 2), torch.cat([vp_k, vs], 2),
                                                    attn_mask=mask, dropout_p=drop)
             xs = block.finish(xs, att_s)
-            if i < len(self.blocks) - 1:  # the last layer's prefix output feeds nothing
+            if full_prefix or i < len(self.blocks) - 1:  # the last layer's prefix output feeds only the expert head
                 xp = block.finish(xp, F.scaled_dot_product_attention(qp, kp, vp, is_causal=True, dropout_p=drop))
         xs = self.ln_f(xs[:, -2:])
-        return self._heads(xs[:, 0], xs[:, 1])
+        return (*self._heads(xs[:, 0], xs[:, 1]), xp[:, -1] if full_prefix else None)
 
     # ------------------------------------------------------- perception cache
     def _weights_version(self) -> int:

@@ -25,10 +25,11 @@ import torch
 
 from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, log_epoch, parse_override,
                                      read_jsonl, save_optimizer)
+from rover_drake.interfaces import POSE_DIM
 
 from .configuration_prm import PrmConfig
 from .dataset import PrmSteps, load_demonstrations, synthetic_steps
-from .losses import preference_mask, total_loss
+from .losses import expert_loss, preference_mask, total_loss
 from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
 from .modeling_prm import RoVerPrm
 from .policy_tuples import mix_policy_tuples
@@ -61,13 +62,19 @@ def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
 def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
                config: PrmConfig, gen: torch.Generator, proposals: torch.Tensor | None = None) -> dict[str, float]:
     """One optimisation step on a batch of observations: sample tuples (anchors, and policy-proposal tuples where
-    `proposals` [B, P, 7] has rows), full forward, loss, clip, AdamW."""
+    `proposals` [B, P, 7] has rows), full forward, loss (plus the auxiliary expert regression where
+    `lambda_expert` > 0), clip, AdamW."""
     actions = _tuples(config, expert, gen).actions
     actions = mix_policy_tuples(actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
-    rewards, directions = model(obs, actions, share_prefix=config.train_share_prefix)
+    aux = config.lambda_expert > 0
+    out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux)
+    rewards, directions = out[0], out[1]
     dist = rmse_to_expert(expert, actions)
     losses = total_loss(rewards, directions, dist, direction_targets(expert, actions),
                         config.lambda_dir, config.lambda_rew)
+    if aux:
+        losses["loss_expert"] = expert_loss(out[2], expert[:, :POSE_DIM])
+        losses["loss"] = losses["loss"] + config.lambda_expert * losses["loss_expert"]
     optimizer.zero_grad(set_to_none=True)
     losses["loss"].backward()
     grad_norm = torch.nn.utils.clip_grad_norm_([p for p in model.parameters() if p.requires_grad], config.grad_clip)
@@ -83,7 +90,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     """Validation on fixed anchor tuples: pairwise accuracy, cosine alignment, angle error (deg), and the
     Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick).
     Where ticks carry policy proposals, also on policy-proposal tuples: `val_policy_pairwise_acc` and
-    `val_policy_top1` (how often the top reward is the candidate nearest the expert)."""
+    `val_policy_top1` (how often the top reward is the candidate nearest the expert). With an expert head,
+    `val_expert_error`: the mean 6-D distance of its estimate to the expert's pose."""
     was_training = model.training
     model.eval()
     gen = torch.Generator(device=model.device).manual_seed(seed)
@@ -91,6 +99,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     acc_n = acc_sum = 0.0
     pol = {"pairs": 0.0, "correct": 0.0, "ticks": 0, "top1": 0}
     cos_parts, ang_parts, mono_parts, weights = [], [], [], []
+    aux = model.expert_head is not None
+    expert_err = []
     has_proposals = data.has_proposals  # [N], once: a full pass over the proposals
     try:
         for start in range(0, len(data), batch_size):
@@ -100,7 +110,10 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             tup = _tuples(config, expert, gen)
             sweep_actions = sample_distance_sweep(expert, sweep, max_radius=5 * config.sigma_base, generator=gen)
             actions = torch.cat([tup.actions, sweep_actions], dim=1)
-            rewards, directions = model(obs, actions, share_prefix=True)
+            out = model(obs, actions, share_prefix=True, return_expert=aux)
+            rewards, directions = out[0], out[1]
+            if aux:
+                expert_err.append((out[2] - expert[:, :POSE_DIM]).norm(dim=-1).cpu())
             k = tup.actions.shape[1]
             dist = rmse_to_expert(expert, actions)
             u_gt = direction_targets(expert, actions)
@@ -132,6 +145,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
         "val_angle_deg": float(np.average(ang_parts, weights=w)),
         "val_spearman": float(np.average(mono_parts, weights=w)),
     }
+    if aux:
+        out["val_expert_error"] = float(torch.cat(expert_err).mean())
     if pol["ticks"]:
         out["val_policy_pairwise_acc"] = pol["correct"] / max(pol["pairs"], 1.0)
         out["val_policy_top1"] = pol["top1"] / pol["ticks"]
@@ -268,7 +283,7 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     epochs = [r["epoch"] for r in history]
-    panels = [("loss", ["train_loss", "train_loss_rew", "train_loss_dir"]),
+    panels = [("loss", ["train_loss", "train_loss_rew", "train_loss_dir", "train_loss_expert", "val_expert_error"]),
               ("pairwise acc / cosine / spearman", ["val_pairwise_acc", "val_cosine", "val_spearman",
                                                     "val_policy_pairwise_acc", "val_policy_top1"]),
               ("angle error (deg)", ["val_angle_deg"])]

@@ -149,32 +149,63 @@ def test_demonstrations_and_cli(tmp_path):
     assert main(["train-prm", "--synthetic", "--preset", "tiny", "--out", str(out), "--set", "hidden_sise=3"]) == 2
 
 
-def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradients(tiny_config):
+@pytest.mark.parametrize("lambda_expert", [0.0, 1.0])
+def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradients(tiny_config, lambda_expert):
     """Training runs each observation's prefix once and its K candidates on the suffix path (share_prefix):
-    the same loss and the same gradient for every parameter as the full per-candidate forward, fp32."""
+    the same loss and the same gradient for every parameter as the full per-candidate forward, fp32, with and
+    without the auxiliary expert head."""
+    import dataclasses
+
     from prm_helpers import sharpen
 
-    from rover_drake.prm.losses import total_loss
+    from rover_drake.prm.losses import expert_loss, total_loss
     from rover_drake.prm.sampling import direction_targets, rmse_to_expert, sample_anchor_tuples
 
     torch.manual_seed(0)
-    model = sharpen(RoVerPrm(tiny_config, device="cpu")).eval()  # eval: no dropout, so both paths are one function
-    obs = [make_obs(tiny_config, seed=s) for s in range(3)]
+    config = dataclasses.replace(tiny_config, lambda_expert=lambda_expert)
+    model = sharpen(RoVerPrm(config, device="cpu")).eval()  # eval: no dropout, so both paths are one function
+    assert (model.expert_head is not None) == (lambda_expert > 0)
+    obs = [make_obs(config, seed=s) for s in range(3)]
     batch = {k: np.stack([o[k] for o in obs]) for k in ("overhead", "wrist", "state")}
     batch["instruction"] = [o["instruction"] for o in obs]
     expert = torch.tensor(np.random.default_rng(0).uniform(-0.5, 0.5, (3, 7)), dtype=torch.float32)
     tup = sample_anchor_tuples(expert, generator=torch.Generator().manual_seed(0))
-    grads, losses = [], []
+    grads, losses, estimates = [], [], []
     for share in (False, True):
         model.zero_grad(set_to_none=True)
-        r, d = model(batch, tup.actions, share_prefix=share)
+        out = model(batch, tup.actions, share_prefix=share, return_expert=lambda_expert > 0)
+        r, d = out[0], out[1]
         loss = total_loss(r, d, rmse_to_expert(expert, tup.actions), direction_targets(expert, tup.actions),
                           1.0, 1.0)["loss"]
+        if lambda_expert > 0:
+            assert out[2].shape == (3, 6)
+            estimates.append(out[2].detach())
+            loss = loss + lambda_expert * expert_loss(out[2], expert[:, :6])
         loss.backward()
         losses.append(float(loss))
         grads.append({n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None})
     assert abs(losses[0] - losses[1]) < 1e-5 and losses[0] > 0
     assert grads[0].keys() == grads[1].keys() and len(grads[0]) > 20
+    assert any(n.startswith("expert_head") for n in grads[0]) == (lambda_expert > 0)
     worst = max(float((grads[0][n] - grads[1][n]).abs().max()) for n in grads[0])
     assert worst < 1e-5, worst
     assert max(float(g.abs().max()) for g in grads[0].values()) > 1e-3  # the gradients are not all ~0
+    if lambda_expert > 0:
+        assert torch.allclose(estimates[0], estimates[1], atol=1e-5)
+        assert float(estimates[0].std(0).max()) > 1e-4  # the estimate depends on the observation
+
+
+def test_the_auxiliary_expert_head_learns_the_expert_and_is_logged(tmp_path):
+    """lambda_expert > 0: the prefix's expert estimate approaches the synthetic expert (a function of the state),
+    and both its loss and its validation error are logged."""
+    torch.manual_seed(0)
+    cfg = PrmConfig.preset("tiny", epochs=3, batch_size=64, lr=4e-3, resampler_latents=1, lambda_expert=1.0)
+    data = synthetic_steps(3000, image_size=cfg.image_size, seed=1)
+    train, val = data.split_by_episode(0.1, seed=0)
+    res = train_prm(cfg, train, val.subset(np.arange(100)), out_dir=tmp_path, progress=False,
+                    max_steps_per_epoch=40)
+    first, last = res.history[0], res.history[-1]
+    assert "train_loss_expert" in last and "val_expert_error" in last
+    assert last["val_expert_error"] < 0.7 * first["val_expert_error"], res.history
+    loaded = RoVerPrm.from_pretrained(tmp_path / "final", device="cpu")
+    assert loaded.expert_head is not None  # the head is saved and found again by the config
