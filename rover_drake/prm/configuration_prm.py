@@ -30,6 +30,12 @@ class PrmConfig(JsonConfig):
     vision_layers: int = 2
     vision_heads: int = 4
     freeze_vision: bool = False
+    # "vit": the paper's layout (this ViT + Perceiver Resampler). "dp": a trained Diffusion Policy's frozen
+    # per-camera encoders, one token per camera (dp_perception.py); perception_config is then that DP's config
+    # and perception_checkpoint the folder its weights were copied from (a note; the PRM saves its own copy).
+    perception: str = "vit"
+    perception_config: dict[str, Any] = field(default_factory=dict)
+    perception_checkpoint: str = ""
     # --- Perceiver Resampler over the patch tokens ---
     resampler_latents: int = 9
     resampler_depth: int = 3
@@ -113,6 +119,11 @@ class PrmConfig(JsonConfig):
             raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
+        if self.perception not in ("vit", "dp"):
+            raise ValueError(f'PrmConfig.perception must be "vit" or "dp", got {self.perception!r}')
+        if self.perception == "dp" and not self.perception_config:
+            raise ValueError('PrmConfig.perception = "dp" needs perception_config (the Diffusion Policy\'s config); '
+                             "train-prm --perception-checkpoint DP_FOLDER fills it")
         if not self.lambda_expert >= 0:
             raise ValueError(f"PrmConfig.lambda_expert must be >= 0, got {self.lambda_expert}")
         if not self.policy_expansion_sigma >= 0:
@@ -130,8 +141,9 @@ class PrmConfig(JsonConfig):
 
     @property
     def prefix_len(self) -> int:
-        """Observation tokens: text, state, then per camera a global token and the resampler latents."""
-        return 2 + len(CAMERAS) * (1 + self.resampler_latents)
+        """Observation tokens: text, state, then per camera a global token and the resampler latents (perception
+        "vit") or one feature token (perception "dp")."""
+        return 2 + len(CAMERAS) * (1 if self.perception == "dp" else 1 + self.resampler_latents)
 
     @property
     def seq_len(self) -> int:

@@ -4,6 +4,8 @@ Token order (causal attention, so every observation token comes before the actio
 
     [text, state, overhead global, overhead latents x9, wrist global, wrist latents x9 | action, reward q, dir q]
 
+(with perception "dp", one token per camera: [text, state, overhead, wrist | action, reward q, dir q]).
+
 `pre_encode(obs)` runs the encoders and the transformer over the observation prefix once per control tick and keeps
 every layer's prefix keys and values (`PerceptionCache`). `score(cache, actions[K, 7])` then runs only the three
 suffix tokens of all K candidates through the layers in batched GEMMs. Because the prefix never attends to the
@@ -145,13 +147,21 @@ class RoVerPrm(nn.Module):
         self.config = cfg
         h = cfg.hidden_size
         self.tokenizer = ByteTokenizer(cfg.text_max_len)
-        # perception
-        self.vision = VisionEncoder(cfg.image_size, cfg.patch_size, cfg.vision_width, cfg.vision_layers,
-                                    cfg.vision_heads)
-        self.resampler = PerceiverResampler(cfg.vision_width, cfg.resampler_depth, cfg.resampler_dim_head,
-                                            cfg.resampler_heads, cfg.resampler_latents)
-        self.camera_global = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
-        self.camera_latents = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
+        # perception: the paper's ViT + resampler, or a Diffusion Policy's frozen encoders (dp_perception.py)
+        self.vision = self.resampler = self.camera_global = self.camera_latents = None
+        self.dp_perception = self.camera_feature = None
+        if cfg.perception == "dp":
+            from .dp_perception import DpPerception
+
+            self.dp_perception = DpPerception(cfg.perception_config)
+            self.camera_feature = nn.ModuleDict({c: nn.Linear(self.dp_perception.width, h) for c in CAMERAS})
+        else:
+            self.vision = VisionEncoder(cfg.image_size, cfg.patch_size, cfg.vision_width, cfg.vision_layers,
+                                        cfg.vision_heads)
+            self.resampler = PerceiverResampler(cfg.vision_width, cfg.resampler_depth, cfg.resampler_dim_head,
+                                                cfg.resampler_heads, cfg.resampler_latents)
+            self.camera_global = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
+            self.camera_latents = nn.ModuleDict({c: nn.Linear(cfg.vision_width, h) for c in CAMERAS})
         self.text = TextEncoder(cfg.text_max_len, cfg.text_width, cfg.text_layers, cfg.text_heads,
                                 cfg.text_embed_dim)
         self.text_proj = nn.Linear(cfg.text_embed_dim, h)
@@ -179,7 +189,7 @@ class RoVerPrm(nn.Module):
         # larger scale keeps reward gradients alive at the start (a 0.02-init 3-layer head starts ~constant).
         self.blocks.apply(self._init_weights)
         nn.init.normal_(self.wpe.weight, std=0.02)
-        if cfg.freeze_vision:
+        if cfg.freeze_vision and self.vision is not None:
             freeze_module(self.vision)
         if cfg.freeze_text:
             freeze_module(self.text)
@@ -220,8 +230,9 @@ class RoVerPrm(nn.Module):
     def train(self, mode: bool = True) -> "RoVerPrm":
         super().train(mode)
         # Frozen encoders stay in eval mode (no dropout / statistics drift) while the rest trains.
-        for module, frozen in ((self.vision, self.config.freeze_vision), (self.text, self.config.freeze_text)):
-            if frozen or not any(p.requires_grad for p in module.parameters()):
+        for module, frozen in ((self.vision, self.config.freeze_vision), (self.text, self.config.freeze_text),
+                               (self.dp_perception, True)):
+            if module is not None and (frozen or not any(p.requires_grad for p in module.parameters())):
                 module.eval()
         return self
 
@@ -232,6 +243,8 @@ class RoVerPrm(nn.Module):
         """Plug in a vision encoder: a module following `VisionEncoder`'s protocol
         (`forward(images[B,3,S,S]) -> (global[B,D], patches[B,N,D])`, `width == config.vision_width`), or a
         safetensors file with this model's ViT layout (e.g. converted local MAE weights)."""
+        if self.vision is None:
+            raise ValueError('this PRM sees through a Diffusion Policy\'s encoders (perception "dp"), not a ViT')
         self._plug_encoder("vision", encoder, self.config.vision_width, "config.vision_width", freeze)
         self.config.freeze_vision = freeze
 
@@ -311,17 +324,22 @@ class RoVerPrm(nn.Module):
         images, state, instructions = self._check_obs(obs, batched)
         b = images.shape[0]
         cams = len(CAMERAS)
-        flat = images.reshape(b * cams, *images.shape[2:])
-        with torch.set_grad_enabled(torch.is_grad_enabled() and any(p.requires_grad for p in self.vision.parameters())):
-            glob, patches = self.vision(flat)
-        latents = self.resampler(patches)
-        glob = glob.view(b, cams, -1)
-        latents = latents.view(b, cams, latents.shape[1], -1)
         text = self._encode_text(instructions)
         tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(state).unsqueeze(1)]
-        for i, cam in enumerate(CAMERAS):
-            tokens.append(self.camera_global[cam](glob[:, i]).unsqueeze(1))
-            tokens.append(self.camera_latents[cam](latents[:, i]))
+        if self.dp_perception is not None:
+            feats = self.dp_perception(images, instructions).to(state.dtype)  # [B, cams, F], frozen
+            tokens += [self.camera_feature[cam](feats[:, i]).unsqueeze(1) for i, cam in enumerate(CAMERAS)]
+        else:
+            flat = images.reshape(b * cams, *images.shape[2:])
+            with torch.set_grad_enabled(torch.is_grad_enabled()
+                                        and any(p.requires_grad for p in self.vision.parameters())):
+                glob, patches = self.vision(flat)
+            latents = self.resampler(patches)
+            glob = glob.view(b, cams, -1)
+            latents = latents.view(b, cams, latents.shape[1], -1)
+            for i, cam in enumerate(CAMERAS):
+                tokens.append(self.camera_global[cam](glob[:, i]).unsqueeze(1))
+                tokens.append(self.camera_latents[cam](latents[:, i]))
         x = torch.cat(tokens, dim=1)
         p = x.shape[1]
         return self.embed_drop(self.embed_ln(x + self.wpe.weight[:p]))

@@ -228,6 +228,8 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
     else:
         torch.manual_seed(config.seed)
         model = RoVerPrm(config, device=device)
+        if model.dp_perception is not None and config.perception_checkpoint:
+            model.dp_perception.load_policy_weights(config.perception_checkpoint)
         optimizer = make_optimizer(model, config)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
@@ -321,6 +323,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folders of base-policy proposals recorded on some of the --data folders "
                              "(`rover-drake prm-proposals`), for policy-proposal tuples; set their share with "
                              "--set policy_tuple_fraction=F")
+    parser.add_argument("--perception-checkpoint", type=Path, default=None,
+                        help="a Diffusion Policy checkpoint folder whose image encoders the PRM sees through, "
+                             "frozen (sets perception=dp; dp_perception.py)")
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
     parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
@@ -330,6 +335,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> PrmConfig:
     overrides = dict(parse_override(s, "PrmConfig") for s in args.set)
+    if getattr(args, "perception_checkpoint", None) is not None:
+        from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+        folder = Path(args.perception_checkpoint)
+        overrides.update(perception="dp", perception_checkpoint=str(folder),
+                         perception_config=DiffusionConfig.load(folder / "config.json").to_dict())
     for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("lr", "lr"), ("seed", "seed")):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)

@@ -1,0 +1,93 @@
+"""The PRM seeing through a Diffusion Policy's frozen image encoders (PrmConfig.perception = "dp")."""
+
+import numpy as np
+import pytest
+import torch
+
+from prm_helpers import make_obs, sharpen
+from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
+from rover_drake.policies.diffusion.modeling_diffusion import DiffusionModel, resize_images
+from rover_drake.prm.configuration_prm import PrmConfig
+from rover_drake.prm.modeling_prm import RoVerPrm
+
+
+@pytest.fixture(scope="module")
+def dp_folder(tmp_path_factory):
+    """A tiny Diffusion Policy with instruction FiLM (32 px; the PRM below sees 64 px, so features need a resize),
+    weights perturbed so that its features are not ~0."""
+    torch.manual_seed(0)
+    dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True), device="cpu")
+    with torch.no_grad():
+        for p in dp.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    return dp.save_pretrained(tmp_path_factory.mktemp("dp") / "dp")
+
+
+@pytest.fixture(scope="module")
+def dp_prm(dp_folder):
+    cfg = PrmConfig.preset("tiny", image_size=64, perception="dp", perception_checkpoint=str(dp_folder), lambda_expert=1.0,
+                           perception_config=DiffusionConfig.load(dp_folder / "config.json").to_dict())
+    torch.manual_seed(0)
+    model = sharpen(RoVerPrm(cfg, device="cpu", dtype="fp32"))
+    model.dp_perception.load_policy_weights(dp_folder)
+    return model.eval()
+
+
+def test_features_are_the_policys_own(dp_prm, dp_folder):
+    """The PRM's camera features equal the DP encoders' on the DP's own preprocessing (resize, [-1, 1])."""
+    dp = DiffusionModel.from_pretrained(dp_folder, device="cpu").eval()
+    obs = make_obs(dp_prm.config, seed=3, instruction="press the blue button")
+    images, _, instructions = dp_prm._check_obs(obs, batched=False)
+    feats = dp_prm.dp_perception(images, instructions)[0]
+    with torch.no_grad():
+        text = dp.text(instructions)
+    for i, cam in enumerate(("overhead", "wrist")):
+        x = resize_images(obs[cam], dp.config.image_size)[None].permute(0, 3, 1, 2).float().div(127.5).sub(1.0)
+        with torch.no_grad():
+            ref = dp.encoders[cam](x.contiguous(memory_format=torch.channels_last), text)[0]
+        assert float(ref.abs().max()) > 1e-2
+        torch.testing.assert_close(feats[i], ref, atol=1e-6, rtol=0)
+    # the instruction reaches the features through the DP's FiLM
+    other = dp_prm.dp_perception(images, ["put the red block in the bowl"])[0]
+    assert float((other - feats).abs().max()) > 1e-4
+
+
+def test_prefix_layout_cache_and_round_trip(dp_prm, tmp_path):
+    cfg = dp_prm.config
+    assert cfg.prefix_len == 4  # text, state, one token per camera
+    obs = make_obs(cfg, seed=1)
+    acts = torch.from_numpy(np.random.default_rng(0).uniform(-1, 1, (12, 7)).astype(np.float32))
+    r, d = dp_prm.score(dp_prm.pre_encode(obs), acts)
+    batch = {k: (v[None] if k != "instruction" else [v]) for k, v in obs.items() if k != "time"}
+    rf, df = dp_prm(batch, acts[None])
+    torch.testing.assert_close(r, rf[0], atol=1e-5, rtol=0)
+    torch.testing.assert_close(d, df[0], atol=1e-5, rtol=0)
+    assert float(r.std()) > 1e-3
+    loaded = RoVerPrm.from_pretrained(dp_prm.save_pretrained(tmp_path / "prm"), device="cpu", dtype="fp32")
+    r2, _ = loaded.score(loaded.pre_encode(obs), acts)
+    assert torch.equal(r, r2)  # the encoders travel inside the PRM checkpoint
+
+
+def test_the_policys_encoders_stay_frozen(dp_prm):
+    dp_prm.train()
+    try:
+        assert not dp_prm.dp_perception.training  # frozen encoders stay in eval mode while the rest trains
+        obs = [make_obs(dp_prm.config, seed=s) for s in range(2)]
+        batch = {k: np.stack([o[k] for o in obs]) for k in ("overhead", "wrist", "state")}
+        batch["instruction"] = [o["instruction"] for o in obs]
+        dp_prm.zero_grad(set_to_none=True)
+        r, d, est = dp_prm(batch, torch.zeros(2, 3, 7), share_prefix=True, return_expert=True)
+        (r.sum() + d.sum() + est.sum()).backward()
+        assert all(p.grad is None for p in dp_prm.dp_perception.parameters())
+        assert all(p.grad is not None for p in dp_prm.camera_feature.parameters())
+    finally:
+        dp_prm.eval()
+
+
+def test_config_errors_name_the_problem():
+    with pytest.raises(ValueError, match='perception must be "vit" or "dp"'):
+        PrmConfig.preset("tiny", perception="resnet")
+    with pytest.raises(ValueError, match="needs perception_config"):
+        PrmConfig.preset("tiny", perception="dp")
+    with pytest.raises(ValueError, match="lambda_expert"):
+        PrmConfig.preset("tiny", lambda_expert=-1.0)
