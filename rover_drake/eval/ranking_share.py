@@ -17,7 +17,9 @@ policy's proposals and their expansions. At every `stride`-th tick of held-out e
   the base.
 
 Two rules are compared on the same candidates: the PRM's argmax and `consensus`, the candidate nearest to the mean
-of the N proposals, which needs no verifier. Also reported: how often each rule picks the oracle's candidate, and
+of the N proposals, which needs no verifier. `--reference-noise S` adds a yardstick, `estimate@S`: the candidate
+nearest to the expert action plus N(0, S^2 I6) pose noise, i.e. a verifier that locates the expert to within S per
+dimension, without bias. How small S must be for it to beat consensus is how precise a verifier must be here. Also reported: how often each rule picks the oracle's candidate, and
 the mean per-tick Spearman correlation between the PRM's reward and closeness to the expert. Written:
 `ranking.json` and `ranking.png`.
 """
@@ -46,20 +48,33 @@ def pick_consensus(candidates: np.ndarray, num_proposals: int) -> int:
     return int(np.argmin(pose_distance(c, c[:num_proposals].mean(axis=0))))
 
 
+def reference_rule(noise: float) -> str:
+    return f"estimate@{noise:g}"
+
+
 @dataclass
 class ShareTally:
     """Running sums for one (source, task): per-rule gains over the base and the oracle's gain."""
 
+    rules: tuple[str, ...] = RULES
     ticks: int = 0
     oracle_gain: float = 0.0
-    gain: dict[str, float] = field(default_factory=lambda: {r: 0.0 for r in RULES})
-    top1: dict[str, int] = field(default_factory=lambda: {r: 0 for r in RULES})
+    gain: dict[str, float] = field(default_factory=dict)
+    top1: dict[str, int] = field(default_factory=dict)
     rho: list[float] = field(default_factory=list)
 
-    def add(self, candidates: np.ndarray, rewards: np.ndarray, expert: np.ndarray, num_proposals: int) -> None:
-        """One tick: candidates [K, 7] (the proposals first), the PRM's rewards [K], the expert action [7]."""
+    def __post_init__(self) -> None:
+        for r in self.rules:
+            self.gain.setdefault(r, 0.0)
+            self.top1.setdefault(r, 0)
+
+    def add(self, candidates: np.ndarray, rewards: np.ndarray, expert: np.ndarray, num_proposals: int,
+            other_picks: dict[str, int] | None = None) -> None:
+        """One tick: candidates [K, 7] (the proposals first), the PRM's rewards [K], the expert action [7];
+        `other_picks`: the candidate index of each further rule in `rules`."""
         d = pose_distance(candidates, expert)
-        picks = {"prm": int(np.argmax(rewards)), "consensus": pick_consensus(candidates, num_proposals)}
+        picks = {"prm": int(np.argmax(rewards)), "consensus": pick_consensus(candidates, num_proposals),
+                 **(other_picks or {})}
         best = float(d.min())
         self.ticks += 1
         self.oracle_gain += float(d[0]) - best
@@ -70,7 +85,7 @@ class ShareTally:
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"ticks": self.ticks, "oracle_gain_per_tick": self.oracle_gain / max(self.ticks, 1)}
-        for rule in RULES:
+        for rule in self.rules:
             out[f"{rule}_share"] = self.gain[rule] / self.oracle_gain if self.oracle_gain > 0 else float("nan")
             out[f"{rule}_top1"] = self.top1[rule] / max(self.ticks, 1)
         rho = np.asarray(self.rho, dtype=np.float64)
@@ -79,8 +94,10 @@ class ShareTally:
 
 
 def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansions: int = 3, sigma: float = 0.1,
-            stride: int = 2, seed: int = 0, progress: bool = False, label: str = "") -> dict[str, dict]:
-    """Per task (and "all"): the two rules' shares of the oracle's gain on `source`'s proposals.
+            stride: int = 2, seed: int = 0, progress: bool = False, label: str = "",
+            reference_noise: Sequence[float] = ()) -> dict[str, dict]:
+    """Per task (and "all"): the rules' shares of the oracle's gain on `source`'s proposals (the PRM's argmax,
+    consensus, and an `estimate@S` yardstick per `reference_noise` S).
 
     `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`); `source`
     the base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
@@ -89,6 +106,11 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
 
     config = TtsConfig(num_proposals=n, num_expansions=n * expansions, mode="random", expansion_sigma=sigma)
     rng = np.random.default_rng(seed)
+    ref_rng = np.random.default_rng([seed, 1])  # its own stream: the other rules' candidates stay as they were
+    refs = [float(s) for s in reference_noise]
+    if not all(np.isfinite(s) and s >= 0 for s in refs):
+        raise ValueError(f"reference noise must be finite and >= 0, got {list(reference_noise)}")
+    rules = RULES + tuple(reference_rule(s) for s in refs)
     steps = int(getattr(source, "n_obs_steps", 1))
     tallies: dict[str, ShareTally] = {}
     bar = None
@@ -107,8 +129,12 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
             props = first_actions(source, obs, n, rng)
             handle = PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1)))
             res = rover_select(props, handle.score, config, rng)
+            target = np.clip(expert[:POSE_DIM], -1.0, 1.0)
+            others = {reference_rule(s): int(np.argmin(np.linalg.norm(
+                res.candidates[:, :POSE_DIM] - (target + s * ref_rng.standard_normal(POSE_DIM)), axis=1)))
+                for s in refs}
             for key in (task, "all"):
-                tallies.setdefault(key, ShareTally()).add(res.candidates, res.rewards, expert, n)
+                tallies.setdefault(key, ShareTally(rules)).add(res.candidates, res.rewards, expert, n, others)
             if bar is not None:
                 bar.update(1)
     if bar is not None:
@@ -171,6 +197,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stride", type=int, default=2, help="measure every stride-th tick")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dtype", default="auto", help="PRM scoring dtype: auto, fp32, bf16")
+    p.add_argument("--reference-noise", type=float, nargs="*", default=[],
+                   help="yardsticks estimate@S: the candidate nearest the expert plus N(0, S^2) pose noise")
     p.add_argument("--out", required=True)
 
 
@@ -200,14 +228,18 @@ def run(args: argparse.Namespace) -> int:
         else:
             source = RecordedExpertNoise(noise)
         report[spec] = measure(prm, source, episodes, n=args.N, expansions=args.expansions, sigma=args.sigma,
-                               stride=args.stride, seed=args.seed, progress=True, label=spec)
+                               stride=args.stride, seed=args.seed, progress=True, label=spec,
+                               reference_noise=args.reference_noise)
         for task, m in report[spec].items():
+            refs = "".join(f", {reference_rule(s)} {m[reference_rule(s) + '_share']:+.0%}"
+                           for s in args.reference_noise)
             print(f"{spec:>14} {task:>12}: PRM {m['prm_share']:+.0%} of the oracle's gain, consensus "
-                  f"{m['consensus_share']:+.0%}; top-1 {m['prm_top1']:.0%} vs {m['consensus_top1']:.0%}; "
+                  f"{m['consensus_share']:+.0%}{refs}; top-1 {m['prm_top1']:.0%} vs {m['consensus_top1']:.0%}; "
                   f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"prm": str(prm_path), "policy_checkpoint": args.policy_checkpoint, "N": args.N,
+            "reference_noise": list(args.reference_noise),
             "expansions_per_proposal": args.expansions, "sigma": args.sigma, "stride": args.stride,
             "seed": args.seed, "data": [str(d) for d in args.data],
             "seeds": sorted({int(ep.meta["seed"]) for ep in episodes})}

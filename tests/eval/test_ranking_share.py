@@ -76,6 +76,19 @@ def test_a_perfect_verifier_captures_the_whole_gain_and_an_inverted_one_loses(tm
     assert 0 < good["all"]["consensus_share"] == bad["all"]["consensus_share"] < 1
 
 
+def test_the_estimate_yardstick_is_exact_without_noise_and_leaves_the_other_rules_alone(tmp_path):
+    """estimate@0 is the oracle; a coarse estimate captures less; adding yardsticks changes no other rule."""
+    episodes = _episodes(tmp_path)
+    noisy = RecordedExpertNoise(0.3)
+    plain = measure(PerfectVerifier(), noisy, episodes, stride=3, seed=0)
+    refs = measure(AntiVerifier(), noisy, episodes, stride=3, seed=0, reference_noise=[0.0, 1.0])["all"]
+    assert refs["estimate@0_share"] == pytest.approx(1.0) and refs["estimate@0_top1"] == 1.0
+    assert refs["estimate@1_share"] < 0.9
+    assert refs["consensus_share"] == plain["all"]["consensus_share"]
+    with pytest.raises(ValueError, match="reference noise"):
+        measure(PerfectVerifier(), noisy, episodes, reference_noise=[-0.1])
+
+
 def test_proposal_sources_parse_or_say_what_is_expected():
     assert parse_source("dp") == ("dp", None) and parse_source("scripted:0.45") == ("scripted", 0.45)
     for bad in ("scripted", "scripted:-1", "scripted:x", "noisy:0.1"):
