@@ -70,6 +70,11 @@ class PrmConfig(JsonConfig):
     # prefix to encode where the expert goes that precisely; ranking losses alone teach it slowly. 0 = the
     # paper's loss, and no head.
     lambda_expert: float = 0.0
+    # "head": the paper's reward head alone. "estimate" (ours): the reward head plus -|a_pose - e|^2 / (2 tau^2),
+    # with e the prefix's expert-pose estimate (the expert head) and tau learned. The BT loss then also shapes
+    # e, and the reward is a distance to a point estimate: the expert head alone, used as a ranker, ordered the
+    # DP's proposals better than the reward head of the same model (PRM card).
+    reward_form: str = "head"
     lr: float = 3e-4
     weight_decay: float = 0.01
     grad_clip: float = 1.0
@@ -124,6 +129,8 @@ class PrmConfig(JsonConfig):
         if self.perception == "dp" and not self.perception_config:
             raise ValueError('PrmConfig.perception = "dp" needs perception_config (the Diffusion Policy\'s config); '
                              "train-prm --perception-checkpoint DP_FOLDER fills it")
+        if self.reward_form not in ("head", "estimate"):
+            raise ValueError(f'PrmConfig.reward_form must be "head" or "estimate", got {self.reward_form!r}')
         if not self.lambda_expert >= 0:
             raise ValueError(f"PrmConfig.lambda_expert must be >= 0, got {self.lambda_expert}")
         if not self.policy_expansion_sigma >= 0:

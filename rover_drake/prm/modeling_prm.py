@@ -14,6 +14,7 @@ suffix, this is exactly the full forward (`forward`), which re-runs everything p
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -25,7 +26,7 @@ from torch import nn
 
 from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, load_weights_folder, save_tensors
 
-from .configuration_prm import CAMERAS, PrmConfig
+from .configuration_prm import CAMERAS, POSE_DIM, PrmConfig
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
 from .precision import check_dtype_name, resolve_dtype
@@ -84,6 +85,7 @@ class PerceptionCache:
     values: torch.Tensor
     query_qkv0: torch.Tensor
     weights_version: int
+    expert: torch.Tensor | None = None  # [6]: the expert head's pose estimate, where the model has one
     _lowp: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -181,8 +183,11 @@ class RoVerPrm(nn.Module):
         self.reward_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, h // 4), nn.GELU(),
                                          nn.Linear(h // 4, 1))
         self.direction_head = nn.Sequential(nn.Linear(h, h // 2), nn.GELU(), nn.Linear(h // 2, cfg.dir_dim))
-        # auxiliary, training only (PrmConfig.lambda_expert): the expert's pose action from the last prefix token
-        self.expert_head = nn.Linear(h, cfg.dir_dim) if cfg.lambda_expert > 0 else None
+        # the expert's pose action from the last prefix token: an auxiliary target (PrmConfig.lambda_expert) and,
+        # with reward_form "estimate", the point the reward measures distance to, on a learned scale tau
+        estimate = cfg.reward_form == "estimate"
+        self.expert_head = nn.Linear(h, cfg.dir_dim) if cfg.lambda_expert > 0 or estimate else None
+        self.estimate_log_tau = nn.Parameter(torch.tensor(math.log(0.1))) if estimate else None
         self.register_buffer("image_mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("image_std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
         # GPT-2 init (std 0.02) inside the backbone; the small input/output MLPs keep PyTorch's fan-in init, whose
@@ -391,6 +396,11 @@ class RoVerPrm(nn.Module):
             raise ValueError("this PRM has no expert head: it was built with PrmConfig.lambda_expert = 0")
         return self.expert_head(self.ln_f(h_prefix_last)).float()
 
+    def _estimate_reward(self, pose: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
+        """reward_form "estimate": -|pose - e|^2 / (2 tau^2) for candidate poses [..., 6] and estimates e [..., 6]."""
+        tau2 = (2.0 * self.estimate_log_tau).exp()
+        return -(pose.float() - expert.float()).pow(2).sum(-1) / (2.0 * tau2)
+
     def _transformer(self, prefix: torch.Tensor, suffix: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Full causal transformer over [prefix; suffix] sequences: prefix [N, P, H], suffix [N, 3, H] ->
         (rewards [N], directions [N, 6], the last prefix token's final hidden state [N, H])."""
@@ -416,15 +426,20 @@ class RoVerPrm(nn.Module):
         a = validate_actions(actions, batch_shape=(b,)).to(self.device)
         k = a.shape[1]
         suffix = self._suffix_embeds(self.action_encode(a))  # [B, K, 3, H]
+        estimate = self.estimate_log_tau is not None
         if share_prefix:
             reward, direction, h_last = self._transformer_shared(prefix, suffix.reshape(b * k, 3, -1), k,
-                                                                 full_prefix=return_expert)
+                                                                 full_prefix=return_expert or estimate)
         else:
             prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
             reward, direction, h_last = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
             h_last = h_last.view(b, k, -1)[:, 0]  # causal: the same for an observation's K sequences
-        out = (reward.view(b, k), direction.view(b, k, -1))
-        return (*out, self._expert(h_last)) if return_expert else out
+        reward = reward.view(b, k)
+        expert = self._expert(h_last) if return_expert or estimate else None
+        if estimate:
+            reward = reward + self._estimate_reward(a[..., :POSE_DIM], expert[:, None])
+        out = (reward, direction.view(b, k, -1))
+        return (*out, expert) if return_expert else out
 
     def _transformer_shared(self, prefix: torch.Tensor, suffix: torch.Tensor, k: int,
                             full_prefix: bool = False) -> tuple[torch.Tensor, ...]:
@@ -471,13 +486,14 @@ class RoVerPrm(nn.Module):
                 keys.append(k[0])
                 values.append(v[0])
                 x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
+            expert = src._expert(x[:, -1])[0].float() if src.expert_head is not None else None
             qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
             b0 = self.blocks[0]
             qkv0 = b0.c_attn(b0.ln_1(qs))
         finally:
             self.train(was_training)
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
-                               self._weights_version())
+                               self._weights_version(), expert)
 
     def _check_cache(self, cache: PerceptionCache) -> None:
         if not isinstance(cache, PerceptionCache):
@@ -516,6 +532,8 @@ class RoVerPrm(nn.Module):
             rewards.append(r)
             dirs.append(d)
         rewards, dirs = torch.cat(rewards), torch.cat(dirs)
+        if self.estimate_log_tau is not None:
+            rewards = rewards + self._estimate_reward(a[:, :POSE_DIM], cache.expert)
         if not (torch.isfinite(rewards).all() and torch.isfinite(dirs).all()):
             # a NaN score would make the selector's argmax arbitrary: never let it reach the robot
             raise FloatingPointError("PRM produced NaN/inf scores; the weights or the cached observation are bad")

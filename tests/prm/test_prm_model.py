@@ -174,3 +174,34 @@ def test_cached_fp32_path_single_layer_matches_uncached(tiny_config):
     assert r.std() > 0.01
     assert (r - r_full).abs().max() < 1e-5
     assert (d - d_full).abs().max() < 1e-5
+
+
+def test_estimate_reward_form_scores_by_distance_to_the_expert_estimate(tiny_config):
+    """reward_form "estimate": the cached score equals the full forward, and its reward is the head's reward minus
+    the squared distance to the cached expert estimate on the learned scale."""
+    import dataclasses
+    import math
+
+    from prm_helpers import sharpen
+
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(tiny_config, reward_form="estimate")
+    model = sharpen(RoVerPrm(cfg, device="cpu", dtype="fp32")).eval()
+    obs = make_obs(cfg, seed=2)
+    cache = model.pre_encode(obs)
+    assert cache.expert is not None and cache.expert.shape == (6,)
+    acts = torch.from_numpy(np.random.default_rng(1).uniform(-1, 1, (10, 7)).astype(np.float32))
+    r, d = model.score(cache, acts)
+    batch = {k: (v[None] if k != "instruction" else [v]) for k, v in obs.items() if k != "time"}
+    rf, df, est = model(batch, acts[None], return_expert=True)
+    torch.testing.assert_close(r, rf[0], atol=1e-5, rtol=0)
+    torch.testing.assert_close(cache.expert, est[0], atol=1e-5, rtol=0)
+    # the same model without the distance term (the weights shared): the difference is exactly that term
+    head_only = RoVerPrm(dataclasses.replace(cfg, reward_form="head", lambda_expert=1.0), device="cpu", dtype="fp32")
+    head_only.load_state_dict({k: v for k, v in model.state_dict().items() if k != "estimate_log_tau"})
+    r_head, _ = head_only.eval().score(head_only.pre_encode(obs), acts)
+    tau = math.exp(float(model.estimate_log_tau))
+    expected = r_head - ((acts[:, :6] - cache.expert) ** 2).sum(-1) / (2 * tau ** 2)
+    torch.testing.assert_close(r, expected, atol=1e-4, rtol=1e-5)
+    with pytest.raises(ValueError, match='reward_form must be "head" or "estimate"'):
+        PrmConfig.preset("tiny", reward_form="argmin")

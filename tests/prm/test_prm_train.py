@@ -149,11 +149,12 @@ def test_demonstrations_and_cli(tmp_path):
     assert main(["train-prm", "--synthetic", "--preset", "tiny", "--out", str(out), "--set", "hidden_sise=3"]) == 2
 
 
-@pytest.mark.parametrize("lambda_expert", [0.0, 1.0])
-def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradients(tiny_config, lambda_expert):
+@pytest.mark.parametrize("lambda_expert,reward_form", [(0.0, "head"), (1.0, "head"), (1.0, "estimate")])
+def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradients(tiny_config, lambda_expert,
+                                                                                 reward_form):
     """Training runs each observation's prefix once and its K candidates on the suffix path (share_prefix):
     the same loss and the same gradient for every parameter as the full per-candidate forward, fp32, with and
-    without the auxiliary expert head."""
+    without the auxiliary expert head, and with the reward measured from its estimate."""
     import dataclasses
 
     from prm_helpers import sharpen
@@ -162,7 +163,7 @@ def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradient
     from rover_drake.prm.sampling import direction_targets, rmse_to_expert, sample_anchor_tuples
 
     torch.manual_seed(0)
-    config = dataclasses.replace(tiny_config, lambda_expert=lambda_expert)
+    config = dataclasses.replace(tiny_config, lambda_expert=lambda_expert, reward_form=reward_form)
     model = sharpen(RoVerPrm(config, device="cpu")).eval()  # eval: no dropout, so both paths are one function
     assert (model.expert_head is not None) == (lambda_expert > 0)
     obs = [make_obs(config, seed=s) for s in range(3)]
@@ -187,6 +188,7 @@ def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradient
     assert abs(losses[0] - losses[1]) < 1e-5 and losses[0] > 0
     assert grads[0].keys() == grads[1].keys() and len(grads[0]) > 20
     assert any(n.startswith("expert_head") for n in grads[0]) == (lambda_expert > 0)
+    assert ("estimate_log_tau" in grads[0]) == (reward_form == "estimate")
     worst = max(float((grads[0][n] - grads[1][n]).abs().max()) for n in grads[0])
     assert worst < 1e-5, worst
     assert max(float(g.abs().max()) for g in grads[0].values()) > 1e-3  # the gradients are not all ~0
