@@ -110,10 +110,10 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             tup = _tuples(config, expert, gen)
             sweep_actions = sample_distance_sweep(expert, sweep, max_radius=5 * config.sigma_base, generator=gen)
             actions = torch.cat([tup.actions, sweep_actions], dim=1)
-            out = model(obs, actions, share_prefix=True, return_expert=aux)
-            rewards, directions = out[0], out[1]
+            res = model(obs, actions, share_prefix=True, return_expert=aux)
+            rewards, directions = res[0], res[1]
             if aux:
-                expert_err.append((out[2] - expert[:, :POSE_DIM]).norm(dim=-1).cpu())
+                expert_err.append((res[2] - expert[:, :POSE_DIM]).norm(dim=-1).cpu())
             k = tup.actions.shape[1]
             dist = rmse_to_expert(expert, actions)
             u_gt = direction_targets(expert, actions)
