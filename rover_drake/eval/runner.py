@@ -181,22 +181,28 @@ def _prm_for(folder: str | None, dtype: str = "auto"):
     return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype))
 
 
-def prm_facts(config: EvalConfig) -> tuple[float, str]:
-    """(the expansion scale every expanding method uses, which PRM checkpoint), read from the checkpoint's
-    config.json without loading weights (the parent of forked workers stays torch-free). The scale is the given
-    one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like rover_random."""
-    from rover_drake.checkpoints import CONFIG_NAME
+def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
+    """(the expansion scale every expanding method uses, which PRM checkpoint, the SHA-256 of its weights file or
+    None), read from the checkpoint without loading weights (the parent of forked workers stays torch-free). The
+    scale is the given one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like
+    rover_random. The hash keeps a results folder from mixing rows of two PRMs that share a path (a shipped
+    checkpoint replaced between runs)."""
+    import hashlib
+
+    from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME
     from rover_drake.prm.checkpoint import find_prm_checkpoint
 
     folder = Path(config.prm) if config.prm else find_prm_checkpoint()
-    sigma_base, note = 0.1, "an untrained PRM (no checkpoint)"
+    sigma_base, note, sha = 0.1, "an untrained PRM (no checkpoint)", None
     if folder is not None:
         cfg_file = folder / CONFIG_NAME
         if not cfg_file.is_file():
             raise FileNotFoundError(f"PRM checkpoint {folder} has no {CONFIG_NAME}")
         sigma_base, note = float(json.loads(cfg_file.read_text()).get("sigma_base", 0.1)), str(folder)
+        if (folder / WEIGHTS_NAME).is_file():
+            sha = hashlib.sha256((folder / WEIGHTS_NAME).read_bytes()).hexdigest()
     sigma = float(config.expansion_sigma) if config.expansion_sigma is not None else sigma_base
-    return sigma, note
+    return sigma, note, sha
 
 
 def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: int, M: int, sigma: float):
@@ -311,8 +317,9 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg_dict = json.loads(json.dumps(asdict(config)))
-    sigma, prm_note = prm_facts(config)
+    sigma, prm_note, prm_sha = prm_facts(config)
     record_cfg = {**cfg_dict, "resolved": {"expansion_sigma": sigma, "budgets": config.budgets,
+                                           "prm_sha256": prm_sha,
                                            "seed_list": [config.seed_list[0], config.seed_list[-1]],
                                            "K_rule": "N = K // 4, M = K - N", "prm": prm_note,
                                            "oracle_consensus_expansion": "random (Gaussian), same sigma"}}
@@ -325,6 +332,9 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
         old_sigma = old.get("resolved", {}).get("expansion_sigma")
         if old_sigma is not None and old_sigma != sigma:
             changed.append("resolved.expansion_sigma")
+        old_sha = old.get("resolved", {}).get("prm_sha256")  # folders written before the hash was kept have none
+        if old_sha is not None and old_sha != prm_sha and set(config.methods) & set(PRM_METHODS):
+            changed.append("resolved.prm_sha256 (the PRM's weights)")
         if changed:
             raise ValueError(f"{out} holds results of another setting ({changed} differ); use a new --out folder")
     cfg_path.write_text(json.dumps(record_cfg, indent=2))

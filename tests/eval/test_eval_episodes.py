@@ -62,6 +62,31 @@ def test_a_torn_line_is_rerun_and_a_changed_setting_refused(run_dir, tiny_prm_di
         evaluate(_config(tiny_prm_dir, pose_noise=0.5), out, progress=False)
 
 
+def test_a_prm_replaced_under_the_same_path_is_refused_for_prm_methods_only(tmp_path, tiny_prm_dir):
+    """The PRM's weights hash is kept: rover_* rows of two PRMs sharing a folder never mix; oracle and consensus,
+    which only read its sigma_base, may go on."""
+    import shutil
+
+    import torch
+
+    from rover_drake.prm.modeling_prm import RoVerPrm
+
+    prm = tmp_path / "prm"
+    shutil.copytree(tiny_prm_dir, prm)
+    out = tmp_path / "eval"
+    evaluate(_config(str(prm), methods=("base", "rover_dg")), out, workers=1, progress=False)
+    sha = json.loads((out / "config.json").read_text())["resolved"]["prm_sha256"]
+    assert isinstance(sha, str) and len(sha) == 64
+    model = RoVerPrm.from_pretrained(prm, device="cpu")
+    with torch.no_grad():
+        model.reward_query.add_(1.0)
+    model.save_pretrained(prm)
+    with pytest.raises(ValueError, match="prm_sha256"):
+        evaluate(_config(str(prm), methods=("base", "rover_dg")), out, workers=1, progress=False)
+    rows = evaluate(_config(str(prm), methods=("base", "oracle")), out, workers=1, progress=False)
+    assert sorted(r["method"] for r in rows) == ["base", "oracle"]
+
+
 def test_cli_builds_the_config():
     args = build_parser().parse_args(["eval", "--tasks", "push_button", "stack_bowls/seen", "--K", "8", "32",
                                       "--methods", "base", "oracle", "--seeds", "val", "--episodes", "3",
