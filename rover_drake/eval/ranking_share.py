@@ -19,9 +19,9 @@ policy's proposals and their expansions. At every `stride`-th tick of held-out e
 Two rules are compared on the same candidates: the PRM's argmax and `consensus`, the candidate nearest to the mean
 of the N proposals, which needs no verifier. `--reference-noise S` adds a yardstick, `estimate@S`: the candidate
 nearest to the expert action plus N(0, S^2 I6) pose noise, i.e. a verifier that locates the expert to within S per
-dimension, without bias. How small S must be for it to beat consensus is how precise a verifier must be here. Also reported: how often each rule picks the oracle's candidate, and
-the mean per-tick Spearman correlation between the PRM's reward and closeness to the expert. Written:
-`ranking.json` and `ranking.png`.
+dimension, without bias. How small S must be for it to beat consensus is how precise a verifier must be here.
+Also reported: how often each rule picks the oracle's candidate, and the mean per-tick Spearman correlation
+between the PRM's reward and closeness to the expert. Written: `ranking.json` and `ranking.png`.
 """
 
 from __future__ import annotations

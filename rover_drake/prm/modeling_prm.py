@@ -276,7 +276,7 @@ class RoVerPrm(nn.Module):
 
     # ------------------------------------------------------------ validation
     def _check_obs(self, obs: Mapping[str, Any], batched: bool) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
-        """Validate an observation (or a batch) -> images [B, 2, 3, S, S] float, state [B, 8], instructions."""
+        """Validate an observation (or a batch) -> images [B, 2, S, S, 3] uint8, state [B, 8], instructions."""
         if not isinstance(obs, Mapping):
             raise ValueError(f"observation must be a dict with keys overhead, wrist, state, instruction; "
                              f"got {type(obs).__name__}")
@@ -317,11 +317,9 @@ class RoVerPrm(nn.Module):
         if instructions is None or len(instructions) != batch or not all(isinstance(t, str) for t in instructions):
             raise ValueError(f"instruction must be a str (or a list of {batch} str for a batch)")
         dev = self.device
-        stacked = torch.stack(images, dim=1).to(dev, non_blocking=True)  # [B, 2, S, S, 3]
-        stacked = stacked.permute(0, 1, 4, 2, 3).float().div_(255.0)
-        stacked = (stacked - self.image_mean.unsqueeze(0)) / self.image_std.unsqueeze(0)
+        stacked = torch.stack(images, dim=1).to(dev, non_blocking=True)  # [B, 2, S, S, 3] uint8
         dt = self.wpe.weight.dtype  # fp32, or bf16 for the fast-path twin
-        return stacked.to(dt), state.to(dev, dt), instructions
+        return stacked, state.to(dev, dt), instructions
 
     # -------------------------------------------------------------- encoders
     def encode_observation(self, obs: Mapping[str, Any], batched: bool = True) -> torch.Tensor:
@@ -335,7 +333,9 @@ class RoVerPrm(nn.Module):
             feats = self.dp_perception(images, instructions).to(state.dtype)  # [B, cams, F], frozen
             tokens += [self.camera_feature[cam](feats[:, i]).unsqueeze(1) for i, cam in enumerate(CAMERAS)]
         else:
-            flat = images.reshape(b * cams, *images.shape[2:])
+            x = images.permute(0, 1, 4, 2, 3).float().div_(255.0)
+            x = ((x - self.image_mean.unsqueeze(0)) / self.image_std.unsqueeze(0)).to(state.dtype)
+            flat = x.reshape(b * cams, *x.shape[2:])
             with torch.set_grad_enabled(torch.is_grad_enabled()
                                         and any(p.requires_grad for p in self.vision.parameters())):
                 glob, patches = self.vision(flat)
@@ -393,7 +393,8 @@ class RoVerPrm(nn.Module):
     def _expert(self, h_prefix_last: torch.Tensor) -> torch.Tensor:
         """The auxiliary expert-pose estimate from the last prefix token's final hidden state: [N, H] -> [N, 6]."""
         if self.expert_head is None:
-            raise ValueError("this PRM has no expert head: it was built with PrmConfig.lambda_expert = 0")
+            raise ValueError("this PRM has no expert head: it was built with PrmConfig.lambda_expert = 0 and "
+                             'reward_form "head"')
         return self.expert_head(self.ln_f(h_prefix_last)).float()
 
     def _estimate_reward(self, pose: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
@@ -415,7 +416,8 @@ class RoVerPrm(nn.Module):
     def forward(self, obs_batch: Mapping[str, Any], actions: Any, share_prefix: bool = False,
                 return_expert: bool = False) -> tuple[torch.Tensor, ...]:
         """Uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6]
-        (and, with `return_expert`, the auxiliary expert-pose estimate [B, 6]; needs PrmConfig.lambda_expert > 0).
+        (and, with `return_expert`, the expert head's pose estimate [B, 6]; the head exists where
+        PrmConfig.lambda_expert > 0 or reward_form is "estimate").
 
         Default: every (observation, candidate) pair runs its whole sequence through the transformer.
         `share_prefix=True` runs each observation's prefix once and its K suffixes against it (the same function,
