@@ -33,6 +33,16 @@ def save_tensors(tensors: dict[str, torch.Tensor], path: str | Path, metadata: d
     save_file(flat, str(path), metadata=metadata)
 
 
+def weights_sha256(folder: str | Path) -> str:
+    """The SHA-256 of a checkpoint folder's weights file: which exact model a result or a dataset came from."""
+    import hashlib
+
+    path = Path(folder) / WEIGHTS_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"{folder} has no {WEIGHTS_NAME}; expected a checkpoint folder")
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def load_tensors(path: str | Path) -> dict[str, torch.Tensor]:
     """Read a safetensors file; a missing or corrupt file raises a clear error."""
     from safetensors.torch import load_file

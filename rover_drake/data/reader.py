@@ -112,6 +112,17 @@ class EpisodeDataset:
             self.episodes.append(Episode(int(m.group(1)), child, meta))
         self.rejected = sorted(int(m.group(1)) for c in self.root.iterdir() if (m := REJECTED_RE.match(c.name)))
 
+    @property
+    def on_policy(self) -> bool:
+        """True for `collect --policy-checkpoint` folders: a policy executed, the expert labelled each state."""
+        return self.header.get("executor") == "policy"
+
+    def labelled(self) -> list[Episode]:
+        """The episodes whose actions a learner may take as expert labels: the successful demonstrations, or every
+        episode of an on-policy folder, whose labels are the expert's at each visited state whatever the policy
+        achieved (its failures are the states it most needs labels at)."""
+        return list(self.episodes) if self.on_policy else [e for e in self.episodes if e.meta["success"]]
+
     def __len__(self) -> int:
         return len(self.episodes)
 

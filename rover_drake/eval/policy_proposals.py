@@ -44,7 +44,8 @@ def episode_proposals(policy: Any, arrays: dict, instruction: str, n: int, rng: 
 
 def record(policy: Any, data: str | Path, out: str | Path, n: int = 8, seed: int = 0, progress: bool = True,
            about: dict | None = None) -> Path:
-    """Write `out/<episode>.npz` for every successful episode of `data` that has none yet, and `proposals.json`."""
+    """Write `out/<episode>.npz` for every labelled episode of `data` (`EpisodeDataset.labelled`) that has none yet,
+    and `proposals.json`."""
     from tqdm import tqdm
 
     from rover_drake.data import EpisodeDataset
@@ -60,9 +61,9 @@ def record(policy: Any, data: str | Path, out: str | Path, n: int = 8, seed: int
         if {k: old.get(k) for k in meta} != meta:
             raise ValueError(f"{out} holds proposals recorded with other settings ({old}); give another --out")
     meta_path.write_text(json.dumps(meta, indent=1) + "\n")
-    episodes = list(EpisodeDataset(data, only_successful=True))
+    episodes = EpisodeDataset(data).labelled()
     if not episodes:
-        raise ValueError(f"no successful episodes in {data}")
+        raise ValueError(f"no labelled episodes in {data} (successful demonstrations or on-policy episodes)")
     todo = [(i, ep) for i, ep in enumerate(episodes) if not proposals_file(out, ep.path).is_file()]
     bar = tqdm(total=sum(len(ep) for _, ep in todo), desc=f"prm-proposals {Path(data).name}", unit="tick",
                disable=not progress)

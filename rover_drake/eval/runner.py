@@ -187,9 +187,7 @@ def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
     scale is the given one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like
     rover_random. The hash keeps a results folder from mixing rows of two PRMs that share a path (a shipped
     checkpoint replaced between runs)."""
-    import hashlib
-
-    from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME
+    from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, weights_sha256
     from rover_drake.prm.checkpoint import find_prm_checkpoint
 
     folder = Path(config.prm) if config.prm else find_prm_checkpoint()
@@ -200,7 +198,7 @@ def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
             raise FileNotFoundError(f"PRM checkpoint {folder} has no {CONFIG_NAME}")
         sigma_base, note = float(json.loads(cfg_file.read_text()).get("sigma_base", 0.1)), str(folder)
         if (folder / WEIGHTS_NAME).is_file():
-            sha = hashlib.sha256((folder / WEIGHTS_NAME).read_bytes()).hexdigest()
+            sha = weights_sha256(folder)
     sigma = float(config.expansion_sigma) if config.expansion_sigma is not None else sigma_base
     return sigma, note, sha
 

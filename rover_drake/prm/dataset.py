@@ -149,6 +149,7 @@ def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: floa
                         proposals: Sequence[str | Path] = ()) -> PrmSteps:
     """Read `collect`'s episode folders (one or several, e.g. one per task) and keep a random `subsample`
     fraction of the ticks (the paper: 20%). Episodes are numbered across folders, so splits stay by episode.
+    `only_successful` keeps the labelled episodes (`EpisodeDataset.labelled`: on-policy folders keep all).
 
     `proposals`: folders of recorded policy proposals (`rover-drake prm-proposals`), each on one of the
     demonstration folders; their ticks get `PrmSteps.proposals`, the other folders' ticks NaN rows."""
@@ -159,8 +160,8 @@ def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: floa
     roots = [root] if isinstance(root, (str, Path)) else list(root)
     recorded = read_proposals_folders(proposals, roots)
     n_prop = next(iter(recorded.values()))[1] if recorded else 0
-    episodes = [(ep, recorded.get(Path(r).resolve())) for r in roots
-                for ep in EpisodeDataset(r, only_successful=only_successful)]
+    datasets = [(EpisodeDataset(r), recorded.get(Path(r).resolve())) for r in roots]
+    episodes = [(ep, rec) for ds, rec in datasets for ep in (ds.labelled() if only_successful else ds)]
     if not episodes:
         raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in "
                          f"{', '.join(map(str, roots))}")

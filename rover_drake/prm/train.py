@@ -196,10 +196,12 @@ def make_optimizer(model: RoVerPrm, config: PrmConfig) -> torch.optim.AdamW:
 
 def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_dir: str | Path | None = None,
               resume: bool = False, device: str | torch.device | None = None, progress: bool = True,
-              max_steps_per_epoch: int | None = None) -> TrainResult:
+              max_steps_per_epoch: int | None = None, init_from: str | Path | None = None) -> TrainResult:
     """Train a PRM; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
 
     `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised).
+    `init_from`: a fresh run starts from that PRM checkpoint's weights (fine-tuning; `config` must build the same
+    network, e.g. `PrmConfig.load` of its config.json with other training settings) and a new optimizer.
     """
     from tqdm.auto import tqdm
 
@@ -228,7 +230,13 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
     else:
         torch.manual_seed(config.seed)
         model = RoVerPrm(config, device=device)
-        if model.dp_perception is not None and config.perception_checkpoint:
+        if init_from is not None:
+            from rover_drake.checkpoints import check_state_dict
+
+            start = RoVerPrm.from_pretrained(init_from, device="cpu").state_dict()
+            check_state_dict(model.state_dict(), start, f"--init-from {init_from}")
+            model.load_state_dict(start)
+        elif model.dp_perception is not None and config.perception_checkpoint:
             model.dp_perception.load_policy_weights(config.perception_checkpoint)
         optimizer = make_optimizer(model, config)
         if out is not None:
@@ -329,6 +337,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
     parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
+    parser.add_argument("--init-from", type=Path, default=None,
+                        help="fine-tune: start from this PRM checkpoint's weights and config (--preset is ignored; "
+                             "--set, --epochs, --lr, --seed override its training settings)")
     parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
 
@@ -344,6 +355,13 @@ def config_from_args(args: argparse.Namespace) -> PrmConfig:
     for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("lr", "lr"), ("seed", "seed")):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
+    init = getattr(args, "init_from", None)
+    if init is not None:
+        base = PrmConfig.load(Path(init) / "config.json").to_dict()
+        unknown = sorted(set(overrides) - set(base))
+        if unknown:
+            raise ValueError(f"--set {unknown}: not PrmConfig fields")
+        return PrmConfig.from_dict({**base, **overrides})
     return PrmConfig.preset(args.preset, **overrides)
 
 
@@ -360,7 +378,8 @@ def run(args: argparse.Namespace) -> int:
         print("train-prm: --proposals given but policy_tuple_fraction is 0: the proposals are only validated on")
     train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
     print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
-    result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device)
+    result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
+                       init_from=getattr(args, "init_from", None))
     per_task = evaluate_by_task(result.model, val, config)
     (args.out / VAL_BY_TASK_NAME).write_text(json.dumps(per_task, indent=1) + "\n")
     for name, m in per_task.items():

@@ -3,8 +3,12 @@
     rover-drake collect --task pick_place --condition seen --episodes 50 --out demos/pick_place_seen --seed 0
 
 Episode i runs scene seed S + i. `--action-noise S` (DART) executes the expert plus N(0, S^2) noise on x, y, z and yaw and
-records the clean expert action at each visited state: corrections from states off the expert's path. Each finished episode is renamed into place whole, so an interrupted run leaves
-only complete episodes, and running the same command again resumes with the first index not yet done.
+records the clean expert action at each visited state: corrections from states off the expert's path.
+`--policy-checkpoint DP` (on-policy, DAgger-style) executes a trained Diffusion Policy's first proposal and records
+the expert's action at each state the policy visits; every episode is kept, failed ones too, since the states after
+the policy's mistakes are the point (the header says `"executor": "policy"` and names the weights' SHA-256).
+Each finished episode is renamed into place whole, so an interrupted run leaves only complete episodes, and running
+the same command again resumes with the first index not yet done.
 """
 
 from __future__ import annotations
@@ -47,7 +51,8 @@ def episode_meta(result, index: int, control_period: float) -> dict:
 
 
 def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
-            scenario=None, progress: bool = True, action_noise: float = 0.0) -> CollectSummary:
+            scenario=None, progress: bool = True, action_noise: float = 0.0,
+            policy_checkpoint: str | Path | None = None) -> CollectSummary:
     """Run the scripted expert on seeds seed .. seed + episodes - 1 and write the episodes into `out`.
 
     Only successful episodes are kept unless `keep_failed`; a failed one leaves an `episode_i.rejected.json`
@@ -55,10 +60,11 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     with another task, condition, seed, image size or action noise.
 
     `action_noise` > 0: DART demonstrations (`run_expert_episode`); the recorded actions are the clean expert's.
+    `policy_checkpoint`: on-policy episodes (`run_policy_episode`) of that Diffusion Policy, expert-labelled, all kept.
     """
     from rover_drake.station import load_scenario
     from rover_drake.tasks import get_task
-    from rover_drake.rollout.episode import run_expert_episode
+    from rover_drake.rollout.episode import run_expert_episode, run_policy_episode
 
     t = get_task(task)
     t.check_condition(condition)
@@ -68,6 +74,9 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if not (isinstance(action_noise, (int, float)) and 0 <= action_noise < float("inf")):
         raise ValueError(f"action_noise must be a finite number >= 0, got {action_noise!r}")
+    if policy_checkpoint is not None and action_noise > 0:
+        raise ValueError("action_noise and policy_checkpoint exclude each other: the executor is either the noisy "
+                         "expert (DART) or the policy (on-policy)")
     if scenario is None:
         scenario = load_scenario()
     for cam in ("overhead", "wrist"):
@@ -84,6 +93,15 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     if action_noise > 0:  # only then: folders written before the option existed still resume
         header["action_noise"] = float(action_noise)
         header["action_noise_dims"] = "x y z yaw"
+    policy = None
+    if policy_checkpoint is not None:
+        from rover_drake.policies.diffusion import DiffusionPolicy
+        from rover_drake.checkpoints import weights_sha256
+
+        policy = DiffusionPolicy.from_pretrained(policy_checkpoint)
+        header["executor"] = "policy"
+        header["policy_sha256"] = weights_sha256(policy_checkpoint)
+        keep_failed = True
     root = open_dataset(out, header)
     done = done_indices(root)
     summary = CollectSummary(out=root)
@@ -91,8 +109,11 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     summary.skipped = episodes - len(todo)
     bar = tqdm(todo, desc=f"collect {task}/{condition}", unit="ep", disable=not progress)
     for i in bar:
-        result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True,
-                                    action_noise=action_noise)
+        if policy is None:
+            result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True,
+                                        action_noise=action_noise)
+        else:
+            result = run_policy_episode(t, policy, condition, seed + i, scenario=scenario)
         meta = episode_meta(result, i, scenario.control_period)
         summary.attempted += 1
         summary.successes += int(result.success)
@@ -119,6 +140,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="station scenario YAML (default: the packaged one)")
     parser.add_argument("--action-noise", type=float, default=0.0,
                         help="DART: execute the expert + N(0, S^2) noise on x, y, z, yaw; record the clean expert action")
+    parser.add_argument("--policy-checkpoint", default=None,
+                        help="on-policy: execute this Diffusion Policy, record the expert's action at its states")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -129,7 +152,8 @@ def run(args: argparse.Namespace) -> int:
 
         scenario = load_scenario(args.scenario)
     s = collect(args.task, args.condition, args.episodes, args.out, seed=args.seed, keep_failed=args.keep_failed,
-                scenario=scenario, progress=not args.quiet, action_noise=args.action_noise)
+                scenario=scenario, progress=not args.quiet, action_noise=args.action_noise,
+                policy_checkpoint=args.policy_checkpoint)
     print(f"{s.out}: ran {s.attempted} episodes ({s.successes} successful), kept {s.kept}, "
           f"{s.skipped} already done")
     return 0

@@ -192,3 +192,18 @@ def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: 
     loop = build_loop(task, scene, policy=ScriptedNoisyPolicy(task, pose_noise=noise), rover=False,
                       scenario=scenario, meshcat=meshcat, cameras=render)
     return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=action_noise > 0)
+
+
+def run_policy_episode(task, policy: Any, condition: str = "seen", seed: int = 0, *, record: bool = True,
+                       max_steps: int | None = None, scenario: Any = None) -> EpisodeResult:
+    """A learned base policy alone (its first proposal executes, as `base` does) on the scene of `seed`, with the
+    scripted expert's action recorded at every visited state: DAgger-style labels (Ross et al. 2011) on the states
+    the policy itself reaches, including those after its own mistakes, which expert demonstrations never visit."""
+    from rover_drake.systems.loop import build_loop
+    from rover_drake.tasks import get_task
+
+    if isinstance(task, str):
+        task = get_task(task)
+    scene = task.sample_scene(seed, condition)
+    loop = build_loop(task, scene, policy=policy, rover=False, scenario=scenario, privileged=True)
+    return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=True)

@@ -149,3 +149,55 @@ def test_dart_collection_executes_noise_and_records_the_expert(tmp_path):
         collect(TASK, COND, 1, out, seed=12, progress=False)
     with pytest.raises(ValueError, match="action_noise must be a finite number >= 0"):
         collect(TASK, COND, 1, tmp_path / "bad", seed=0, progress=False, action_noise=-1.0)
+
+
+def test_on_policy_collection_runs_the_policy_and_records_the_expert(tmp_path):
+    """`policy_checkpoint` (DAgger-style): the DP's own first proposal runs, the expert's action is the label."""
+    from rover_drake.checkpoints import weights_sha256
+    from rover_drake.paths import checkpoints_dir
+    from rover_drake.policies.diffusion import DiffusionPolicy
+    from rover_drake.rollout import run_expert_episode
+    from rover_drake.rollout.episode import run_episode, run_policy_episode
+    from rover_drake.systems.loop import build_loop
+    from rover_drake.tasks import get_task
+
+    dp_folder = checkpoints_dir() / "dp"
+    policy = DiffusionPolicy.from_pretrained(dp_folder)
+    task, seed = get_task("push_button"), 600
+    labelled = run_policy_episode(task, policy, "seen", seed, max_steps=12).record
+    loop = build_loop(task, task.sample_scene(seed, "seen"), policy=policy, rover=False)
+    executed = run_episode(loop, seed=seed, max_steps=12, record=True).record
+    # the same states (the labels do not steer), other actions: the executed ones are the DP's
+    np.testing.assert_array_equal(labelled["state"], executed["state"])
+    assert np.abs(labelled["action"] - executed["action"]).max() > 0.05
+    # tick 0 is the scene's initial state, where the label is the expert's own first action
+    expert = run_expert_episode(task, "seen", seed, record=True, max_steps=1).record
+    np.testing.assert_allclose(labelled["action"][0], expert["action"][0], atol=1e-6)
+
+    out = tmp_path / "onp"
+    s = collect("push_button", "seen", 1, out, seed=seed, progress=False, policy_checkpoint=dp_folder)
+    header = json.loads((out / "dataset.json").read_text())
+    assert header["executor"] == "policy" and header["policy_sha256"] == weights_sha256(dp_folder)
+    assert s.kept == 1 and EpisodeDataset(out).on_policy
+    with pytest.raises(ValueError, match="exclude each other"):
+        collect("push_button", "seen", 1, tmp_path / "bad", progress=False, action_noise=0.5,
+                policy_checkpoint=dp_folder)
+
+
+def test_on_policy_folders_keep_failed_episodes_as_labelled(tmp_path):
+    """A failed demonstration teaches nothing; a failed on-policy episode's expert labels are what the learner needs."""
+    from rover_drake.data.writer import open_dataset, write_episode
+
+    t = 4
+    arrays = {"overhead": np.zeros((t, 8, 8, 3), np.uint8), "wrist": np.zeros((t, 8, 8, 3), np.uint8),
+              "state": np.zeros((t, 8), np.float32), "action": np.zeros((t, 7), np.float32),
+              "time": np.arange(t) * 0.1}
+    kept = {}
+    for name, extra in (("demos", {}), ("onp", {"executor": "policy"})):
+        root = open_dataset(tmp_path / name, {"task": TASK, "condition": COND, "seed": 0, "image_size": [8, 8],
+                                              **extra})
+        for i, ok in enumerate((True, False)):
+            write_episode(root, i, {"task": TASK, "condition": COND, "seed": i, "instruction": "x", "steps": t,
+                                    "success": ok, "image_size": [8, 8]}, arrays)
+        kept[name] = [e.index for e in EpisodeDataset(root).labelled()]
+    assert kept == {"demos": [0], "onp": [0, 1]}

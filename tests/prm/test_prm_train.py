@@ -211,3 +211,30 @@ def test_the_auxiliary_expert_head_learns_the_expert_and_is_logged(tmp_path):
     assert last["val_expert_error"] < 0.7 * first["val_expert_error"], res.history
     loaded = RoVerPrm.from_pretrained(tmp_path / "final", device="cpu")
     assert loaded.expert_head is not None  # the head is saved and found again by the config
+
+
+def test_fine_tuning_starts_from_the_given_checkpoint(trained, tmp_path):
+    """`init_from`: a fresh run whose first weights are the checkpoint's (no step taken = the same weights), with
+    the checkpoint's config and new training settings; a network of another shape is refused by name."""
+    import dataclasses
+
+    from rover_drake.cli import main
+
+    result, val = trained
+    start = result.out_dir / "final"
+    cfg = dataclasses.replace(PrmConfig.load(start / "config.json"), lr=1e-4, epochs=1)
+    tuned = train_prm(cfg, val, val, out_dir=tmp_path / "tuned", progress=False, max_steps_per_epoch=0,
+                      init_from=start)
+    a, b = result.model.state_dict(), tuned.model.state_dict()
+    assert all(torch.equal(a[k].cpu(), b[k].cpu()) for k in a)
+    moved = train_prm(cfg, val, val, progress=False, max_steps_per_epoch=2, init_from=start)
+    assert any(not torch.equal(a[k].cpu(), moved.model.state_dict()[k].cpu()) for k in a)
+    with pytest.raises(CheckpointError, match="init-from"):
+        train_prm(dataclasses.replace(cfg, hidden_size=cfg.hidden_size * 2), val, val, progress=False,
+                  max_steps_per_epoch=0, init_from=start)
+    # the CLI takes the checkpoint's network and overrides only what it is told
+    out = tmp_path / "cli"
+    assert main(["train-prm", "--synthetic", "--synthetic-size", "200", "--init-from", str(start), "--epochs", "1",
+                 "--lr", "1e-4", "--out", str(out), "--set", "batch_size=64"]) == 0
+    saved = PrmConfig.load(out / "final" / "config.json")
+    assert (saved.hidden_size, saved.lr, saved.k_adapt, saved.epochs) == (cfg.hidden_size, 1e-4, 1.0, 1)
