@@ -163,7 +163,7 @@ def load_demonstrations(root: str | Path | Sequence[str | Path], subsample: floa
     datasets = [(EpisodeDataset(r), recorded.get(Path(r).resolve())) for r in roots]
     episodes = [(ep, rec) for ds, rec in datasets for ep in (ds.labelled() if only_successful else ds)]
     if not episodes:
-        raise ValueError(f"no {'successful ' if only_successful else ''}episodes found in "
+        raise ValueError(f"no {'labelled ' if only_successful else ''}episodes found in "
                          f"{', '.join(map(str, roots))}")
     rng = np.random.default_rng(seed)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action", "ins", "ep", "task",

@@ -357,11 +357,7 @@ def config_from_args(args: argparse.Namespace) -> PrmConfig:
             overrides[key] = getattr(args, flag)
     init = getattr(args, "init_from", None)
     if init is not None:
-        base = PrmConfig.load(Path(init) / "config.json").to_dict()
-        unknown = sorted(set(overrides) - set(base))
-        if unknown:
-            raise ValueError(f"--set {unknown}: not PrmConfig fields")
-        return PrmConfig.from_dict({**base, **overrides})
+        return PrmConfig.from_dict({**PrmConfig.load(Path(init) / "config.json").to_dict(), **overrides})
     return PrmConfig.preset(args.preset, **overrides)
 
 

@@ -53,7 +53,8 @@ def episode_meta(result, index: int, control_period: float) -> dict:
 def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
             scenario=None, progress: bool = True, action_noise: float = 0.0,
             policy_checkpoint: str | Path | None = None) -> CollectSummary:
-    """Run the scripted expert on seeds seed .. seed + episodes - 1 and write the episodes into `out`.
+    """Run the scripted expert (or, with `policy_checkpoint`, a policy it labels) on seeds seed .. seed + episodes - 1
+    and write the episodes into `out`.
 
     Only successful episodes are kept unless `keep_failed`; a failed one leaves an `episode_i.rejected.json`
     record (success false) so that a resumed run does not redo it. Raises ValueError if `out` holds a dataset
