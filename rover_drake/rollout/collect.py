@@ -7,6 +7,8 @@ records the clean expert action at each visited state: corrections from states o
 `--policy-checkpoint DP` (on-policy, DAgger-style) executes a trained Diffusion Policy's first proposal and records
 the expert's action at each state the policy visits; every episode is kept, failed ones too, since the states after
 the policy's mistakes are the point (the header says `"executor": "policy"` and names the weights' SHA-256).
+With it, `--direct-labels` records the expert's action without its rise-first rule (`"labels": "direct"`): where a
+policy hovers low and far from its goal, the expert's own action is a pure rise, which never says where to go.
 Each finished episode is renamed into place whole, so an interrupted run leaves only complete episodes, and running
 the same command again resumes with the first index not yet done.
 """
@@ -52,7 +54,7 @@ def episode_meta(result, index: int, control_period: float) -> dict:
 
 def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
             scenario=None, progress: bool = True, action_noise: float = 0.0,
-            policy_checkpoint: str | Path | None = None) -> CollectSummary:
+            policy_checkpoint: str | Path | None = None, direct_labels: bool = False) -> CollectSummary:
     """Run the scripted expert (or, with `policy_checkpoint`, a policy it labels) on seeds seed .. seed + episodes - 1
     and write the episodes into `out`.
 
@@ -62,6 +64,7 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
 
     `action_noise` > 0: DART demonstrations (`run_expert_episode`); the recorded actions are the clean expert's.
     `policy_checkpoint`: on-policy episodes (`run_policy_episode`) of that Diffusion Policy, expert-labelled, all kept.
+    `direct_labels` (with `policy_checkpoint`): label with the expert's `rise_first=False` action.
     """
     from rover_drake.station import load_scenario
     from rover_drake.tasks import get_task
@@ -78,6 +81,9 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     if policy_checkpoint is not None and action_noise > 0:
         raise ValueError("action_noise and policy_checkpoint exclude each other: the executor is either the noisy "
                          "expert (DART) or the policy (on-policy)")
+    if direct_labels and policy_checkpoint is None:
+        raise ValueError("direct_labels needs policy_checkpoint: only on-policy episodes record labels at states "
+                         "the expert did not choose")
     if scenario is None:
         scenario = load_scenario()
     for cam in ("overhead", "wrist"):
@@ -102,6 +108,8 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
         policy = DiffusionPolicy.from_pretrained(policy_checkpoint)
         header["executor"] = "policy"
         header["policy_sha256"] = weights_sha256(policy_checkpoint)
+        if direct_labels:  # only then: folders written before the option existed still resume
+            header["labels"] = "direct"
         keep_failed = True
     root = open_dataset(out, header)
     done = done_indices(root)
@@ -114,7 +122,8 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
             result = run_expert_episode(t, condition, seed + i, scenario=scenario, render=True, record=True,
                                         action_noise=action_noise)
         else:
-            result = run_policy_episode(t, policy, condition, seed + i, scenario=scenario)
+            result = run_policy_episode(t, policy, condition, seed + i, scenario=scenario,
+                                        rise_first_labels=not direct_labels)
         meta = episode_meta(result, i, scenario.control_period)
         summary.attempted += 1
         summary.successes += int(result.success)
@@ -143,6 +152,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="DART: execute the expert + N(0, S^2) noise on x, y, z, yaw; record the clean expert action")
     parser.add_argument("--policy-checkpoint", default=None,
                         help="on-policy: execute this Diffusion Policy, record the expert's action at its states")
+    parser.add_argument("--direct-labels", action="store_true",
+                        help="with --policy-checkpoint: label with the expert moving across while it rises, not "
+                             "its rise-in-place-first action")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -154,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     s = collect(args.task, args.condition, args.episodes, args.out, seed=args.seed, keep_failed=args.keep_failed,
                 scenario=scenario, progress=not args.quiet, action_noise=args.action_noise,
-                policy_checkpoint=args.policy_checkpoint)
+                policy_checkpoint=args.policy_checkpoint, direct_labels=args.direct_labels)
     print(f"{s.out}: ran {s.attempted} episodes ({s.successes} successful), kept {s.kept}, "
           f"{s.skipped} already done")
     return 0

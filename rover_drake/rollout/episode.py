@@ -72,6 +72,7 @@ def run_episode(
     stop_on_failure: bool = True,
     record: bool = False,
     expert_labels: bool = False,
+    rise_first_labels: bool = True,
     on_tick: Callable[[int, Any, Any], None] | None = None,
     simulator: Simulator | None = None,
     realtime_rate: float = 0.0,
@@ -84,6 +85,7 @@ def run_episode(
     `expert_labels=True` records, instead of the executed action, the scripted expert's action at the state the
     tick starts from (the observation must carry `privileged`, as it does for scripted policies): with a noisy
     executor these are DART-style demonstrations, expert corrections at states off the expert's own path.
+    `rise_first_labels=False` labels with the expert's `rise_first=False` action (it moves across while rising).
     `on_tick(k, loop, context)` is called at each tick time before the tick's action runs (e.g. to record the
     cameras from `loop.diagram` outputs). `progress` shows a tqdm bar over the ticks on stderr.
     """
@@ -133,7 +135,8 @@ def run_episode(
             if expert_labels and "privileged" not in obs:
                 raise ValueError("expert_labels=True needs obs['privileged'] (a scripted policy, or "
                                  "build_loop(..., privileged=True))")
-            label = loop.task.expert_action(obs["privileged"]["scene"], obs) if expert_labels else diag.action
+            label = (loop.task.expert_action(obs["privileged"]["scene"], obs, rise_first=rise_first_labels)
+                     if expert_labels else diag.action)
             rec["action"].append(np.asarray(label, dtype=np.float32))
         if on_tick is not None:
             on_tick(k, loop, context)
@@ -195,10 +198,12 @@ def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: 
 
 
 def run_policy_episode(task, policy: Any, condition: str = "seen", seed: int = 0, *, record: bool = True,
-                       max_steps: int | None = None, scenario: Any = None) -> EpisodeResult:
+                       max_steps: int | None = None, scenario: Any = None,
+                       rise_first_labels: bool = True) -> EpisodeResult:
     """A learned base policy alone (its first proposal executes, as `base` does) on the scene of `seed`, with the
     scripted expert's action recorded at every visited state: DAgger-style labels (Ross et al. 2011) on the states
-    the policy itself reaches, including those after its own mistakes, which expert demonstrations never visit."""
+    the policy itself reaches, including those after its own mistakes, which expert demonstrations never visit.
+    `rise_first_labels=False`: labels without the expert's rise-first rule (see `run_episode`)."""
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 
@@ -206,4 +211,5 @@ def run_policy_episode(task, policy: Any, condition: str = "seen", seed: int = 0
         task = get_task(task)
     scene = task.sample_scene(seed, condition)
     loop = build_loop(task, scene, policy=policy, rover=False, scenario=scenario, privileged=True)
-    return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=True)
+    return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=True,
+                       rise_first_labels=rise_first_labels)

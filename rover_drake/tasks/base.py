@@ -206,7 +206,9 @@ class Task:
     def success(self, plant, plant_context, scene: Scene) -> bool:
         raise NotImplementedError
 
-    def expert_action(self, scene: Scene, obs: dict) -> np.ndarray:
+    def expert_action(self, scene: Scene, obs: dict, rise_first: bool = True) -> np.ndarray:
+        """The scripted expert's 7-D action. `rise_first=False` drops its rise-in-place-when-low-and-far rule (for
+        labels at states a policy reached; the expert executes with it)."""
         raise NotImplementedError
 
 

@@ -100,11 +100,12 @@ class PickPlace(Task):
         return not touching(plant, plant_context, body, robot_bodies(plant))
 
     # -- scripted expert ------------------------------------------------------------------------------------
-    def expert_action(self, scene: Scene, obs: dict) -> np.ndarray:
+    def expert_action(self, scene: Scene, obs: dict, rise_first: bool = True) -> np.ndarray:
         """Grasp the target block from above, carry it over the square, set it down and let go.
 
         The phase comes from the world alone: holding (gripper closed on a block-wide gap near the block),
-        closing (closed at the grasp pose, the gap still wider than the block), or free.
+        closing (closed at the grasp pose, the gap still wider than the block), or free. `rise_first`: see
+        `pick_and_place_action`.
         """
         state = np.asarray(obs["state"], dtype=float)
         priv = obs["privileged"]
@@ -120,16 +121,19 @@ class PickPlace(Task):
         return pick_and_place_action(p, rpy, closed, width, b, float(st["rpy"][2]), gw,
                                      catalog.BLOCK_SYMMETRY[obj.shape], grasp_z, square[:2],
                                      place_z=grasp_z + 0.003, carry_z=table + CARRY_HEIGHT,
-                                     done=self.block_in_square(b, obj.shape, square))
+                                     done=self.block_in_square(b, obj.shape, square), rise_first=rise_first)
 
 
 def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: float, grasp_width: float,
                           symmetry: float, grasp_z: float, place_xy, place_z: float, carry_z: float,
-                          done: bool, grasp_offset_xy=(0.0, 0.0)) -> np.ndarray:
+                          done: bool, grasp_offset_xy=(0.0, 0.0), rise_first: bool = True) -> np.ndarray:
     """One tick of the top-down pick-and-place expert, a function of the current world only.
 
     `grasp_z`/`place_z`: tcp heights of the grasp and of the release; `carry_z`: tcp height while travelling;
     `done`: the object already lies at the goal (then the gripper opens and backs off upward).
+    `rise_first`: when low and far from the goal, rise in place before moving across (how the expert executes).
+    False moves across while rising: as a label at states a policy reached, it says where to go, where the
+    rise-first action says only "up" (docs/results/dp_dagger/).
     """
     p = np.asarray(p, dtype=float)
     yaw = float(rpy[2])
@@ -142,7 +146,7 @@ def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: 
         if dist < 0.006 and p[2] < place_z + 0.006:
             return servo_action(p, rpy, p, yaw, close=False)  # set down: let go
         z_goal = funnel_height(place_z, dist, 0.0, carry_z, tol=0.004, slope=3.0)
-        xy_goal = p[:2] + e if p[2] > z_goal - 0.03 or dist < 0.02 else p[:2]  # lift first, then travel
+        xy_goal = p[:2] + e if not rise_first or p[2] > z_goal - 0.03 or dist < 0.02 else p[:2]  # lift, travel
         return servo_action(p, rpy, np.append(xy_goal, z_goal), yaw, close=True)
     if done:
         return servo_action(p, rpy, np.append(p[:2], carry_z), yaw, close=False)
@@ -160,6 +164,6 @@ def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: 
         z_goal = max(z_goal, p[2])  # fingers not open yet: do not descend onto the object
     if dist < 0.005 and ye < 0.05 and abs(p[2] - grasp_z) < 0.005 and width >= grasp_width + 0.015:
         return servo_action(p, rpy, p, target_yaw, close=True)
-    xy_goal = g_xy if (p[2] > z_goal - 0.03 or dist < 0.02) else p[:2]  # rise first when low and far
+    xy_goal = g_xy if (not rise_first or p[2] > z_goal - 0.03 or dist < 0.02) else p[:2]  # low and far: rise
     return servo_action(p, rpy, np.append(xy_goal, z_goal), target_yaw, close=False)
 

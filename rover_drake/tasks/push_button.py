@@ -66,14 +66,16 @@ class PushButton(Task):
         wrong = any(v < -catalog.BUTTON_PRESSED for k, v in q.items() if k != scene.target["object"])
         return wrong or super().failed(plant, plant_context, scene)
 
-    def expert_action(self, scene: Scene, obs: dict) -> np.ndarray:
+    def expert_action(self, scene: Scene, obs: dict, rise_first: bool = True) -> np.ndarray:
         """Close the gripper, come down over the button's centre along a funnel and push it in with the
-        fingertips; the phase is only the tcp's offset from the button."""
+        fingertips; the phase is only the tcp's offset from the button. `rise_first` as in
+        `pick_place.pick_and_place_action`."""
         state = np.asarray(obs["state"], dtype=float)
         p, rpy = state[:3], state[3:6]
         panel = scene.object(scene.target["object"])
         press_z = button_top_z(panel.position[2]) - PRESS_DEPTH + FINGERTIP_BELOW_TCP
         dist = float(np.linalg.norm(np.asarray(panel.position[:2]) - p[:2]))
         z_goal = funnel_height(press_z, dist, 0.0, press_z + 0.10, tol=0.004, slope=3.0)
-        xy_goal = np.asarray(panel.position[:2]) if (p[2] > z_goal - 0.03 or dist < 0.02) else p[:2]
+        low_far = rise_first and p[2] <= z_goal - 0.03 and dist >= 0.02
+        xy_goal = p[:2] if low_far else np.asarray(panel.position[:2])
         return servo_action(p, rpy, np.append(xy_goal, z_goal), 0.0, close=True)

@@ -80,7 +80,7 @@ class StackBowls(Task):
         body = plant.GetBodyByName("body", plant.GetModelInstanceByName(scene.target["object"]))
         return not touching(plant, plant_context, body, robot_bodies(plant))
 
-    def expert_action(self, scene: Scene, obs: dict) -> np.ndarray:
+    def expert_action(self, scene: Scene, obs: dict, rise_first: bool = True) -> np.ndarray:
         """Grasp the small bowl across two opposite flats, carry it over the large bowl, lower it onto the large
         bowl's floor and let go (the same world-inferred phases as the pick-and-place expert)."""
         state = np.asarray(obs["state"], dtype=float)
@@ -98,4 +98,4 @@ class StackBowls(Task):
         return pick_and_place_action(p, rpy, closed, float(priv["gripper_width"]), centre, float(s["rpy"][2]),
                                      catalog.BOWL_SMALL_GRASP_WIDTH, catalog.BOWL_SMALL_SYMMETRY, grasp_z,
                                      l_xyz[:2], place_z=place_z, carry_z=table + CARRY_HEIGHT,
-                                     done=self.nested(s_xyz, s["rpy"], l_xyz, l["rpy"]))
+                                     done=self.nested(s_xyz, s["rpy"], l_xyz, l["rpy"]), rise_first=rise_first)

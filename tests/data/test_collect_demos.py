@@ -201,3 +201,23 @@ def test_on_policy_folders_keep_failed_episodes_as_labelled(tmp_path):
                                     "success": ok, "image_size": [8, 8]}, arrays)
         kept[name] = [e.index for e in EpisodeDataset(root).labelled()]
     assert kept == {"demos": [0], "onp": [0, 1]}
+
+
+def test_direct_labels_reach_the_labeller_and_the_header(tmp_path, monkeypatch):
+    """`direct_labels`: the expert's rise_first=False action is recorded (the rule itself: tests/tasks)."""
+    import rover_drake.rollout.episode as episode_mod
+    from rover_drake.paths import checkpoints_dir
+
+    seen, real = [], episode_mod.run_episode
+
+    def spy(loop, **kw):
+        seen.append(kw["rise_first_labels"])
+        return real(loop, **{**kw, "max_steps": 3})
+
+    monkeypatch.setattr(episode_mod, "run_episode", spy)
+    out = tmp_path / "onp_direct"
+    collect("push_button", "seen", 1, out, seed=600, progress=False, policy_checkpoint=checkpoints_dir() / "dp",
+            direct_labels=True)
+    assert seen == [False]
+    header = json.loads((out / "dataset.json").read_text())
+    assert header["labels"] == "direct" and EpisodeDataset(out).on_policy
