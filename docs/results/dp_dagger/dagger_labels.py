@@ -1,7 +1,8 @@
 """Why DAgger round 1 failed on pick_place: the expert's labels at the states the DP (run 10) reaches.
 
-Reads on-policy folders (`rover-drake collect --policy-checkpoint`); writes dagger_labels.png and prints the
-label statistics quoted in README.md. Usage: python dagger_labels.py ONP_FOLDER [ONP_FOLDER ...]
+Reads on-policy folders (`rover-drake collect --policy-checkpoint`) and prints the label statistics quoted in
+README.md; with --figure PNG, also plots the first failed episode of the first folder.
+Usage: python dagger_labels.py ONP_FOLDER [ONP_FOLDER ...] [--figure PNG]
 """
 import json
 import sys
@@ -20,9 +21,14 @@ def named_block_xy(meta):
     return np.array(named[0]["position"][:2]) if named else None
 
 
+args = sys.argv[1:]
+figure = None
+if "--figure" in args:
+    i = args.index("--figure")
+    figure, args = Path(args[i + 1]), args[:i] + args[i + 2:]
 ticks = up = up_still = 0
 episodes = []
-for folder in map(Path, sys.argv[1:]):
+for folder in map(Path, args):
     for ep in sorted(folder.glob("episode_*")):
         meta = json.loads((ep / "meta.json").read_text())
         if meta["success"]:
@@ -38,6 +44,8 @@ print(f"failed on-policy pick_place episodes: {len(episodes)}, ticks {ticks}")
 print(f"expert label z > 0.9 (rise): {up / ticks:.1%} of ticks; rise with |x|, |y| < 0.05 (no lateral "
       f"information): {up_still / ticks:.1%}")
 
+if figure is None:
+    sys.exit(0)
 meta, s, a = episodes[0]
 xy = named_block_xy(meta)
 t = np.arange(len(s))
@@ -53,4 +61,4 @@ ax[1].set_xlabel("tick")
 ax[1].set_ylabel("action")
 ax[1].legend(fontsize=8)
 fig.tight_layout()
-fig.savefig(Path(__file__).with_name("dagger_labels.png"), dpi=110)
+fig.savefig(figure, dpi=110)
