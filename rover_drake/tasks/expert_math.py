@@ -81,3 +81,15 @@ def funnel_height(base_z: float, xy_error: float, yaw_err: float, top_z: float, 
     """
     rise = slope * max(0.0, xy_error - tol) + yaw_slope * max(0.0, yaw_err - 0.03)
     return float(min(top_z, base_z + rise))
+
+
+def funnel_xy(p, goal_xy, z_goal: float, dist: float, rise_first: bool = True) -> np.ndarray:
+    """The xy the tcp heads for on a funnel toward `goal_xy` (`dist` away in xy, funnel height `z_goal`).
+
+    With `rise_first` (how the experts execute), a tcp low (3 cm below the funnel) and far (2 cm or more) rises in
+    place first, so it does not sweep across the table. False heads for the goal while rising: as a label at states
+    a policy reached it says where to go, where the rise-first action says only "up" (docs/results/dp_dagger/).
+    """
+    if rise_first and p[2] <= z_goal - 0.03 and dist >= 0.02:
+        return np.asarray(p[:2], dtype=float)
+    return np.asarray(goal_xy, dtype=float)

@@ -26,7 +26,8 @@ import numpy as np
 
 from rover_drake.tasks import catalog
 from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z, robot_bodies, touching
-from rover_drake.tasks.expert_math import FINGERTIP_BELOW_TCP, funnel_height, grasp_yaw, servo_action, yaw_error
+from rover_drake.tasks.expert_math import (FINGERTIP_BELOW_TCP, funnel_height, funnel_xy, grasp_yaw, servo_action,
+                                           yaw_error)
 from rover_drake.tasks.regions import SEEN_REGION, UNSEEN_POSITION_REGION, sample_separated
 
 BLOCK_CLEARANCE = 0.045  # radius kept free around a block (the open fingers reach 5.7 cm from its centre)
@@ -131,9 +132,7 @@ def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: 
 
     `grasp_z`/`place_z`: tcp heights of the grasp and of the release; `carry_z`: tcp height while travelling;
     `done`: the object already lies at the goal (then the gripper opens and backs off upward).
-    `rise_first`: when low and far from the goal, rise in place before moving across (how the expert executes).
-    False moves across while rising: as a label at states a policy reached, it says where to go, where the
-    rise-first action says only "up" (docs/results/dp_dagger/).
+    `rise_first`: see `expert_math.funnel_xy`.
     """
     p = np.asarray(p, dtype=float)
     yaw = float(rpy[2])
@@ -146,7 +145,7 @@ def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: 
         if dist < 0.006 and p[2] < place_z + 0.006:
             return servo_action(p, rpy, p, yaw, close=False)  # set down: let go
         z_goal = funnel_height(place_z, dist, 0.0, carry_z, tol=0.004, slope=3.0)
-        xy_goal = p[:2] + e if not rise_first or p[2] > z_goal - 0.03 or dist < 0.02 else p[:2]  # lift, travel
+        xy_goal = funnel_xy(p, p[:2] + e, z_goal, dist, rise_first)
         return servo_action(p, rpy, np.append(xy_goal, z_goal), yaw, close=True)
     if done:
         return servo_action(p, rpy, np.append(p[:2], carry_z), yaw, close=False)
@@ -164,6 +163,6 @@ def pick_and_place_action(p, rpy, closed: bool, width: float, obj_xyz, obj_yaw: 
         z_goal = max(z_goal, p[2])  # fingers not open yet: do not descend onto the object
     if dist < 0.005 and ye < 0.05 and abs(p[2] - grasp_z) < 0.005 and width >= grasp_width + 0.015:
         return servo_action(p, rpy, p, target_yaw, close=True)
-    xy_goal = g_xy if (not rise_first or p[2] > z_goal - 0.03 or dist < 0.02) else p[:2]  # low and far: rise
+    xy_goal = funnel_xy(p, g_xy, z_goal, dist, rise_first)
     return servo_action(p, rpy, np.append(xy_goal, z_goal), target_yaw, close=False)
 

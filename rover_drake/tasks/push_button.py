@@ -21,7 +21,7 @@ import numpy as np
 
 from rover_drake.tasks import catalog
 from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z
-from rover_drake.tasks.expert_math import FINGERTIP_BELOW_TCP, funnel_height, servo_action
+from rover_drake.tasks.expert_math import FINGERTIP_BELOW_TCP, funnel_height, funnel_xy, servo_action
 from rover_drake.tasks.regions import SEEN_REGION, UNSEEN_POSITION_REGION, sample_separated
 
 PANEL_CLEARANCE = 0.075  # radius kept free around a panel (its half-diagonal plus a little)
@@ -68,14 +68,13 @@ class PushButton(Task):
 
     def expert_action(self, scene: Scene, obs: dict, rise_first: bool = True) -> np.ndarray:
         """Close the gripper, come down over the button's centre along a funnel and push it in with the
-        fingertips; the phase is only the tcp's offset from the button. `rise_first` as in
-        `pick_place.pick_and_place_action`."""
+        fingertips; the phase is only the tcp's offset from the button. `rise_first`: see
+        `expert_math.funnel_xy`."""
         state = np.asarray(obs["state"], dtype=float)
         p, rpy = state[:3], state[3:6]
         panel = scene.object(scene.target["object"])
         press_z = button_top_z(panel.position[2]) - PRESS_DEPTH + FINGERTIP_BELOW_TCP
         dist = float(np.linalg.norm(np.asarray(panel.position[:2]) - p[:2]))
         z_goal = funnel_height(press_z, dist, 0.0, press_z + 0.10, tol=0.004, slope=3.0)
-        low_far = rise_first and p[2] <= z_goal - 0.03 and dist >= 0.02
-        xy_goal = p[:2] if low_far else np.asarray(panel.position[:2])
+        xy_goal = funnel_xy(p, panel.position[:2], z_goal, dist, rise_first)
         return servo_action(p, rpy, np.append(xy_goal, z_goal), 0.0, close=True)

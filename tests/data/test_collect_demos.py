@@ -221,3 +221,5 @@ def test_direct_labels_reach_the_labeller_and_the_header(tmp_path, monkeypatch):
     assert seen == [False]
     header = json.loads((out / "dataset.json").read_text())
     assert header["labels"] == "direct" and EpisodeDataset(out).on_policy
+    with pytest.raises(ValueError, match="direct_labels needs policy_checkpoint"):
+        collect("push_button", "seen", 1, tmp_path / "bad", progress=False, direct_labels=True)

@@ -13,7 +13,7 @@ def _obs(scene, tcp, closed=False, width=0.1):
                                            "scene": scene}}
 
 
-def _goal_xy(task_name, scene):
+def _goal_xy(scene):
     return np.asarray(scene.object(scene.target["object"]).position[:2], dtype=float)
 
 
@@ -21,7 +21,7 @@ def _goal_xy(task_name, scene):
 def test_low_and_far_the_expert_rises_in_place_and_the_direct_label_heads_for_the_goal(task_name, closed):
     task = get_task(task_name)
     scene = task.sample_scene(3, "seen")
-    goal = _goal_xy(task_name, scene)
+    goal = _goal_xy(scene)
     away = goal + np.array([0.0, 0.15]) if goal[1] < -0.25 else goal - np.array([0.0, 0.15])  # 15 cm off
     obs = _obs(scene, np.r_[away, TABLE_TOP_Z + 0.03], closed=closed)
     own = task.expert_action(scene, obs)
@@ -37,14 +37,8 @@ def test_low_and_far_the_expert_rises_in_place_and_the_direct_label_heads_for_th
 def test_high_or_near_both_rules_give_the_same_action(task_name, closed):
     task = get_task(task_name)
     scene = task.sample_scene(4, "seen")
-    goal = _goal_xy(task_name, scene)
+    goal = _goal_xy(scene)
     for tcp in (np.r_[goal + 0.15, TABLE_TOP_Z + 0.25], np.r_[goal + 0.01, TABLE_TOP_Z + 0.05]):
         obs = _obs(scene, tcp, closed=closed)
         np.testing.assert_array_equal(task.expert_action(scene, obs), task.expert_action(scene, obs, rise_first=False))
 
-
-def test_direct_labels_need_an_on_policy_collection(tmp_path):
-    from rover_drake.rollout.collect import collect
-
-    with pytest.raises(ValueError, match="direct_labels needs policy_checkpoint"):
-        collect("pick_place", "seen", 1, tmp_path / "out", direct_labels=True)
