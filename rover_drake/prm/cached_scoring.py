@@ -74,9 +74,10 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
 
     Every intermediate but LayerNorm's output lives in one workspace that all layers reuse: a fresh multi-MB
     tensor per op pays its first-touch page faults on every layer (`native_layer_norm.out` computes into a
-    temporary and copies, so the functional op, allocation included, is faster). Matmuls are plain `mm` into the
-    workspace with the bias added after (MKL's addmm with a broadcast bias, and addmm_ accumulating in place, ran
-    10-12% below mm on these shapes).
+    temporary and copies, so the functional op, allocation included, is faster). Both bmms write straight into
+    their strided destinations, the residual adds are in-place `addmm_`, and biases are added after the GEMM:
+    MKL's addmm with a broadcast bias, and a bias carried in the GEMM as an extra input column of ones, both
+    measured slower here (README, Benchmarks).
     Only the causal suffix pairs are computed: query token t sees suffix key j only for j <= t.
     """
     cfg = model.config
@@ -88,7 +89,7 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
     p = keys.shape[2]
     ffn = weights[0][8].shape[0]
     sizes = {"scores": nh * n * 3 * (p + 3), "probs": nh * n * 3 * (p + 3), "prod": n * 3 * hsz,
-             "heads": n * 3 * hsz, "proj": n * 3 * hsz, "mlp": n * 3 * ffn}
+             "heads": n * 3 * hsz, "mlp": n * 3 * ffn}
     work = {name: act.new_empty(size) for name, size in sizes.items()}
 
     def buf(name: str, *shape: int) -> torch.Tensor:  # a contiguous view at the front of one workspace buffer
@@ -114,7 +115,8 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
         q = qkv5[:, lo:, 0]  # [N, r, nh, hd], scaled
         k_s, v_s = qkv5[:, :, 1], qkv5[:, :, 2]  # [N, 3, nh, hd]
         s = buf("scores", nh, n, r, p + 3)  # prefix keys, then the 3 suffix keys
-        s[..., :p] = torch.bmm(q.reshape(n * r, nh, hd).transpose(0, 1), keys[li].transpose(1, 2)).view(nh, n, r, p)
+        torch.bmm(q.reshape(n * r, nh, hd).transpose(0, 1), keys[li].transpose(1, 2),
+                  out=s.view(nh, n * r, p + 3)[..., :p])  # straight into the strided score buffer: no copy
         for j in range(3):  # elementwise beats N x heads tiny GEMMs
             i0 = max(0, j - lo)  # first query row that may see suffix key j
             prod = torch.mul(q[:, i0:], k_s[:, j:j + 1], out=buf("prod", n, r - i0, nh, hd))
@@ -123,19 +125,19 @@ def score_suffix_fp32(model, act: torch.Tensor, weights, keys: torch.Tensor, val
             if i0:
                 col[:, :, :i0] = float("-inf")
         a = _softmax_out(s, -1, False, out=buf("probs", nh, n, r, p + 3))
-        o_p = torch.bmm(a.view(nh, n * r, p + 3)[..., :p], values[li]).view(nh, n, r, hd).permute(1, 2, 0, 3)
+        o = buf("heads", n, r, nh, hd)  # heads merged: [N, r, H] once viewed; the bmm writes them in place
+        torch.bmm(a.view(nh, n * r, p + 3)[..., :p], values[li], out=o.view(n * r, nh, hd).transpose(0, 1))
         a_s = a[..., p:].permute(1, 2, 0, 3)  # [N, r, nh, 3]
-        o = buf("heads", n, r, nh, hd).copy_(o_p)  # heads merged: [N, r, H] once viewed
         for j in range(3):
             i0 = max(0, j - lo)  # masked pairs have probability exactly 0: skipping them changes nothing
             o[:, i0:].addcmul_(a_s[:, i0:, :, j:j + 1], v_s[:, j:j + 1])
         if lo:
             x = x[:, lo:].contiguous()
         xf = x.view(n * r, hsz)
-        xf.add_(torch.mm(o.view(n * r, hsz), wo.t(), out=buf("proj", n * r, hsz))).add_(bo)
+        xf.addmm_(o.view(n * r, hsz), wo.t()).add_(bo)
         hmid = torch.mm(layer_norm(x, l2w, l2b).view(n * r, hsz), wfc.t(), out=buf("mlp", n * r, ffn)).add_(bfc)
         torch.ops.aten.gelu_(hmid)
-        xf.add_(torch.mm(hmid, wpr.t(), out=buf("proj", n * r, hsz))).add_(bpr)
+        xf.addmm_(hmid, wpr.t()).add_(bpr)
     return x
 
 
