@@ -22,7 +22,7 @@ from torch import nn
 from rover_drake.interfaces import CAMERAS
 from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
 from rover_drake.policies.diffusion.modeling_diffusion import (DiffusionModel, InstructionEncoder, ResNet18Encoder,
-                                                               resize_images)
+                                                               prepare_images)
 
 from .encoders import freeze_module
 
@@ -36,7 +36,7 @@ class DpPerception(nn.Module):
             raise ValueError('PrmConfig.perception = "dp" needs perception_config: the Diffusion Policy\'s config '
                              "(train-prm --perception-checkpoint DP_FOLDER fills it)")
         cfg = DiffusionConfig.from_dict(dict(dp_config))
-        self.image_size = cfg.image_size
+        self.dp_config = cfg  # its image preprocessing (crop, resize)
         self.width = cfg.image_feature_dim
         self.encoders = nn.ModuleDict({cam: ResNet18Encoder(cfg) for cam in CAMERAS})
         self.text = InstructionEncoder(cfg)
@@ -60,8 +60,8 @@ class DpPerception(nn.Module):
         text = self.text(list(instructions)) if self.film else None
         feats = []
         for i, cam in enumerate(CAMERAS):
-            # the DP's own preprocessing: its area resize of the uint8 image, then [-1, 1]
-            x = resize_images(images[:, i], self.image_size).permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
+            # the DP's own preprocessing: its crop and area resize of the uint8 image, then [-1, 1]
+            x = prepare_images(images[:, i], cam, self.dp_config).permute(0, 3, 1, 2).float().div_(127.5).sub_(1.0)
             x = x.to(dt).contiguous(memory_format=torch.channels_last)
             feats.append(self.encoders[cam](x, None if text is None else text.to(dt)))
         return torch.stack(feats, dim=1)

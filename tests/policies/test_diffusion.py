@@ -497,3 +497,45 @@ def test_grounding_loss_is_added_logged_and_learned():
         train_policy(config, bare, bare, progress=False, device="cpu")
     with pytest.raises(ValueError, match="needs image_film"):
         DiffusionConfig.preset("tiny", grounding_weight=1.0)
+
+
+def test_overhead_crop_cuts_the_native_frame_before_the_resize():
+    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images, resize_images
+    config = DiffusionConfig.preset("tiny", overhead_crop=(38, 22, 64))
+    frames = np.random.default_rng(0).integers(0, 256, (3, 128, 128, 3), dtype=np.uint8)
+    want = resize_images(frames[:, 38:102, 22:86], config.image_size)
+    assert torch.equal(prepare_images(frames, "overhead", config), want)
+    assert not torch.equal(want, resize_images(frames, config.image_size))  # the crop changed the pixels
+    assert torch.equal(prepare_images(frames, "wrist", config), resize_images(frames, config.image_size))
+    with pytest.raises(ValueError, match="native 128x128"):
+        prepare_images(frames[:, :64, :64], "overhead", config)
+    # saved and loaded as JSON: a list comes back as the tuple
+    assert DiffusionConfig.from_dict(json.loads(json.dumps(config.to_dict()))).overhead_crop == (38, 22, 64)
+    for bad, message in (((100, 0, 64), "inside"), ((0, 0), r"\[row, col, side\]"), ((0, 0, True), "ints")):
+        with pytest.raises(ValueError, match=message):
+            DiffusionConfig.preset("tiny", overhead_crop=bad)
+
+
+def test_the_policy_sees_only_the_overhead_crop():
+    """Pixels outside the crop change nothing; inside they do. Training data go through the same crop."""
+    torch.manual_seed(0)
+    config = DiffusionConfig.preset("tiny", overhead_crop=(32, 32, 64))
+    policy = DiffusionPolicy(config, device="cpu")
+    ep = synthetic_episodes(1, size=128)[0]
+    obs = history_obs(ep, 2)
+
+    def proposals(o):
+        return policy.predict_action(o, 3, np.random.default_rng(7))
+
+    outside, inside = dict(obs), dict(obs)
+    outside["overhead"] = obs["overhead"].copy()
+    outside["overhead"][:, :32] = 255  # rows above the crop
+    inside["overhead"] = obs["overhead"].copy()
+    inside["overhead"][:, 40:90, 40:90] = 255
+    base = proposals(obs)
+    np.testing.assert_array_equal(proposals(outside), base)
+    assert np.abs(proposals(inside) - base).max() > 1e-4
+    data = window_data_from_arrays([ep], config)
+    assert data.overhead.shape[1:3] == (config.image_size, config.image_size)
+    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images
+    np.testing.assert_array_equal(data.overhead[:L], prepare_images(ep["overhead"], "overhead", config).numpy())

@@ -38,6 +38,11 @@ class DiffusionConfig(JsonConfig):
     image_feature_dim: int = 64  # per-camera feature after the linear on the keypoints
     random_shift: int = 4  # training augmentation: pad by this many pixels (replicate) and random-crop back, one
     # offset per window (its To frames share it); at 64 px an overhead pixel is about 1.9 cm, a 4 cm cube ~2 px
+    overhead_crop: tuple[int, int, int] | None = None  # (row, col, side) of a square window of the native 128 px
+    # overhead image, cut before the resize. The overhead camera sees ~1.2 m of table, the objects of every
+    # condition lie in rows 56-98, cols 26-85 (tasks/regions.py through the camera), so (38, 22, 64) keeps them
+    # all at the native 0.95 cm per pixel: a cube is ~4 px where the whole frame at 64 px leaves ~2 px, at the
+    # same encoder cost. None: the whole frame
     # --- text and state ---
     # "words": lower-case words hashed (crc32) into buckets, a [CLS] token, a small bidirectional transformer; the
     # object to act on is named by colour, and which colour plays which role ("the red bowl into the blue bowl")
@@ -102,6 +107,8 @@ class DiffusionConfig(JsonConfig):
     def __post_init__(self) -> None:
         self.down_dims = tuple(int(d) for d in self.down_dims)
         self.betas = tuple(float(b) for b in self.betas)
+        if isinstance(self.overhead_crop, list):  # from JSON
+            self.overhead_crop = tuple(self.overhead_crop)
         self.validate()
 
     # ------------------------------------------------------------------ checks
@@ -164,6 +171,17 @@ class DiffusionConfig(JsonConfig):
             raise ValueError("DiffusionConfig.text_max_len must be >= 3 (BOS, a byte, EOS)")
         if self.random_shift < 0 or self.random_shift >= self.image_size // 2:
             raise ValueError(f"DiffusionConfig.random_shift must be in [0, image_size/2), got {self.random_shift}")
+        crop = self.overhead_crop
+        if crop is not None:
+            if not isinstance(crop, tuple) or len(crop) != 3 or any(isinstance(v, bool) or not isinstance(v, int)
+                                                                    for v in crop):
+                raise ValueError(f"DiffusionConfig.overhead_crop must be null or [row, col, side] (ints, pixels of "
+                                 f"the native {CAMERA_SIZE} px overhead image), got {crop!r}")
+            row, col, side = crop
+            if side < 1 or row < 0 or col < 0 or row + side > CAMERA_SIZE or col + side > CAMERA_SIZE:
+                raise ValueError(f"DiffusionConfig.overhead_crop={list(crop)} must lie inside the "
+                                 f"{CAMERA_SIZE}x{CAMERA_SIZE} overhead image (row, col >= 0, row/col + side <= "
+                                 f"{CAMERA_SIZE}, side >= 1)")
         min_side = self.image_size // (2 ** 4 if not self.encoder_stem_pool else 2 ** 5)
         if min_side < 1:
             raise ValueError(f"DiffusionConfig.image_size={self.image_size} is too small for the ResNet-18 "

@@ -31,7 +31,7 @@ from rover_drake.layers import ByteTokenizer, EncoderBlock
 
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
 
-from .configuration_diffusion import STATE_FEATURE_DIM, DiffusionConfig
+from .configuration_diffusion import CAMERA_SIZE, STATE_FEATURE_DIM, DiffusionConfig
 
 
 def default_device() -> torch.device:
@@ -52,6 +52,20 @@ def resize_images(images: np.ndarray | torch.Tensor, size: int) -> torch.Tensor:
     out = F.interpolate(flat, size=(size, size), mode="area")
     out = out.round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
     return out.reshape(*lead, size, size, 3).contiguous()
+
+
+def prepare_images(images: np.ndarray | torch.Tensor, camera: str, config: DiffusionConfig) -> torch.Tensor:
+    """One camera's uint8 `[..., H, W, 3]` frames -> the encoder's `[..., S, S, 3]`: the overhead crop
+    (`config.overhead_crop`, in the native frame) and then `resize_images`. Training data, inference inputs and the
+    PRM's DP perception all go through here."""
+    x = torch.as_tensor(images)
+    if camera == "overhead" and config.overhead_crop is not None:
+        if x.shape[-3] != CAMERA_SIZE or x.shape[-2] != CAMERA_SIZE:
+            raise ValueError(f"overhead_crop={list(config.overhead_crop)} is in pixels of the native "
+                             f"{CAMERA_SIZE}x{CAMERA_SIZE} overhead image; got frames of {tuple(x.shape[-3:-1])}")
+        row, col, side = config.overhead_crop
+        x = x[..., row:row + side, col:col + side, :]
+    return resize_images(x, config.image_size)
 
 
 def state_features(state: torch.Tensor) -> torch.Tensor:

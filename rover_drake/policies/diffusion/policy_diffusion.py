@@ -25,7 +25,7 @@ import torch
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
 
 from .configuration_diffusion import DiffusionConfig
-from .modeling_diffusion import DiffusionModel, resize_images
+from .modeling_diffusion import DiffusionModel, prepare_images
 
 
 class DiffusionPolicy:
@@ -95,7 +95,7 @@ class DiffusionPolicy:
                 raise ValueError("obs['overhead'] and obs['wrist'] must both be single images or both histories "
                                  f"of n_obs_steps={to}")
             history = hist
-            images[cam] = resize_images(np.ascontiguousarray(x), self.config.image_size)[None]
+            images[cam] = prepare_images(np.ascontiguousarray(x), cam, self.config)[None]
         s = np.asarray(obs["state"])
         if not np.issubdtype(s.dtype, np.number):
             raise ValueError(f"obs['state'] must be numbers, got dtype {s.dtype}")

@@ -41,7 +41,7 @@ from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NA
 from rover_drake.interfaces import CAMERAS
 
 from .configuration_diffusion import DiffusionConfig
-from .modeling_diffusion import GROUNDING_SCALE, DiffusionModel, grounding_targets, resize_images
+from .modeling_diffusion import GROUNDING_SCALE, DiffusionModel, grounding_targets, prepare_images
 from .policy_diffusion import DiffusionPolicy
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
@@ -136,9 +136,11 @@ class WindowData:
         return self.subset(sorted(order[n_val:])), self.subset(sorted(order[:n_val]))
 
 
-def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig) -> WindowData:
+def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig,
+                            prepared: bool = False) -> WindowData:
     """Episodes given as dicts of arrays (`overhead`, `wrist` [T, H, W, 3] uint8, `state` [T, 8], `action` [T, 7])
-    plus `instruction` (and optional `task`, `condition`, and `grounding` [4]: all episodes or none)."""
+    plus `instruction` (and optional `task`, `condition`, and `grounding` [4]: all episodes or none).
+    `prepared`: the images already went through `prepare_images` (as `load_demonstrations` does)."""
     if not episodes:
         raise ValueError("no episodes to train on")
     with_grounding = ["grounding" in ep for ep in episodes]
@@ -161,7 +163,8 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
             if len(ep[k]) != length:
                 raise ValueError(f"episode {i}: {k} has {len(ep[k])} ticks but action has {length}")
         for cam in CAMERAS:
-            cols[cam].append(resize_images(np.asarray(ep[cam], dtype=np.uint8), config.image_size).numpy())
+            frames = np.asarray(ep[cam], dtype=np.uint8)
+            cols[cam].append(frames if prepared else prepare_images(frames, cam, config).numpy())
         cols["state"].append(np.asarray(ep["state"], dtype=np.float32))
         cols["action"].append(np.asarray(ep["action"], dtype=np.float32))
         lengths.append(length)
@@ -178,7 +181,8 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
 
 
 def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, progress: bool = True) -> WindowData:
-    """Read every kept episode under each folder (rover_drake/data format) and resize its images once."""
+    """Read every kept episode under each folder (rover_drake/data format) and prepare (crop, resize) its images
+    once."""
     from tqdm.auto import tqdm
 
     from rover_drake.data.reader import EpisodeDataset
@@ -188,8 +192,8 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
         ds = EpisodeDataset(d)
         for ep in tqdm(ds, desc=f"loading {d}", disable=not progress, leave=False):
             a = ep.arrays()
-            episodes.append({"overhead": resize_images(a["overhead"], config.image_size).numpy(),
-                             "wrist": resize_images(a["wrist"], config.image_size).numpy(),
+            episodes.append({"overhead": prepare_images(a["overhead"], "overhead", config).numpy(),
+                             "wrist": prepare_images(a["wrist"], "wrist", config).numpy(),
                              "state": a["state"], "action": a["action"], "instruction": ep.instruction,
                              "task": ep.meta["task"], "condition": ep.meta["condition"]})
             if config.grounding_weight > 0:
@@ -199,7 +203,7 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
                 episodes[-1]["grounding"] = grounding_targets(ep.meta["scene"])
     if not episodes:
         raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
-    return window_data_from_arrays(episodes, config)
+    return window_data_from_arrays(episodes, config, prepared=True)
 
 
 # ----------------------------------------------------------------------------- EMA and schedule
