@@ -91,3 +91,32 @@ def test_config_errors_name_the_problem():
         PrmConfig.preset("tiny", perception="dp")
     with pytest.raises(ValueError, match="lambda_expert"):
         PrmConfig.preset("tiny", lambda_expert=-1.0)
+
+
+def test_features_follow_the_policys_overhead_crop(tmp_path):
+    """A DP trained on an overhead crop: the PRM's features are its encoders' on the same crop of the 128 px frame."""
+    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images
+    torch.manual_seed(0)
+    dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True, overhead_crop=(32, 32, 64)), device="cpu")
+    with torch.no_grad():
+        for p in dp.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    folder = dp.save_pretrained(tmp_path / "dp")
+    cfg = PrmConfig.preset("tiny", image_size=128, perception="dp", perception_checkpoint=str(folder),
+                           perception_config=DiffusionConfig.load(folder / "config.json").to_dict())
+    prm = RoVerPrm(cfg, device="cpu", dtype="fp32").eval()
+    prm.dp_perception.load_policy_weights(folder)
+    obs = make_obs(cfg, seed=5, instruction="press the blue button")
+    images, _, instructions = prm._check_obs(obs, batched=False)
+    feats = prm.dp_perception(images, instructions)[0]
+    dp.eval()
+    with torch.no_grad():
+        text = dp.text(instructions)
+        x = prepare_images(obs["overhead"], "overhead", dp.config)[None].permute(0, 3, 1, 2).float().div(127.5).sub(1.0)
+        ref = dp.encoders["overhead"](x.contiguous(memory_format=torch.channels_last), text)[0]
+    torch.testing.assert_close(feats[0], ref, atol=1e-6, rtol=0)
+    moved = dict(obs)
+    moved["overhead"] = obs["overhead"].copy()
+    moved["overhead"][:16] = 0  # outside the crop: the features do not change
+    images2, _, _ = prm._check_obs(moved, batched=False)
+    torch.testing.assert_close(prm.dp_perception(images2, instructions)[0], feats, atol=0, rtol=0)
