@@ -9,7 +9,7 @@ import torch
 
 from rover_drake.policies import as_chunks, check_policy
 from rover_drake.policies.diffusion import DiffusionConfig, DiffusionModel, DiffusionPolicy
-from rover_drake.policies.diffusion.modeling_diffusion import random_shift
+from rover_drake.policies.diffusion.modeling_diffusion import prepare_images, random_shift, resize_images
 from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
 from rover_drake.policies.diffusion.train import train_policy, validation_loss, window_data_from_arrays
 from rover_drake.checkpoints import CheckpointError
@@ -500,7 +500,6 @@ def test_grounding_loss_is_added_logged_and_learned():
 
 
 def test_overhead_crop_cuts_the_native_frame_before_the_resize():
-    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images, resize_images
     config = DiffusionConfig.preset("tiny", overhead_crop=(38, 22, 64))
     frames = np.random.default_rng(0).integers(0, 256, (3, 128, 128, 3), dtype=np.uint8)
     want = resize_images(frames[:, 38:102, 22:86], config.image_size)
@@ -537,5 +536,4 @@ def test_the_policy_sees_only_the_overhead_crop():
     assert np.abs(proposals(inside) - base).max() > 1e-4
     data = window_data_from_arrays([ep], config)
     assert data.overhead.shape[1:3] == (config.image_size, config.image_size)
-    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images
     np.testing.assert_array_equal(data.overhead[:L], prepare_images(ep["overhead"], "overhead", config).numpy())

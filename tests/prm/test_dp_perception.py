@@ -6,21 +6,25 @@ import torch
 
 from prm_helpers import make_obs, sharpen
 from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
-from rover_drake.policies.diffusion.modeling_diffusion import DiffusionModel, resize_images
+from rover_drake.policies.diffusion.modeling_diffusion import DiffusionModel, prepare_images, resize_images
 from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.modeling_prm import RoVerPrm
 
 
-@pytest.fixture(scope="module")
-def dp_folder(tmp_path_factory):
-    """A tiny Diffusion Policy with instruction FiLM (32 px; the PRM below sees 64 px, so features need a resize),
-    weights perturbed so that its features are not ~0."""
+def perturbed_dp_folder(folder, **overrides):
+    """A tiny Diffusion Policy with instruction FiLM, weights perturbed so that its features are not ~0."""
     torch.manual_seed(0)
-    dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True), device="cpu")
+    dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True, **overrides), device="cpu")
     with torch.no_grad():
         for p in dp.parameters():
             p.add_(0.2 * torch.randn_like(p))
-    return dp.save_pretrained(tmp_path_factory.mktemp("dp") / "dp")
+    return dp.save_pretrained(folder)
+
+
+@pytest.fixture(scope="module")
+def dp_folder(tmp_path_factory):
+    """32 px; the PRM below sees 64 px, so features need a resize."""
+    return perturbed_dp_folder(tmp_path_factory.mktemp("dp") / "dp")
 
 
 @pytest.fixture(scope="module")
@@ -95,13 +99,8 @@ def test_config_errors_name_the_problem():
 
 def test_features_follow_the_policys_overhead_crop(tmp_path):
     """A DP trained on an overhead crop: the PRM's features are its encoders' on the same crop of the 128 px frame."""
-    from rover_drake.policies.diffusion.modeling_diffusion import prepare_images
-    torch.manual_seed(0)
-    dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True, overhead_crop=(32, 32, 64)), device="cpu")
-    with torch.no_grad():
-        for p in dp.parameters():
-            p.add_(0.2 * torch.randn_like(p))
-    folder = dp.save_pretrained(tmp_path / "dp")
+    folder = perturbed_dp_folder(tmp_path / "dp", overhead_crop=(32, 32, 64))
+    dp = DiffusionModel.from_pretrained(folder, device="cpu")
     cfg = PrmConfig.preset("tiny", image_size=128, perception="dp", perception_checkpoint=str(folder),
                            perception_config=DiffusionConfig.load(folder / "config.json").to_dict())
     prm = RoVerPrm(cfg, device="cpu", dtype="fp32").eval()

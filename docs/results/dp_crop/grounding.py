@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rover_drake.data.reader import EpisodeDataset
 from rover_drake.policies.diffusion.modeling_diffusion import GROUNDING_CENTER, GROUNDING_SCALE
 from rover_drake.policies.diffusion.policy_diffusion import DiffusionPolicy
 from rover_drake.policies.diffusion.train import load_demonstrations
@@ -34,11 +35,10 @@ with torch.no_grad():
     pred = model.predict_grounding(model.encode_observations(images, state, text)).cpu().numpy()
 target = data.grounding_batch(firsts)[0].numpy()
 err_cm = np.linalg.norm((pred - target).reshape(-1, 2, 2), axis=-1) * 100 * GROUNDING_SCALE
-# the same episodes in the same order as load_demonstrations reads them (kept ones)
-metas = [json.loads((p / "meta.json").read_text()) for d in args.data for p in sorted(Path(d).glob("episode_*"))]
-metas = [m for m in metas if m.get("success")]
+# the episodes load_demonstrations read, in its order (the same reader)
+metas = [ep.meta for d in args.data for ep in EpisodeDataset(d)]
 if len(metas) != len(pred):
-    raise SystemExit(f"{len(metas)} successful episodes but {len(pred)} first ticks: not pick_place expert data?")
+    raise SystemExit(f"{len(metas)} episodes but {len(pred)} first ticks")
 nearer_other = 0
 for m, p in zip(metas, pred):
     by_name = {o["name"]: o for o in m["scene"]["objects"]}
