@@ -36,7 +36,8 @@ PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (
 # config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
 # keys added to EvalConfig later: a results folder written before them ran with these values
-DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32"}  # before the dtype setting, every PRM scored in fp32
+# what folders written before a setting existed ran: every PRM scored in fp32, candidates by their first action
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1}
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -89,6 +90,7 @@ class EvalConfig:
     action_steps: int | None = None  # the DP's executed chunk length Ta; None: its checkpoint's n_action_steps
     pose_noise: float = 0.3
     alpha_deg: float = 30.0
+    chunk_score_steps: int = 1  # TtsConfig.chunk_score_steps: chunk steps a candidate is judged by (1: first only)
     expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
     prm: str | None = None
     max_steps: int | None = None
@@ -120,6 +122,8 @@ class EvalConfig:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if int(self.chunk_score_steps) != self.chunk_score_steps or self.chunk_score_steps < 1:
+            raise ValueError(f"chunk_score_steps must be an integer >= 1, got {self.chunk_score_steps!r}")
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
             raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
                              f"{self.action_steps!r} with policy {self.policy!r}")
@@ -212,7 +216,7 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
-                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype)
+                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype, chunk_score_steps=cfg.chunk_score_steps)
 
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
@@ -424,6 +428,9 @@ def add_arguments(p) -> None:
     p.add_argument("--action-steps", type=int, default=None,
                    help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's n_action_steps)")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
+    p.add_argument("--chunk-score-steps", type=int, default=1,
+                   help="judge a chunk's candidates by the mean PRM reward over this many of its steps, all at the "
+                        "tick's observation (default 1: the first action, as in the paper)")
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
@@ -446,7 +453,7 @@ def config_from_args(args) -> EvalConfig:
                       M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                       pose_noise=args.pose_noise,
-                      alpha_deg=args.alpha, expansion_sigma=args.expansion_sigma, prm=args.prm,
+                      alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, expansion_sigma=args.expansion_sigma, prm=args.prm,
                       max_steps=args.max_steps, dtype=args.dtype)
 
 

@@ -34,6 +34,8 @@ class LoopSettings:
             paper uses the same number for both).
         prm: a PRM checkpoint folder; None: the shipped default (or an untrained PRM, said so in the notes).
         reselect_every_step: re-select inside a chosen chunk at every tick.
+        chunk_score_steps: judge a chunked proposal's candidates by the mean PRM reward over this many of its
+            steps (`TtsConfig.chunk_score_steps`; 1 = first action only).
         cameras: False leaves the images out (scripted policies without RoVer only).
         privileged: carry the privileged observation (scene, object poses) in `obs["privileged"]` even for a
             learned policy, which ignores it; the evaluation's oracle and ranking statistics read the scripted
@@ -57,6 +59,7 @@ class LoopSettings:
     refine_rounds: int = 0
     prm: str | None = None
     reselect_every_step: bool = False
+    chunk_score_steps: int = 1
     cameras: bool = True
     privileged: bool = False
     prm_dtype: str = "auto"
@@ -162,7 +165,7 @@ def tts_config(settings: LoopSettings, prm: Any = None):
         sigma = float(getattr(getattr(prm, "config", None), "sigma_base", 0.1))
     return TtsConfig(num_proposals=settings.N, num_expansions=settings.M, mode=settings.mode,
                      alpha=math.radians(settings.alpha_deg), expansion_sigma=sigma,
-                     refine_rounds=settings.refine_rounds)
+                     refine_rounds=settings.refine_rounds, chunk_score_steps=settings.chunk_score_steps)
 
 
 def make_loop(settings: LoopSettings, scene_seed: int, *, prm: Any = None, policy: Any = None,

@@ -74,7 +74,8 @@ class RoVerSelector(LeafSystem):
     is floor(t / dt + 1e-6), so events that other systems' periods put a few ulps before k * dt count as tick k.
 
     Candidates: local-frame proposals are rotated to the world frame first; chunked proposals are expanded and
-    scored by their first action, and the chosen chunk then executes step by step (its later steps converted with
+    scored by their first action (with `chunk_score_steps` S > 1, by the mean reward of it and their chunk's next
+    S - 1 steps, all at this tick's observation), and the chosen chunk then executes step by step (its later steps converted with
     the pose at their own tick), unless `reselect_every_step`. A NaN/inf proposal or score never reaches the robot:
     such proposals are dropped, such scores ignored, and the fallbacks are counted in the diagnostics.
     """
@@ -182,13 +183,15 @@ class RoVerSelector(LeafSystem):
                              f"{self._cfg.num_proposals}; build the PolicySystem with the config's N")
         if props.frame not in ("world", "local"):
             raise ValueError(f"RoVerSelector: proposals.frame must be 'world' or 'local', got {props.frame!r}")
-        first = actions[:, 0, :]
+        first, later = actions[:, 0, :], actions[:, 1:, :]
         if props.frame == "local":
             first = local_to_world(first, state_rotation(arm))
+            later = local_to_world(later, state_rotation(arm))
         hold = hold_action(arm)
         scorer = _Scorer(self._prm, context)
         seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
-        res = rover_select(first, scorer, self._cfg, tick_rng(seed, k, SELECTOR_STREAM), hold=hold)
+        res = rover_select(first, scorer, self._cfg, tick_rng(seed, k, SELECTOR_STREAM), hold=hold,
+                           later=None if self._reselect else later)
         action = np.asarray(res.action, dtype=np.float64)
         if not np.all(np.isfinite(action)):  # unreachable by construction; the robot must never see it
             action, res.fallback = hold, FALLBACK_HOLD

@@ -33,6 +33,12 @@ class TtsConfig:
             outward direction the mean step shrinks (0.080 -> 0.052 in one measurement), so the diagnostics count
             the candidates it changed (`clipped`). With clip=False the candidates are scored as drawn and only the
             executed action is clipped. The gripper always carries the in-range vote.
+        chunk_score_steps: S, how many steps of a chunked proposal its candidates are judged by (1 = the paper's
+            first-action scoring). With S > 1 a candidate's score is the mean PRM reward of itself and of the next
+            S - 1 steps of its parent chunk, all scored at this tick's observation: the chosen chunk runs for Ta
+            steps, and the first action alone does not say which chunk is better (the paper's chunk-step mismatch,
+            its Q2). Ours; the per-step PRM judges a later step against this tick's state, a proxy that holds while
+            the expert's action changes slowly. Not combinable with refine_rounds.
     """
 
     num_proposals: int = 8
@@ -42,6 +48,7 @@ class TtsConfig:
     expansion_sigma: float = 0.1
     refine_rounds: int = 0
     clip: bool = True
+    chunk_score_steps: int = 1
 
     def __post_init__(self) -> None:
         if int(self.num_proposals) != self.num_proposals or self.num_proposals < 1:
@@ -56,6 +63,11 @@ class TtsConfig:
             raise ValueError(f"expansion_sigma must be a finite number >= 0, got {self.expansion_sigma!r}")
         if int(self.refine_rounds) != self.refine_rounds or self.refine_rounds < 0:
             raise ValueError(f"refine_rounds must be an integer >= 0, got {self.refine_rounds!r}")
+        if int(self.chunk_score_steps) != self.chunk_score_steps or self.chunk_score_steps < 1:
+            raise ValueError(f"chunk_score_steps must be an integer >= 1, got {self.chunk_score_steps!r}")
+        if self.chunk_score_steps > 1 and self.refine_rounds > 0:
+            raise ValueError("chunk_score_steps > 1 scores whole chunks; refine_rounds > 0 refines single actions: "
+                             "use one or the other")
 
     @property
     def num_candidates(self) -> int:

@@ -28,7 +28,7 @@ class TtsResult:
 
     action: np.ndarray  # [7], world frame, always finite
     candidates: np.ndarray  # [K, 7] scored in the main call (proposals first), then any refinement candidates
-    rewards: np.ndarray  # [K]
+    rewards: np.ndarray  # [K]; with chunk scoring (chunk_score_steps > 1) the chunk scores the argmax ran on
     directions: np.ndarray  # [K, 6]
     parents: np.ndarray  # [K] index of the proposal each candidate came from
     chosen: int  # index into candidates (-1 when the hold fallback acted)
@@ -72,6 +72,7 @@ def rover_select(
     config: TtsConfig,
     rng: np.random.Generator,
     hold: np.ndarray | None = None,
+    later: np.ndarray | None = None,
 ) -> TtsResult:
     """Expand N world-frame proposals, score all candidates in one batched call and return the argmax.
 
@@ -81,6 +82,9 @@ def rover_select(
         score_fn: actions [K, 7] -> (rewards [K], directions [K, 6]) for this tick's cached observation. None (or
             N = 1 with M = 0) skips scoring: the single finite proposal executes.
         hold: the action used when no proposal is finite (default: `hold_action(None)`).
+        later: [N, L, 7] world-frame later steps of each proposal's chunk (rows as in `proposals`), read when
+            `config.chunk_score_steps` S > 1: a candidate's reward is then the mean over itself and its parent's
+            next min(S - 1, L) steps, scored in the same batched call. None (single actions): first-action scores.
     """
     proposals = np.asarray(proposals, dtype=np.float64)
     if proposals.ndim != 2 or proposals.shape[1] != ACTION_DIM or proposals.shape[0] < 1:
@@ -134,10 +138,20 @@ def rover_select(
         parents = np.concatenate([idx, idx[exp_parent]])
     timings["expand"] += time.perf_counter() - t
 
+    steps = _later_steps(later, idx, config.chunk_score_steps)  # [n, L, 7], L = 0 without chunk scoring
+    broken = ~np.all(np.isfinite(steps), axis=(1, 2))  # a chunk with a NaN/inf step is never chosen, nor sent
+    steps[broken] = 0.0
     t = time.perf_counter()
-    rewards, dirs = _score(score_fn, cands)  # all N + M in one batched call
+    rewards, dirs = _score(score_fn, np.concatenate([cands, steps.reshape(-1, ACTION_DIM)]))  # one batched call
     calls += 1
     timings["score"] += time.perf_counter() - t
+    k = cands.shape[0]
+    if steps.shape[1] > 0:
+        local = np.searchsorted(idx, parents)  # each candidate's row among the finite proposals
+        later_sum = rewards[k:].reshape(steps.shape[:2]).sum(axis=1)
+        later_sum[broken] = np.nan
+        rewards = (rewards[:k] + later_sum[local]) / (1 + steps.shape[1])
+    rewards, dirs = rewards[:k], dirs[:k]
     chosen, fallback = select_best(rewards, first_proposal=0)
 
     if fallback != FALLBACK_FIRST_PROPOSAL and M > 0 and config.refine_rounds > 0:
@@ -151,6 +165,19 @@ def rover_select(
         chosen=chosen, chosen_parent=int(parents[chosen]), fallback=fallback, nonfinite_proposals=n_bad,
         bad_directions=bad_dirs, clipped=n_clipped + c, score_calls=calls, timings=timings,
     )
+
+
+def _later_steps(later: np.ndarray | None, idx: np.ndarray, chunk_score_steps: int) -> np.ndarray:
+    """The finite proposals' next `chunk_score_steps - 1` chunk steps (fewer if the chunks are shorter), pose
+    clipped as they will execute; [n, 0, 7] when chunk scoring is off or there are no later steps."""
+    if chunk_score_steps <= 1 or later is None:
+        return np.zeros((idx.size, 0, ACTION_DIM))
+    later = np.asarray(later, dtype=np.float64)
+    if later.ndim != 3 or later.shape[2] != ACTION_DIM or later.shape[0] <= int(idx.max()):
+        raise ValueError(f"later must have shape [N, L, {ACTION_DIM}] with a row per proposal, got {later.shape}")
+    steps = later[idx, : chunk_score_steps - 1]
+    n, L = steps.shape[:2]
+    return clip_pose(steps.reshape(-1, ACTION_DIM))[0].reshape(n, L, ACTION_DIM)
 
 
 def clip_pose(candidates: np.ndarray) -> tuple[np.ndarray, int]:

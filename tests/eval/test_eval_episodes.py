@@ -95,6 +95,17 @@ def test_cli_builds_the_config():
     assert cfg.tasks == ("push_button/seen", "push_button/unseen_position", "stack_bowls/seen")
     assert cfg.budgets == [(2, 6), (8, 24)] and cfg.seed_list == [50000, 50001, 50002]
     assert len(config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--out", "x"])).tasks) == 7
+    cs = config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--chunk-score-steps", "4",
+                                                     "--out", "x"]))
+    from rover_drake.eval.runner import loop_settings
+    from rover_drake.rollout.settings import tts_config
+
+    assert cs.chunk_score_steps == 4 and cfg.chunk_score_steps == 1
+    rover = loop_settings(cs, "rover_dg", "pick_place", "seen", 8, 24, 0.1)
+    assert tts_config(rover).chunk_score_steps == 4
+    with pytest.raises(ValueError, match="chunk_score_steps"):
+        config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--chunk-score-steps", "0",
+                                                    "--out", "x"]))
 
 
 class _Learned:

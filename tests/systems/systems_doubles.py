@@ -126,14 +126,14 @@ class OraclePrm:
 
 
 def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), inner_period=None, selector_n=None,
-          **sel_kwargs):
+          chunk_score_steps=1, **sel_kwargs):
     """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector).
     `selector_n` gives the selector's TtsConfig another N than the PolicySystem draws (a mis-wired loop)."""
     b = DiagramBuilder()
     st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
     obs = b.AddNamedSystem("observation", ObservationSystem())
     pol = b.AddNamedSystem("policy", PolicySystem(policy, num_proposals=N, seed=seed))
-    config = TtsConfig(num_proposals=selector_n or N, num_expansions=M, mode=mode)
+    config = TtsConfig(num_proposals=selector_n or N, num_expansions=M, mode=mode, chunk_score_steps=chunk_score_steps)
     sel = b.AddNamedSystem("selector", RoVerSelector(config, seed=seed, **sel_kwargs))
     for cam in ("overhead", "wrist"):
         b.Connect(st.GetOutputPort(f"{cam}.rgb_image"), obs.GetInputPort(cam))

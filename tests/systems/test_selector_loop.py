@@ -177,6 +177,29 @@ def test_chunked_policy_executes_the_chosen_chunk():
     assert np.array_equal(st.log[4][1], _in_range(chunk[1])) and np.array_equal(st.log[5][1], _in_range(chunk[2]))
 
 
+class TwoChunkPolicy(TargetPolicy):
+    """Chunk 0 starts exactly at the expert's action and then leaves it; chunk 1 starts a little off and stays on."""
+
+    def predict_action(self, obs, n, rng):
+        a = np.repeat(self.expert(obs)[None, None], n, 0).repeat(3, 1)
+        a[0, 1:, :3] = -a[0, 1:, :3]
+        a[1:, 0, :3] += 0.1
+        self.calls.append((obs["time"], a.copy(), self.expert(obs)))
+        return a
+
+
+@pytest.mark.parametrize("steps, parent", [(1, 0), (3, 1)])
+def test_chunk_scoring_judges_each_proposal_by_its_chunk_steps(steps, parent):
+    pol = TwoChunkPolicy(chunk_length=3)
+    prm = OraclePrm(pol)
+    d, st, _, _, sel = build(pol, prm, N=2, M=0, chunk_score_steps=steps)
+    sim = simulate(d, 0.25)
+    assert prm.score_batches == [2 + 2 * (steps - 1)]  # the first actions and each chunk's later steps, one call
+    assert _diag(sim, sel).chosen_parent == parent
+    chunk = pol.calls[0][1][parent]
+    assert np.array_equal(st.log[1][1], _in_range(chunk[1])) and np.array_equal(st.log[2][1], _in_range(chunk[2]))
+
+
 def test_chunked_policy_reselects_every_step_when_asked():
     pol = TargetPolicy(chunk_length=3)
     d, st, _, _, _ = build(pol, OraclePrm(pol), N=4, M=8, reselect_every_step=True)

@@ -28,10 +28,15 @@ def cases(draw):
     proposals = np.array(draw(wild_rows(n)), dtype=np.float64)
     config = TtsConfig(num_proposals=n, num_expansions=m, mode=mode, alpha=draw(st.floats(0, math.pi)),
                        expansion_sigma=draw(st.sampled_from([0.0, 0.1, 1.0, 1e6])),
-                       refine_rounds=draw(st.integers(0, 2)), clip=draw(st.booleans()))
+                       refine_rounds=(rounds := draw(st.integers(0, 2))), clip=draw(st.booleans()),
+                       chunk_score_steps=1 if rounds else draw(st.integers(1, 3)))
     reward_kind = draw(st.sampled_from(["wild", "finite", "nan", "constant"]))
     dir_kind = draw(st.sampled_from(["wild", "unit", "zero", "nan", "huge"]))
-    return proposals, config, reward_kind, dir_kind, draw(st.integers(0, 2**31))
+    later = None  # the chunks' later steps, wild too (chunk scoring reads them)
+    if draw(st.booleans()):
+        steps = draw(st.integers(1, 2))
+        later = np.array(draw(st.lists(wild_rows(steps), min_size=n, max_size=n)), dtype=np.float64)
+    return proposals, config, reward_kind, dir_kind, draw(st.integers(0, 2**31)), later
 
 
 def make_score(kind, dir_kind, seed):
@@ -66,10 +71,10 @@ def make_score(kind, dir_kind, seed):
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cases())
 def test_the_executed_action_is_always_finite_and_in_range(case):
-    proposals, config, reward_kind, dir_kind, seed = case
+    proposals, config, reward_kind, dir_kind, seed, later = case
     with np.errstate(all="ignore"):
         res = rover_select(proposals, make_score(reward_kind, dir_kind, seed), config,
-                           np.random.default_rng(seed))
+                           np.random.default_rng(seed), later=later)
     a = res.action
     assert a.shape == (7,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0), (a, res.fallback)
     if np.any(np.all(np.isfinite(proposals), axis=1)):
@@ -141,10 +146,12 @@ def test_the_selector_system_never_outputs_a_bad_action(case, chunk, frame):
     from rover_drake.systems import RoVerSelector
     from rover_drake.systems.values import PrmHandle, Proposals
 
-    proposals, config, reward_kind, dir_kind, seed = case
+    proposals, config, reward_kind, dir_kind, seed, later = case
     sel = RoVerSelector(config)
     ctx = sel.CreateDefaultContext()
     actions = np.repeat(proposals[:, None, :], chunk, axis=1)
+    if later is not None and chunk > 1:
+        actions[:, 1:] = later[:, :1] if later.shape[1] < chunk - 1 else later[:, : chunk - 1]
     sel.GetInputPort("proposals").FixValue(ctx, Proposals(actions=actions, frame=frame, chunk_length=chunk))
     sel.GetInputPort("prm").FixValue(ctx, PrmHandle(prm=_FuzzPrm(make_score(reward_kind, dir_kind, seed))))
     sel.GetInputPort("state").FixValue(ctx, np.array([0.5, 0.0, 0.3, 0.3, -0.2, 1.0, 1.0, 0.0]))

@@ -143,3 +143,67 @@ def test_config_validation():
         TtsConfig(num_proposals=0)
     with pytest.raises(ValueError, match="alpha"):
         TtsConfig(alpha=math.inf)
+
+
+def _chunks():
+    """Proposal 0: first step on the target, later steps far; proposal 1: first step off by 0.2, later steps on."""
+    target = np.r_[0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 1.0]
+    chunks = np.repeat(target[None, None], 2, 0).repeat(4, 1)
+    chunks[0, 1:, :3] -= 0.8
+    chunks[1, 0, 0] += 0.2
+    return target, chunks
+
+
+def test_chunk_score_is_the_mean_reward_over_the_chunk_steps():
+    target, chunks = _chunks()
+    oracle = OracleScore(target)
+    cfg = TtsConfig(num_proposals=2, num_expansions=0, chunk_score_steps=4)
+    res = rover_select(chunks[:, 0], oracle, cfg, np.random.default_rng(0), later=chunks[:, 1:])
+    assert oracle.batches == [2 + 2 * 3]
+    expected = -np.linalg.norm(chunks[..., :6] - target[:6], axis=2).mean(axis=1)
+    assert np.allclose(res.rewards, expected) and res.chosen_parent == 1
+    first_only = rover_select(chunks[:, 0], oracle, TtsConfig(num_proposals=2, num_expansions=0),
+                              np.random.default_rng(0), later=chunks[:, 1:])
+    assert first_only.chosen_parent == 0
+    # Shorter chunks than S: the steps there are; expansions inherit their parent's later steps.
+    two = rover_select(chunks[:, 0], OracleScore(target), cfg, np.random.default_rng(0), later=chunks[:, 1:2])
+    assert np.allclose(two.rewards, -np.linalg.norm(chunks[:, :2, :6] - target[:6], axis=2).mean(axis=1))
+    dg = rover_select(chunks[:, 0], OracleScore(target), TtsConfig(num_proposals=2, num_expansions=6,
+                      chunk_score_steps=4), np.random.default_rng(0), later=chunks[:, 1:])
+    later_sum = -np.linalg.norm(chunks[:, 1:, :6] - target[:6], axis=2).sum(axis=1)
+    own = -np.linalg.norm(dg.candidates[:, :6] - target[:6], axis=1)
+    assert np.allclose(dg.rewards, (own + later_sum[dg.parents]) / 4)
+
+
+def test_chunk_score_with_one_step_is_the_first_action_score_bitwise():
+    target, chunks = _chunks()
+    a = rover_select(chunks[:, 0], OracleScore(target), TtsConfig(num_proposals=2, num_expansions=6),
+                     np.random.default_rng(3), later=chunks[:, 1:])
+    b = rover_select(chunks[:, 0], OracleScore(target), TtsConfig(num_proposals=2, num_expansions=6),
+                     np.random.default_rng(3))
+    assert np.array_equal(a.candidates, b.candidates) and np.array_equal(a.rewards, b.rewards)
+
+
+def test_chunk_score_a_nonfinite_later_step_rules_out_its_chunk():
+    target, chunks = _chunks()
+    chunks[1, 2, 3] = np.nan
+    oracle = OracleScore(target)
+
+    def finite_only(actions):  # a PRM that refuses NaN input, as RoVerPrm does
+        assert np.all(np.isfinite(actions)), "a NaN step was sent to the PRM"
+        return oracle(actions)
+
+    res = rover_select(chunks[:, 0], finite_only, TtsConfig(num_proposals=2, num_expansions=0,
+                       chunk_score_steps=4), np.random.default_rng(0), later=chunks[:, 1:])
+    assert res.chosen_parent == 0 and res.fallback == FALLBACK_BEST_FINITE and np.all(np.isfinite(res.action))
+
+
+def test_chunk_score_checks():
+    target, chunks = _chunks()
+    with pytest.raises(ValueError, match="chunk_score_steps"):
+        TtsConfig(chunk_score_steps=0)
+    with pytest.raises(ValueError, match="refine_rounds"):
+        TtsConfig(chunk_score_steps=2, refine_rounds=1)
+    with pytest.raises(ValueError, match=r"later must have shape \[N, L, 7\]"):
+        rover_select(chunks[:, 0], OracleScore(target), TtsConfig(num_proposals=2, num_expansions=0,
+                     chunk_score_steps=2), np.random.default_rng(0), later=chunks[:1, 1:])
