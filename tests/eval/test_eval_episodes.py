@@ -60,6 +60,14 @@ def test_a_torn_line_is_rerun_and_a_changed_setting_refused(run_dir, tiny_prm_di
     assert len(evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)) == 5
     with pytest.raises(ValueError, match="pose_noise"):
         evaluate(_config(tiny_prm_dir, pose_noise=0.5), out, progress=False)
+    with pytest.raises(ValueError, match="chunk_score_steps"):
+        evaluate(_config(tiny_prm_dir, chunk_score_steps=2), out, progress=False)
+    # a folder written before chunk scoring existed ran first-action scores: it resumes under the default
+    cfg_path = out / "config.json"
+    old = json.loads(cfg_path.read_text())
+    del old["chunk_score_steps"]
+    cfg_path.write_text(json.dumps(old))
+    assert len(evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)) == 5
 
 
 def test_a_prm_replaced_under_the_same_path_is_refused_for_prm_methods_only(tmp_path, tiny_prm_dir):
