@@ -37,7 +37,7 @@ PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
 # keys added to EvalConfig later: a results folder written before them ran with these values
 # what folders written before a setting existed ran: every PRM scored in fp32, candidates by their first action
-DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1}
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None}
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -94,6 +94,7 @@ class EvalConfig:
     expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
     prm: str | None = None
     max_steps: int | None = None
+    prm_score: str | None = None  # what the PRM ranks by: None as trained, "head" the reward head alone
     dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
 
     def __post_init__(self) -> None:
@@ -122,6 +123,8 @@ class EvalConfig:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if self.prm_score not in (None, "head", "estimate"):
+            raise ValueError(f'prm_score must be None (as trained), "head" or "estimate", got {self.prm_score!r}')
         if int(self.chunk_score_steps) != self.chunk_score_steps or self.chunk_score_steps < 1:
             raise ValueError(f"chunk_score_steps must be an integer >= 1, got {self.chunk_score_steps!r}")
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
@@ -178,11 +181,11 @@ def load_results(path: Path) -> list[dict]:
 
 
 @functools.lru_cache(maxsize=2)
-def _prm_for(folder: str | None, dtype: str = "auto"):
-    """One loaded PRM per checkpoint, dtype and process (it keeps no episode state)."""
+def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None):
+    """One loaded PRM per checkpoint, dtype, score form and process (it keeps no episode state)."""
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
-    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype))
+    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score))
 
 
 def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
@@ -216,7 +219,8 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
-                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype, chunk_score_steps=cfg.chunk_score_steps)
+                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype, chunk_score_steps=cfg.chunk_score_steps,
+                        prm_score=cfg.prm_score if method in PRM_METHODS else None)
 
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
@@ -224,7 +228,7 @@ def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
 
     if method in PRM_METHODS:
-        return _prm_for(cfg.prm, cfg.dtype)
+        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score)
     if method == "oracle":
         return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
     if method == "consensus":
@@ -435,6 +439,8 @@ def add_arguments(p) -> None:
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
+    p.add_argument("--prm-score", choices=("head", "estimate"), default=None,
+                   help="what the PRM ranks by (default: as trained); head: its reward head alone")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
     p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",
                    help="PRM scoring dtype (auto: bf16 only where the CPU has it natively or on CUDA, else fp32); "
@@ -453,7 +459,8 @@ def config_from_args(args) -> EvalConfig:
                       M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                       pose_noise=args.pose_noise,
-                      alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, expansion_sigma=args.expansion_sigma, prm=args.prm,
+                      alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, prm_score=args.prm_score,
+                      expansion_sigma=args.expansion_sigma, prm=args.prm,
                       max_steps=args.max_steps, dtype=args.dtype)
 
 

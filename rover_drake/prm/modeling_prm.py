@@ -202,6 +202,7 @@ class RoVerPrm(nn.Module):
         self._text_cache: dict = {}
         self._twin_cache: dict = {}
         self.set_dtype(dtype)
+        self.set_score_form(None)
         self.to(device if device is not None else default_device())
 
     @staticmethod
@@ -217,6 +218,17 @@ class RoVerPrm(nn.Module):
     @property
     def device(self) -> torch.device:
         return self.wpe.weight.device
+
+    def set_score_form(self, form: str | None) -> None:
+        """What `score` ranks by: None (as trained: the config's reward_form), "head" (the reward head alone, the
+        paper's reward; on an "estimate" model this drops the distance to the expert-pose estimate), or "estimate"
+        (the head plus that distance; needs a model trained with reward_form "estimate")."""
+        if form not in (None, "head", "estimate"):
+            raise ValueError(f'score form must be None (as trained), "head" or "estimate", got {form!r}')
+        if form == "estimate" and self.estimate_log_tau is None:
+            raise ValueError('score form "estimate" needs a PRM trained with reward_form "estimate"; this one '
+                             f'has reward_form {self.config.reward_form!r}')
+        self.score_form = form
 
     def set_dtype(self, dtype: str | torch.dtype) -> None:
         """The default scoring dtype ("auto", "fp32", "bf16" or a torch dtype); bad names raise ValueError now."""
@@ -534,7 +546,7 @@ class RoVerPrm(nn.Module):
             rewards.append(r)
             dirs.append(d)
         rewards, dirs = torch.cat(rewards), torch.cat(dirs)
-        if self.estimate_log_tau is not None:
+        if self.estimate_log_tau is not None and self.score_form != "head":
             rewards = rewards + self._estimate_reward(a[:, :POSE_DIM], cache.expert)
         if not (torch.isfinite(rewards).all() and torch.isfinite(dirs).all()):
             # a NaN score would make the selector's argmax arbitrary: never let it reach the robot

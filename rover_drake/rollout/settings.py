@@ -40,6 +40,8 @@ class LoopSettings:
         privileged: carry the privileged observation (scene, object poses) in `obs["privileged"]` even for a
             learned policy, which ignores it; the evaluation's oracle and ranking statistics read the scripted
             expert's action from it.
+        prm_score: what the PRM ranks by (`RoVerPrm.set_score_form`): None as trained, "head" the reward head
+            alone (drops an "estimate" model's distance to its expert-pose regression).
         prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
             elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
     """
@@ -63,6 +65,7 @@ class LoopSettings:
     cameras: bool = True
     privileged: bool = False
     prm_dtype: str = "auto"
+    prm_score: str | None = None
 
     def __post_init__(self) -> None:
         from rover_drake.prm.precision import check_dtype_name
@@ -153,6 +156,7 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
     else:
         prm, what = default_prm(device=device)
     prm.set_dtype(settings.prm_dtype)
+    prm.set_score_form(settings.prm_score)
     return prm, what
 
 

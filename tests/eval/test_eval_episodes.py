@@ -111,6 +111,11 @@ def test_cli_builds_the_config():
     assert cs.chunk_score_steps == 4 and cfg.chunk_score_steps == 1
     rover = loop_settings(cs, "rover_dg", "pick_place", "seen", 8, 24, 0.1)
     assert tts_config(rover).chunk_score_steps == 4
+    head = config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--prm-score", "head",
+                                                       "--out", "x"]))
+    assert head.prm_score == "head" and cfg.prm_score is None
+    assert loop_settings(head, "rover_dg", "pick_place", "seen", 8, 24, 0.1).prm_score == "head"
+    assert loop_settings(head, "oracle", "pick_place", "seen", 8, 24, 0.1).prm_score is None
     with pytest.raises(ValueError, match="chunk_score_steps"):
         config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--chunk-score-steps", "0",
                                                     "--out", "x"]))
@@ -148,3 +153,11 @@ def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir):
     for m in ("base", "oracle"):
         assert (tmp_path / f"video_{m}.mp4").stat().st_size > 1000
     assert json.loads((tmp_path / "videos.json").read_text())["task"] == "pick_place"
+
+
+def test_the_prm_score_form_reaches_the_loaded_prm(tiny_prm_dir):
+    from rover_drake.rollout.settings import LoopSettings, make_prm
+
+    prm, _ = make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir), prm_score="head"))
+    assert prm.score_form == "head"
+    assert make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir)))[0].score_form is None

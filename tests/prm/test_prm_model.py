@@ -203,5 +203,16 @@ def test_estimate_reward_form_scores_by_distance_to_the_expert_estimate(tiny_con
     tau = math.exp(float(model.estimate_log_tau))
     expected = r_head - ((acts[:, :6] - cache.expert) ** 2).sum(-1) / (2 * tau ** 2)
     torch.testing.assert_close(r, expected, atol=1e-4, rtol=1e-5)
+    # score form "head" at test time: the same model ranks by its reward head alone, directions unchanged
+    model.set_score_form("head")
+    r_h, d_h = model.score(cache, acts)
+    torch.testing.assert_close(r_h, r_head, atol=1e-5, rtol=0)
+    torch.testing.assert_close(d_h, d, atol=0, rtol=0)
+    model.set_score_form(None)
+    torch.testing.assert_close(model.score(cache, acts)[0], r, atol=0, rtol=0)
+    with pytest.raises(ValueError, match='score form "estimate" needs a PRM trained with reward_form "estimate"'):
+        head_only.set_score_form("estimate")
+    with pytest.raises(ValueError, match="score form must be"):
+        model.set_score_form("expert")
     with pytest.raises(ValueError, match='reward_form must be "head" or "estimate"'):
         PrmConfig.preset("tiny", reward_form="argmin")
