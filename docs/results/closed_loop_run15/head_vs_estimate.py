@@ -1,9 +1,9 @@
 """How much of the PRM's reward is its estimate term? RoVer-DG at M = 0 on the shipped DP and PRM; per episode it
 prints the mean, over selection ticks, of the spread (std across the tick's candidates) of the reward head and of
-the estimate term -|a - e|^2 / (2 tau^2) (e: the PRM's regression of the expert's pose action). The loop here
-ranks by the head alone, so the episode's outcome is not RoVer's.
+the estimate term -|a - e|^2 / (2 tau^2) (e: the PRM's regression of the expert's pose action). The loop ranks
+by the head alone: RoVer-DG at M = 0 with `--prm-score head`, run here before the eval option existed.
 
-    python head_vs_estimate.py pick_place 50104 out.json
+    python head_vs_estimate.py pick_place 50100,50101,...,50119 head_vs_estimate_pp_m0.json
 """
 import json, sys
 import numpy as np
