@@ -123,10 +123,11 @@ class EvalConfig:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
-        if self.prm_score not in (None, "head", "estimate"):
-            raise ValueError(f'prm_score must be None (as trained), "head" or "estimate", got {self.prm_score!r}')
-        if int(self.chunk_score_steps) != self.chunk_score_steps or self.chunk_score_steps < 1:
-            raise ValueError(f"chunk_score_steps must be an integer >= 1, got {self.chunk_score_steps!r}")
+        from rover_drake.prm.configuration_prm import check_score_form
+        from rover_drake.tts import TtsConfig
+
+        check_score_form(self.prm_score)
+        TtsConfig(chunk_score_steps=self.chunk_score_steps)  # its checks, before any worker starts
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
             raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
                              f"{self.action_steps!r} with policy {self.policy!r}")
@@ -415,6 +416,8 @@ def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float) 
 
 
 def add_arguments(p) -> None:
+    from rover_drake.prm.configuration_prm import REWARD_FORMS
+
     p.add_argument("--tasks", nargs="+", default=None,
                    help="task or task/condition names (default: all seven task-conditions)")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
@@ -439,7 +442,7 @@ def add_arguments(p) -> None:
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
-    p.add_argument("--prm-score", choices=("head", "estimate"), default=None,
+    p.add_argument("--prm-score", choices=REWARD_FORMS, default=None,
                    help="what the PRM ranks by (default: as trained); head: its reward head alone")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
     p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",

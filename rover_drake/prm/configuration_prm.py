@@ -9,6 +9,15 @@ from typing import Any
 from rover_drake.checkpoints import JsonConfig
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, POSE_DIM, STATE_DIM  # noqa: F401  (re-exported)
 
+REWARD_FORMS = ("head", "estimate")  # PrmConfig.reward_form; also what a trained model may score by at test time
+
+
+def check_score_form(form: str | None) -> str | None:
+    """A test-time score form: None (as trained) or one of REWARD_FORMS; anything else raises ValueError."""
+    if form is not None and form not in REWARD_FORMS:
+        raise ValueError(f"score form must be None (as trained) or one of {REWARD_FORMS}, got {form!r}")
+    return form
+
 
 @dataclass
 class PrmConfig(JsonConfig):
@@ -129,7 +138,7 @@ class PrmConfig(JsonConfig):
         if self.perception == "dp" and not self.perception_config:
             raise ValueError('PrmConfig.perception = "dp" needs perception_config (the Diffusion Policy\'s config); '
                              "train-prm --perception-checkpoint DP_FOLDER fills it")
-        if self.reward_form not in ("head", "estimate"):
+        if self.reward_form not in REWARD_FORMS:
             raise ValueError(f'PrmConfig.reward_form must be "head" or "estimate", got {self.reward_form!r}')
         if not self.lambda_expert >= 0:
             raise ValueError(f"PrmConfig.lambda_expert must be >= 0, got {self.lambda_expert}")

@@ -26,7 +26,7 @@ from torch import nn
 
 from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, load_weights_folder, save_tensors
 
-from .configuration_prm import CAMERAS, POSE_DIM, PrmConfig
+from .configuration_prm import CAMERAS, POSE_DIM, PrmConfig, check_score_form
 from .encoders import (IMAGE_MEAN, IMAGE_STD, ByteTokenizer, TextEncoder, VisionEncoder, freeze_module,
                        load_encoder_weights)
 from .precision import check_dtype_name, resolve_dtype
@@ -223,8 +223,7 @@ class RoVerPrm(nn.Module):
         """What `score` ranks by: None (as trained: the config's reward_form), "head" (the reward head alone, the
         paper's reward; on an "estimate" model this drops the distance to the expert-pose estimate), or "estimate"
         (the head plus that distance; needs a model trained with reward_form "estimate")."""
-        if form not in (None, "head", "estimate"):
-            raise ValueError(f'score form must be None (as trained), "head" or "estimate", got {form!r}')
+        check_score_form(form)
         if form == "estimate" and self.estimate_log_tau is None:
             raise ValueError('score form "estimate" needs a PRM trained with reward_form "estimate"; this one '
                              f'has reward_form {self.config.reward_form!r}')
