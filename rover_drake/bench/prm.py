@@ -21,7 +21,9 @@ threads (`--threads`, default `rover_drake.threads.default_threads()`): the core
 over. Worker processes (eval) use 1 thread each.
 
 `fp32_peak_fraction`: the cached fp32 scorer's matmul FLOP/s at the largest K (pre_encode excluded) over the fp32
-matmul peak (best of several 2048^3 GEMMs) measured in the same run.
+matmul peak, the two measured in turns with samples of equal length and the median of their ratios taken
+(`paired_peak_fraction`; `--paired-rounds`). `fp32_peak_fraction_vs_burst_peak` keeps the older form: the best
+scorer run over the best of ten 2048^3 GEMMs, which on a host whose speed swings reads low.
 """
 
 from __future__ import annotations
@@ -63,6 +65,32 @@ def matmul_peak_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeat
     return 2.0 * n ** 3 / best / 1e9
 
 
+def paired_peak_fraction(work: Callable[[], Any], flops: float, rounds: int = 7, n: int = 2048) -> dict[str, Any]:
+    """FLOP/s of `work` (which does `flops` of matmul work) over the fp32 matmul peak, the two measured in turns.
+
+    Each round times one peak sample, back-to-back n^3 GEMMs lasting about as long as one `work` call, then one
+    `work` call; the fraction is the median over rounds of the two rates' ratio. On a shared host whose speed
+    swings from second to second (here 53-92 GFLOP/s for one 2048^3 GEMM within 12 s), a peak taken as the best
+    of a few 0.2 s GEMMs against a seconds-long scorer run compares a quiet moment with an average one; pairing
+    equal-length samples cancels the host's drift. `work` runs once first as a warm-up."""
+    if rounds < 1 or flops <= 0:
+        raise ValueError(f"rounds must be >= 1 and flops > 0, got rounds={rounds}, flops={flops}")
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    out = torch.empty(n, n)
+    gemm = 2.0 * n ** 3
+    work()
+    reps = max(1, round(flops / gemm))  # the peak sample does as much work as one `work` call
+    torch.mm(a, b, out=out)
+    peaks, rates = [], []
+    for _ in range(rounds):
+        t = _timed(lambda: [torch.mm(a, b, out=out) for _ in range(reps)])
+        peaks.append(reps * gemm / t / 1e9)
+        rates.append(flops / _timed(work) / 1e9)
+    ratios = np.asarray(rates) / np.asarray(peaks)
+    return {"fraction": float(np.median(ratios)), "fraction_range": [float(ratios.min()), float(ratios.max())],
+            "work_gflops": rates, "peak_gflops": peaks, "rounds": rounds, "gemm_n": n, "gemms_per_peak_sample": reps}
+
+
 def _timed(fn: Callable[[], Any]) -> float:
     t0 = time.perf_counter()
     fn()
@@ -90,7 +118,7 @@ def random_observation(cfg: PrmConfig, seed: int = 0) -> dict:
 def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100, 1000, 10000),
                   threads: int | None = None, dtype: str = "auto", no_cache_max: int = 10,
                   feature_cache_max: int = 1000, repeats: int = 3, chunk_size: int = 512, device: str | None = None,
-                  seed: int = 0, progress: bool = True) -> dict[str, Any]:
+                  seed: int = 0, progress: bool = True, paired_rounds: int = 7) -> dict[str, Any]:
     """Measure the three scoring paths; returns the JSON-ready report (see module docstring).
     `threads` None: `default_threads()`, the cores actually free."""
     if threads is None:
@@ -167,6 +195,11 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
         lambda: model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32), repeats)
     achieved32 = cached_flops_per_candidate(cfg) * kmax / score32_s / 1e9
     peak = max(peak, matmul_peak_gflops())  # again at the end: the best of both, so the fraction is not flattered
+    paired = paired_peak_fraction(
+        lambda: model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32),
+        cached_flops_per_candidate(cfg) * kmax, rounds=paired_rounds)
+    say(f"  cached fp32 scorer at K={kmax}: {paired['fraction']:.2f} of the fp32 matmul peak (median of "
+        f"{paired_rounds} paired rounds, range {paired['fraction_range'][0]:.2f}-{paired['fraction_range'][1]:.2f})")
     # agreement of the fast path with fp32 (scores of random-init weights; ranking is what selection uses)
     r32, _ = model.score(model.pre_encode(obs), all_actions[:1000], dtype=torch.float32)
     rf, _ = model.score(cache, all_actions[:1000], dtype=fast)
@@ -179,7 +212,9 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
         "fp32_score_only_s_at_max_k": score32_s, "fp32_achieved_gflops": achieved32,
         "fp32_ms_per_candidate_score_only": 1e3 * score32_s / kmax,
         "fp32_floor_ms_per_candidate": 1e3 * cached_flops_per_candidate(cfg) / (peak * 1e9),
-        "fp32_peak_fraction": achieved32 / peak,
+        "fp32_peak_fraction": paired["fraction"], "fp32_peak_fraction_range": paired["fraction_range"],
+        "fp32_peak_fraction_paired": paired,
+        "fp32_peak_fraction_vs_burst_peak": achieved32 / peak,
         "cached_mflop_per_candidate": cached_flops_per_candidate(cfg) / 1e6,
         "pre_encode_fp32_s": enc_s, "pre_encode_s": enc_fast_s, "score_only_s_at_max_k": score_s, "chunk_size": chunk_size,
         "parameters_total": model.num_parameters(), "parameters_trainable": model.num_parameters(True),
@@ -210,11 +245,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--chunk-size", type=int, default=512, help="candidates per batched scoring call")
     parser.add_argument("--device", default=None)
+    parser.add_argument("--paired-rounds", type=int, default=7,
+                        help="rounds of (peak sample, scorer run) behind fp32_peak_fraction")
 
 
 def run(args: argparse.Namespace) -> int:
     report = benchmark_prm(args.preset, tuple(args.candidates), args.threads, args.dtype, args.no_cache_max,
-                           args.feature_cache_max, args.repeats, args.chunk_size, args.device)
+                           args.feature_cache_max, args.repeats, args.chunk_size, args.device,
+                           paired_rounds=args.paired_rounds)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1) + "\n")
