@@ -133,6 +133,11 @@ class Task:
     def _sample(self, rng: np.random.Generator, seed: int, condition: str) -> Scene:
         raise NotImplementedError
 
+    def counterfactual(self, scene: Scene) -> tuple[str, str] | None:
+        """The scene's instruction rewritten to name another of its objects, and that object's name: the same
+        first frame under other words, for grounding losses. None where the task has no such rewrite."""
+        return None
+
     # -- Drake glue -----------------------------------------------------------------------------------------
     def add_to_scenario(self, scenario, scene: Scene):
         """Appends the scene's objects to `scenario.directives` (in place) and returns the scenario."""

@@ -75,10 +75,25 @@ class PickPlace(Task):
             objects.append(SceneObject(f"square_{i}", "target", "square", color, catalog.target_url(color),
                                        (float(xy[2 + i][0]), float(xy[2 + i][1]), TABLE_TOP_Z), 0.0, fixed=True))
         block, square = objects[0], objects[2 + int(rng.integers(2))]
-        words = f"{block.color} {catalog.SHAPE_WORDS[block.shape]}"
+        words = self.block_words(block)
         instruction = str(rng.choice(TEMPLATES)).format(block=words, square=square.color)
         return Scene(self.name, condition, seed, tuple(objects), {"object": block.name, "place": square.name},
                      instruction)
+
+    def counterfactual(self, scene: Scene) -> tuple[str, str] | None:
+        """The same instruction naming the other block (the two always differ in colour), e.g. "put the red cube
+        in the blue square" -> "put the green block in the blue square"; the place is unchanged."""
+        named = scene.object(scene.target["object"])
+        others = [o for o in scene.objects if o.kind == "block" and o.name != named.name]
+        words = self.block_words(named)
+        if len(others) != 1 or words not in scene.instruction:
+            return None
+        return scene.instruction.replace(words, self.block_words(others[0]), 1), others[0].name
+
+    @staticmethod
+    def block_words(obj: SceneObject) -> str:
+        """How instructions name a block: its colour and shape word ("red cube", "blue hexagonal block")."""
+        return f"{obj.color} {catalog.SHAPE_WORDS[obj.shape]}"
 
     # -- predicates -----------------------------------------------------------------------------------------
     @staticmethod

@@ -13,6 +13,7 @@ from rover_drake.policies.diffusion.modeling_diffusion import prepare_images, ra
 from rover_drake.policies.diffusion.policy_diffusion import finite_clipped
 from rover_drake.policies.diffusion.train import train_policy, validation_loss, window_data_from_arrays
 from rover_drake.checkpoints import CheckpointError
+from rover_drake.tasks import get_task
 
 torch.set_num_threads(1)
 L = 10  # ticks per synthetic episode
@@ -497,6 +498,55 @@ def test_grounding_loss_is_added_logged_and_learned():
         train_policy(config, bare, bare, progress=False, device="cpu")
     with pytest.raises(ValueError, match="needs image_film"):
         DiffusionConfig.preset("tiny", grounding_weight=1.0)
+
+
+def test_counterfactual_grounding_teaches_the_head_the_other_words():
+    """With grounding_counterfactual every first frame is also trained under the rewritten instruction, with the
+    other object's targets: the head learns targets that only those words carry, and a run without it does not."""
+    from rover_drake.policies.diffusion.train import counterfactual_targets
+
+    eps = synthetic_episodes(2)
+    for e, ep in enumerate(eps):
+        ep["grounding"] = np.float32([0.5, -0.5, 1.0 - 2 * e, 0.3])
+        ep["counterfactual"] = (f"now do the other number {e}", np.float32([-1.5 + 3 * e, 1.5, 1.0 - 2 * e, 0.3]))
+    eps[1]["counterfactual"] = None  # an episode without one (push_button, stack_bowls) is skipped
+    common = dict(epochs=6, batch_size=16, image_film=True, grounding_weight=2.0, start_window_fraction=0.5)
+    config = DiffusionConfig.preset("tiny", grounding_counterfactual=True, **common)
+    data = window_data_from_arrays(eps, config)
+    firsts = data.first_windows()
+    keep, texts, targets = data.counterfactual_batch(np.arange(len(data)))
+    assert keep.tolist() == [firsts[0]] and texts == ["now do the other number 0"]
+    assert targets.numpy().tolist() == [eps[0]["counterfactual"][1].tolist()]
+    assert data.counterfactual_batch(np.arange(1, len(data))) is None  # no first window of episode 0
+    assert data.subset([1, 0]).counterfactual == ["", "now do the other number 0"]
+
+    def cf_error(cfg):
+        torch.manual_seed(0)
+        result = train_policy(cfg, window_data_from_arrays(eps, cfg), data.subset([0]), progress=False, device="cpu")
+        model = result.model.eval()
+        images, state, _, _ = data.batch(firsts[:1])
+        with torch.no_grad():
+            pred = model.predict_grounding(model.encode_observations(images, state, texts))
+        return float(((pred - targets) ** 2).mean()), result.history
+
+    with_cf, rows = cf_error(config)
+    without, _ = cf_error(DiffusionConfig.preset("tiny", **common))
+    assert rows[-1]["train_counterfactual_grounding_loss"] > 0
+    assert with_cf < 0.5 * without, (with_cf, without)
+    # a real scene: the other block named, its start xy the object target, the place kept
+    scene = get_task("pick_place").sample_scene(3).to_dict()
+    text, g = counterfactual_targets("pick_place", scene)
+    other = next(o for o in scene["objects"] if o["kind"] == "block" and o["name"] != scene["target"]["object"])
+    np.testing.assert_allclose(g[:2] * 0.1 + np.array([0.46, -0.26]), other["position"][:2], atol=1e-6)
+    assert text != scene["instruction"] and counterfactual_targets("push_button", get_task("push_button")
+                                                                   .sample_scene(3).to_dict()) is None
+    with pytest.raises(ValueError, match="needs grounding_weight > 0"):
+        DiffusionConfig.preset("tiny", grounding_counterfactual=True)
+    with pytest.raises(ValueError, match="must be true or false"):
+        DiffusionConfig.preset("tiny", image_film=True, grounding_weight=1.0, grounding_counterfactual="yes")
+    bare = [dict(ep, counterfactual=None) for ep in eps]
+    with pytest.raises(ValueError, match="needs episodes with a counterfactual"):
+        train_policy(config, window_data_from_arrays(bare, config), data, progress=False, device="cpu")
 
 
 def test_overhead_crop_cuts_the_native_frame_before_the_resize():

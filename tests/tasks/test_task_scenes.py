@@ -90,6 +90,22 @@ def test_other_tasks_use_seen_colours_and_name_the_target():
                 assert scene.object(scene.target["object"]).color in scene.instruction
 
 
+@pytest.mark.parametrize("condition", ["seen", "unseen_object", "unseen_position"])
+def test_pick_place_counterfactual_names_the_other_block_and_keeps_the_square(condition):
+    task = get_task("pick_place")
+    for seed in SEEDS:
+        scene = task.sample_scene(seed, condition)
+        text, other_name = task.counterfactual(scene)
+        named, other = scene.object(scene.target["object"]), scene.object(other_name)
+        assert other.kind == "block" and other.name != named.name
+        assert f"{other.color} {catalog.SHAPE_WORDS[other.shape]}" in text
+        assert named.color not in text.replace(scene.object(scene.target["place"]).color + " square", "")
+        # only the block's words change: the rest of the sentence, the square included, is the same
+        assert text.replace(task.block_words(other), task.block_words(named), 1) == scene.instruction
+    for name in ("push_button", "stack_bowls"):
+        assert get_task(name).counterfactual(get_task(name).sample_scene(0)) is None
+
+
 def test_objects_do_not_overlap():
     for name, cond in task_conditions():
         for seed in range(20):

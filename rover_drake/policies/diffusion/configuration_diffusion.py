@@ -65,6 +65,11 @@ class DiffusionConfig(JsonConfig):
     # episode's first tick, the one tick where only the words tell which object: later, the arm's motion toward
     # it tells too (run 9, trained on every tick, located them to 2 cm overall but 10 cm at the first tick).
     # Only FiLM lets that feature depend on the words. 0: no head
+    grounding_counterfactual: bool = False  # also train the grounding head on each first frame under the
+    # instruction rewritten to name the other object (`Task.counterfactual`; pick_place only), its target that
+    # object's xy: the same pixels, so only the words can move the estimate. On 800 first frames the shipped
+    # DP's encoder, trained on grounding alone for 1200 steps, put the estimate nearer the wrong block in 11 of 200
+    # validation scenes with these pairs, 24 without, 45 before (docs/results/dp_failures/)
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)
@@ -162,6 +167,12 @@ class DiffusionConfig(JsonConfig):
         if self.grounding_weight > 0 and not self.image_film:
             raise ValueError("DiffusionConfig.grounding_weight > 0 needs image_film=true: without FiLM the overhead "
                              "feature cannot depend on the instruction, so it cannot locate the named object")
+        if not isinstance(self.grounding_counterfactual, bool):
+            raise ValueError(f"DiffusionConfig.grounding_counterfactual must be true or false, "
+                             f"got {self.grounding_counterfactual!r}")
+        if self.grounding_counterfactual and not self.grounding_weight > 0:
+            raise ValueError("DiffusionConfig.grounding_counterfactual=true needs grounding_weight > 0: it trains "
+                             "the grounding head")
         if self.text_encoder not in ("words", "bytes"):
             raise ValueError(f"DiffusionConfig.text_encoder must be 'words' or 'bytes', got {self.text_encoder!r}")
         if self.text_width % self.text_heads:

@@ -456,6 +456,13 @@ class DiffusionModel(nn.Module):
         start = (self.config.n_obs_steps - 1) * self.config.obs_feature_dim  # the current tick; overhead first
         return self.grounding(global_cond[:, start:start + self.config.image_feature_dim])
 
+    def grounding_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
+                       targets: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The grounding head's mean squared error against `targets [B, 4]` on its own batch (the observations
+        encoded afresh; augmented in training mode): the counterfactual term of `grounding_counterfactual`."""
+        cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
+        return ((self.predict_grounding(cond) - targets.to(self.device, torch.float32)) ** 2).mean()
+
     def compute_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
                      actions: torch.Tensor, generator: torch.Generator | None = None,
                      grounding: tuple[torch.Tensor, torch.Tensor] | None = None,

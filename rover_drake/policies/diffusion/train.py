@@ -63,6 +63,10 @@ class WindowData:
     sources: list[tuple[str, str]]  # (task, condition) per episode
     config: DiffusionConfig
     grounding: np.ndarray | None = None  # [E, 4] float32 per episode: named object and place xy (grounding_targets)
+    # per episode: the instruction naming another object ("" where the task has none) and that object's
+    # grounding targets (grounding_counterfactual)
+    counterfactual: list[str] | None = None
+    counterfactual_grounding: np.ndarray | None = None  # [E, 4] float32
     windows: np.ndarray = field(init=False)  # [W, 2]: (episode, first tick of the window; may be negative)
 
     def __post_init__(self) -> None:
@@ -116,6 +120,19 @@ class WindowData:
         return (torch.from_numpy(self.grounding[self.windows[idx, 0]]),
                 torch.from_numpy(self.is_first_window(idx).astype(np.float32)))
 
+    def counterfactual_batch(self, idx: Sequence[int]) -> tuple[np.ndarray, list[str], torch.Tensor] | None:
+        """Windows `idx` -> those that are first windows of an episode with a counterfactual (positions in `idx`),
+        their rewritten instructions and targets `[b, 4]`; None when there are none."""
+        if self.counterfactual is None:
+            return None
+        idx = np.asarray(idx)
+        ep = self.windows[idx, 0]
+        keep = np.flatnonzero(self.is_first_window(idx) & np.array([bool(self.counterfactual[e]) for e in ep]))
+        if not len(keep):
+            return None
+        return (keep, [self.counterfactual[e] for e in ep[keep]],
+                torch.from_numpy(self.counterfactual_grounding[ep[keep]]))
+
     def subset(self, episodes: Sequence[int]) -> "WindowData":
         episodes = list(episodes)
         rows = np.concatenate([np.arange(self.starts[e], self.starts[e] + self.lengths[e]) for e in episodes]) \
@@ -124,7 +141,9 @@ class WindowData:
         return WindowData(self.overhead[rows], self.wrist[rows], self.state[rows], self.action[rows],
                           np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) if episodes else lengths,
                           lengths, [self.instructions[e] for e in episodes], [self.sources[e] for e in episodes],
-                          self.config, None if self.grounding is None else self.grounding[episodes])
+                          self.config, None if self.grounding is None else self.grounding[episodes],
+                          None if self.counterfactual is None else [self.counterfactual[e] for e in episodes],
+                          None if self.counterfactual is None else self.counterfactual_grounding[episodes])
 
     def split_by_episode(self, val_fraction: float, seed: int = 0) -> tuple["WindowData", "WindowData"]:
         """Hold out whole episodes (at least one when there are two or more and val_fraction > 0)."""
@@ -139,7 +158,8 @@ class WindowData:
 def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: DiffusionConfig,
                             prepared: bool = False) -> WindowData:
     """Episodes given as dicts of arrays (`overhead`, `wrist` [T, H, W, 3] uint8, `state` [T, 8], `action` [T, 7])
-    plus `instruction` (and optional `task`, `condition`, and `grounding` [4]: all episodes or none).
+    plus `instruction` (and optional `task`, `condition`, and `grounding` [4]: all episodes or none; and, with
+    grounding, optional `counterfactual` = (instruction naming another object, its grounding targets [4]) or None).
     `prepared`: the images already went through `prepare_images` (as `load_demonstrations` does)."""
     if not episodes:
         raise ValueError("no episodes to train on")
@@ -152,6 +172,15 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
         grounding = np.stack([np.asarray(ep["grounding"], dtype=np.float32).reshape(4) for ep in episodes])
         if not np.all(np.isfinite(grounding)):
             raise ValueError("the demonstrations' grounding targets contain NaN or inf")
+    counterfactual = counterfactual_grounding = None
+    if any(ep.get("counterfactual") is not None for ep in episodes):
+        if grounding is None:
+            raise ValueError("counterfactual grounding targets need the episodes' grounding targets too")
+        pairs = [ep.get("counterfactual") or ("", np.zeros(4, np.float32)) for ep in episodes]
+        counterfactual = [str(text) for text, _ in pairs]
+        counterfactual_grounding = np.stack([np.asarray(g, dtype=np.float32).reshape(4) for _, g in pairs])
+        if not np.all(np.isfinite(counterfactual_grounding)):
+            raise ValueError("the counterfactual grounding targets contain NaN or inf")
     cols: dict[str, list[np.ndarray]] = {k: [] for k in ("overhead", "wrist", "state", "action")}
     lengths, instr, sources = [], [], []
     for i, ep in enumerate(episodes):
@@ -177,7 +206,7 @@ def window_data_from_arrays(episodes: Sequence[dict[str, Any]], config: Diffusio
         if not np.all(np.isfinite(arrays[k])):
             raise ValueError(f"the demonstrations' {k} contain NaN or inf")
     return WindowData(arrays["overhead"], arrays["wrist"], arrays["state"], arrays["action"], starts, lengths,
-                      instr, sources, config, grounding)
+                      instr, sources, config, grounding, counterfactual, counterfactual_grounding)
 
 
 def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, progress: bool = True) -> WindowData:
@@ -201,9 +230,24 @@ def load_demonstrations(dirs: Sequence[str | Path], config: DiffusionConfig, pro
                     raise ValueError(f"{ep.path}/meta.json has no scene, which grounding_weight > 0 needs "
                                      "(episodes written by `rover-drake collect` have one)")
                 episodes[-1]["grounding"] = grounding_targets(ep.meta["scene"])
+                if config.grounding_counterfactual:
+                    episodes[-1]["counterfactual"] = counterfactual_targets(ep.meta["task"], ep.meta["scene"])
     if not episodes:
         raise ValueError(f"no episodes found in {', '.join(map(str, dirs))}")
     return window_data_from_arrays(episodes, config, prepared=True)
+
+
+def counterfactual_targets(task: str, scene: dict) -> tuple[str, np.ndarray] | None:
+    """A recorded scene's counterfactual (`Task.counterfactual`): the instruction naming the other object and the
+    grounding targets with that object named (the place unchanged); None where the task has none."""
+    from rover_drake.tasks import get_task
+    from rover_drake.tasks.base import Scene
+
+    rewrite = get_task(task).counterfactual(Scene.from_dict(scene))
+    if rewrite is None:
+        return None
+    text, other = rewrite
+    return text, grounding_targets({**scene, "target": {**scene["target"], "object": other}})
 
 
 # ----------------------------------------------------------------------------- EMA and schedule
@@ -384,6 +428,10 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
     if config.grounding_weight > 0 and train_data.grounding is None:
         raise ValueError("grounding_weight > 0 needs grounding targets in the training data (load_demonstrations "
                          "reads them from each episode's scene)")
+    if config.grounding_counterfactual and train_data.counterfactual is None:
+        raise ValueError("grounding_counterfactual=true needs episodes with a counterfactual instruction "
+                         "(load_demonstrations makes them for pick_place scenes, window_data_from_arrays takes "
+                         "'counterfactual' per episode); these have none")
     if resume:
         if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():
             raise FileNotFoundError(f"nothing to resume: {out}/{LAST}/{TRAINER_STATE_NAME} does not exist")
@@ -437,7 +485,7 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
         order = epoch_order(config, epoch, n, bs, steps_per_epoch, train_data.first_windows())
         model.train()
         t0 = time.time()
-        loss_sum, aux_sum = 0.0, 0.0
+        loss_sum, aux_sum, cf_sum = 0.0, 0.0, 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress,
                    leave=False)
         for i in bar:
@@ -446,6 +494,13 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
             parts: dict[str, float] = {}
             loss = model.compute_loss(images, state, text, actions, generator=gen, parts=parts,
                                       grounding=train_data.grounding_batch(idx))
+            cf = train_data.counterfactual_batch(idx) if config.grounding_counterfactual else None
+            if cf is not None:  # the same first frames, the other object named, its xy the target
+                keep, cf_text, cf_target = cf
+                cf_loss = model.grounding_loss({cam: v[keep] for cam, v in images.items()}, state[keep], cf_text,
+                                               cf_target, generator=gen)
+                loss = loss + config.grounding_weight * cf_loss
+                cf_sum += float(cf_loss.detach())
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"training loss became {float(loss)} at step {step}; lower the lr")
             optimizer.zero_grad(set_to_none=True)
@@ -466,6 +521,8 @@ def train_policy(config: DiffusionConfig, train_data: WindowData, val_data: Wind
                                "epoch_s": train_s, "step_s": train_s / max(steps_per_epoch, 1)}
         if model.grounding is not None:
             row["train_grounding_loss"] = aux_sum / max(steps_per_epoch, 1)
+            if config.grounding_counterfactual:
+                row["train_counterfactual_grounding_loss"] = cf_sum / max(steps_per_epoch, 1)
             row.update(validation_grounding_cm(ema.model, val_data, bs))
         if rollout is not None and rollout_every and (epoch + 1) % rollout_every == 0:
             row.update(rollout(DiffusionPolicy(ema.model), train_data.sources))
