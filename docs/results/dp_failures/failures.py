@@ -4,7 +4,7 @@
     python docs/results/dp_failures/failures.py --summarize docs/results/dp_failures/pp_seen_val.jsonl
 
 Validation seeds only (rover_drake/tasks/README.md). One line per episode, appended as each finishes (a rerun
-skips the seeds already written). The base policy alone (its first proposal), the shipped DP, Ta from its card.
+skips the seeds already written). The base policy alone (its first proposal), the shipped DP (or `--policy-checkpoint`), Ta from its card.
 
 Classes of a failed episode, checked in this order:
   fell           a block left the table (the task's failure check)
@@ -54,15 +54,16 @@ def classify(scene, track: dict, success: bool, failed: bool) -> str:
     return "missed_square"
 
 
-def one(seed: int) -> dict:
+def one(job) -> dict:
+    seed, checkpoint = job
     import torch
 
     torch.set_num_threads(1)
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import LoopSettings, make_loop
 
-    loop, notes = make_loop(LoopSettings(task="pick_place", condition="seen", policy="dp", rover=False),
-                            scene_seed=seed)
+    loop, notes = make_loop(LoopSettings(task="pick_place", condition="seen", policy="dp", rover=False,
+                                         policy_checkpoint=checkpoint), scene_seed=seed)
     blocks = [o.name for o in loop.scene.objects if o.kind == "block"]
     track = {b: [] for b in blocks}
 
@@ -98,7 +99,9 @@ def summarize(path: Path) -> None:
     ax.bar(range(len(CLASSES)), [counts[c] for c in CLASSES], color=["tab:green"] + ["tab:red"] * 6)
     ax.set_xticks(range(len(CLASSES)), CLASSES, rotation=20)
     ax.set_ylabel("episodes")
-    ax.set_title(f"shipped DP alone, pick_place/seen, {len(rows)} validation seeds")
+    shipped = all(r["policy"].rstrip(" )").split(" (")[0].endswith("models/checkpoints/dp") for r in rows)
+    ax.set_title(f"{'shipped DP' if shipped else 'DP ' + Path(rows[0]['policy'].split(' (')[0]).name} alone, "
+                 f"pick_place/seen, {len(rows)} validation seeds")
     fig.tight_layout()
     fig.savefig(path.with_suffix(".png"), dpi=100)
 
@@ -108,6 +111,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs=2, help="first and last seed, inclusive")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--policy-checkpoint", default=None, help="a DP checkpoint folder (default: the shipped one)")
     ap.add_argument("--summarize", type=Path, help="count the classes of a finished file and plot them")
     a = ap.parse_args()
     if a.summarize:
@@ -121,7 +125,7 @@ def main() -> None:
     todo = [s for s in range(a.seeds[0], a.seeds[1] + 1) if s not in done]
     a.out.parent.mkdir(parents=True, exist_ok=True)
     with mp.get_context("spawn").Pool(a.workers) as pool, a.out.open("a") as f:
-        for row in pool.imap_unordered(one, todo):
+        for row in pool.imap_unordered(one, [(seed, a.policy_checkpoint) for seed in todo]):
             f.write(json.dumps(row) + "\n")
             f.flush()
             print(row["seed"], row["class"], row["steps"], flush=True)
