@@ -191,13 +191,14 @@ def benchmark_prm(preset: str = "paper", candidates: tuple[int, ...] = (10, 100,
     score_s = _best_time(lambda: model.score(cache, all_actions, chunk_size=chunk_size, dtype=fast), repeats)
     achieved = cached_flops_per_candidate(cfg) * kmax / score_s / 1e9
     cache32 = model.pre_encode(obs, dtype=torch.float32)
-    score32_s = score_s if fast == torch.float32 else _best_time(
-        lambda: model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32), repeats)
+
+    def score32() -> Any:  # the cached fp32 scorer at the largest K, pre_encode excluded
+        return model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32)
+
+    score32_s = score_s if fast == torch.float32 else _best_time(score32, repeats)
     achieved32 = cached_flops_per_candidate(cfg) * kmax / score32_s / 1e9
     peak = max(peak, matmul_peak_gflops())  # again at the end: the best of both, so the fraction is not flattered
-    paired = paired_peak_fraction(
-        lambda: model.score(cache32, all_actions, chunk_size=chunk_size, dtype=torch.float32),
-        cached_flops_per_candidate(cfg) * kmax, rounds=paired_rounds)
+    paired = paired_peak_fraction(score32, cached_flops_per_candidate(cfg) * kmax, rounds=paired_rounds)
     say(f"  cached fp32 scorer at K={kmax}: {paired['fraction']:.2f} of the fp32 matmul peak (median of "
         f"{paired_rounds} paired rounds, range {paired['fraction_range'][0]:.2f}-{paired['fraction_range'][1]:.2f})")
     # agreement of the fast path with fp32 (scores of random-init weights; ranking is what selection uses)

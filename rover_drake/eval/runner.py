@@ -35,8 +35,8 @@ METHODS = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (and get ranking statistics)
 # config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
-# keys added to EvalConfig later: a results folder written before them ran with these values
-# what folders written before a setting existed ran: every PRM scored in fp32, candidates by their first action
+# keys added to EvalConfig later, and what a results folder written before them ran with: every PRM scored in
+# fp32, as trained, candidates by their first action
 DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None}
 
 

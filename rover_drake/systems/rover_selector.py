@@ -76,8 +76,9 @@ class RoVerSelector(LeafSystem):
     Candidates: local-frame proposals are rotated to the world frame first; chunked proposals are expanded and
     scored by their first action (with `chunk_score_steps` S > 1, by the mean reward of it and their chunk's next
     S - 1 steps, all at this tick's observation), and the chosen chunk then executes step by step (its later steps
-    converted with the pose at their own tick), unless `reselect_every_step`. A NaN/inf proposal or score never reaches the robot:
-    such proposals are dropped, such scores ignored, and the fallbacks are counted in the diagnostics.
+    converted with the pose at their own tick), unless `reselect_every_step`. A NaN/inf proposal or score never
+    reaches the robot: such proposals are dropped, such scores ignored, and the fallbacks are counted in the
+    diagnostics.
     """
 
     __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable

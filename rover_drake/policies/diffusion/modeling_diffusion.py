@@ -461,7 +461,11 @@ class DiffusionModel(nn.Module):
         """The grounding head's mean squared error against `targets [B, 4]` on its own batch (the observations
         encoded afresh; augmented in training mode): the counterfactual term of `grounding_counterfactual`."""
         cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
-        return ((self.predict_grounding(cond) - targets.to(self.device, torch.float32)) ** 2).mean()
+        return self._grounding_error(cond, targets).mean()
+
+    def _grounding_error(self, cond: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+        """`[B]`: the grounding head's squared error per row, averaged over the 4 target coordinates."""
+        return ((self.predict_grounding(cond) - targets.to(self.device, torch.float32)) ** 2).mean(dim=1)
 
     def compute_loss(self, images: dict[str, torch.Tensor], state: torch.Tensor, instructions: Sequence[str],
                      actions: torch.Tensor, generator: torch.Generator | None = None,
@@ -475,8 +479,8 @@ class DiffusionModel(nn.Module):
         cond = self.encode_observations(images, state, instructions, generator=generator, augment=self.training)
         aux = None
         if grounding is not None and self.grounding is not None:
-            target, mask = (g.to(self.device, torch.float32) for g in grounding)
-            err = ((self.predict_grounding(cond) - target) ** 2).mean(dim=1) * mask  # [B]
+            target, mask = grounding
+            err = self._grounding_error(cond, target) * mask.to(self.device, torch.float32)  # [B]
             aux = err.sum() / mask.sum().clamp(min=1.0)
         x0 = self.normalize_actions(actions.to(self.device, torch.float32))  # [B, Tp, Da] in about [-1, 1]
         k = self.config.train_noise_samples
