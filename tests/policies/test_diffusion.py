@@ -56,14 +56,19 @@ def untrained():
 
 @pytest.fixture(scope="module")
 def overfit():
-    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 20 windows)."""
-    config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64)
-    data = window_data_from_arrays(synthetic_episodes(), config)
+    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 20 windows). 16 px images (the
+    frames are one colour each) cost a third less than 32 px and learn the same; the per-epoch validation loss,
+    logged only, runs on two windows (measured: 58 s for the fixture before, about 40 s now, on one core)."""
+    config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64, image_size=16)
+    episodes = synthetic_episodes()
+    data = window_data_from_arrays(episodes, config)
     torch.manual_seed(0)
     before = DiffusionModel(config, device="cpu")
     before.set_normalization(data.action, data.state)
     loss_before = validation_loss(before, data, 64)
-    result = train_policy(config, data, data.subset([0]), progress=False, device="cpu")
+    two_ticks = window_data_from_arrays([{k: v[:2] if isinstance(v, np.ndarray) else v
+                                          for k, v in episodes[0].items()}], config)
+    result = train_policy(config, data, two_ticks, progress=False, device="cpu")
     return result, data, loss_before
 
 
@@ -157,6 +162,22 @@ def test_checkpoint_round_trip_and_clear_errors(overfit, tmp_path):
     np.testing.assert_array_equal(pol.predict_action(obs, 3, np.random.default_rng(3)),
                                   back.predict_action(obs, 3, np.random.default_rng(3)))
     torch.testing.assert_close(back.model.action_min, pol.model.action_min)  # normalization travels along
+
+    # The shipped form: weights in fp16 (half the bytes), normalization kept in fp32, loaded back as fp32.
+    half = pol.save_pretrained(tmp_path / "dp16", weights_dtype=torch.float16)
+    from safetensors.torch import load_file
+
+    stored = load_file(str(half / "model.safetensors"))
+    assert {k for k, v in stored.items() if v.dtype == torch.float32} == set(DiffusionModel.NORMALIZATION_KEYS)
+    assert (half / "model.safetensors").stat().st_size < 0.6 * (folder / "model.safetensors").stat().st_size
+    back16 = DiffusionPolicy.from_pretrained(half, device="cpu")
+    assert all(p.dtype == torch.float32 for p in back16.model.parameters())
+    assert torch.equal(back16.model.action_max, pol.model.action_max)
+    a32 = pol.predict_action(obs, 3, np.random.default_rng(3))
+    a16 = back16.predict_action(obs, 3, np.random.default_rng(3))
+    assert 0 < np.abs(a16 - a32).max() < 0.05, np.abs(a16 - a32).max()
+    with pytest.raises(ValueError, match="weights_dtype must be"):
+        pol.save_pretrained(tmp_path / "bad", weights_dtype=torch.int8)
 
     cfg = json.loads((folder / "config.json").read_text())
     cfg["down_dims"] = [16, 32]

@@ -512,13 +512,22 @@ class DiffusionModel(nn.Module):
         return self.unnormalize_actions(x)
 
     # --------------------------------------------------------------- save/load
-    def save_pretrained(self, folder: str | Path) -> Path:
-        """Write `config.json` + `model.safetensors` (weights and normalization statistics) atomically."""
+    NORMALIZATION_KEYS = ("action_min", "action_max", "state_min", "state_max")
+
+    def save_pretrained(self, folder: str | Path, weights_dtype: torch.dtype | None = None) -> Path:
+        """Write `config.json` + `model.safetensors` (weights and normalization statistics) atomically.
+        `weights_dtype=torch.float16` stores the network's weights in half precision (the shipped form, half the
+        size); the normalization statistics stay fp32, since they scale every action. The loader casts back."""
+        if weights_dtype not in (None, torch.float32, torch.float16, torch.bfloat16):
+            raise ValueError(f"weights_dtype must be None, torch.float32, torch.float16 or torch.bfloat16, "
+                             f"got {weights_dtype!r}")
+        state = {k: (v.to(weights_dtype) if weights_dtype is not None and v.is_floating_point()
+                     and k not in self.NORMALIZATION_KEYS else v)
+                 for k, v in self.state_dict().items()}
         folder = Path(folder)
         with atomic_folder(folder) as tmp:
             self.config.save(tmp / CONFIG_NAME)
-            save_tensors(self.state_dict(), tmp / WEIGHTS_NAME,
-                         metadata={"format": "pt", "model": "DiffusionModel"})
+            save_tensors(state, tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "DiffusionModel"})
         return folder
 
     @classmethod

@@ -128,8 +128,8 @@ class DiffusionPolicy:
         return finite_clipped(chunk)
 
     # --------------------------------------------------------------- save/load
-    def save_pretrained(self, folder: str | Path) -> Path:
-        return self.model.save_pretrained(folder)
+    def save_pretrained(self, folder: str | Path, weights_dtype: torch.dtype | None = None) -> Path:
+        return self.model.save_pretrained(folder, weights_dtype)
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, device: str | torch.device | None = None,
