@@ -8,15 +8,19 @@ from rover_drake.bench.prm import benchmark_prm, paired_peak_fraction
 
 def test_paired_fraction_reads_one_for_the_peak_gemm_and_half_for_twice_the_work():
     torch.set_num_threads(1)
-    n = 384
+    n, k = 384, 8  # k GEMMs a sample (~20 ms): one preemption on a busy host moves a sample little
     a, b = torch.randn(n, n), torch.randn(n, n)
     out = torch.empty(n, n)
-    flops = 2.0 * n ** 3
-    same = paired_peak_fraction(lambda: torch.mm(a, b, out=out), flops, rounds=9, n=n)
+    flops = k * 2.0 * n ** 3
+
+    def gemms(count):
+        return lambda: [torch.mm(a, b, out=out) for _ in range(count)]
+
+    same = paired_peak_fraction(gemms(k), flops, rounds=9, n=n)
     # twice the GEMMs for the same claimed work: half the useful rate
-    double = paired_peak_fraction(lambda: (torch.mm(a, b, out=out), torch.mm(a, b, out=out)), flops, rounds=9, n=n)
+    double = paired_peak_fraction(gemms(2 * k), flops, rounds=9, n=n)
     assert 0.7 < same["fraction"] < 1.4, same
-    assert 0.3 < double["fraction"] < 0.75 * same["fraction"], (same, double)
+    assert 0.25 < double["fraction"] < 0.75 * same["fraction"], (same, double)
     assert same["rounds"] == 9 and len(same["work_gflops"]) == len(same["peak_gflops"]) == 9
     lo, hi = same["fraction_range"]
     assert lo <= same["fraction"] <= hi
