@@ -58,7 +58,7 @@ def untrained():
 def overfit():
     """A tiny DP trained to memorize two episodes (160 epochs of one step over all 20 windows). 16 px images (the
     frames are one colour each) cost a third less than 32 px and learn the same; the per-epoch validation loss,
-    logged only, runs on two windows (measured: 58 s for the fixture before, about 40 s now, on one core)."""
+    logged only, runs on two windows (measured: 58 s for the fixture before, 50 s now, on one core)."""
     config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64, image_size=16)
     episodes = synthetic_episodes()
     data = window_data_from_arrays(episodes, config)
