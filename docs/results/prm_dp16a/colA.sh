@@ -8,5 +8,5 @@ for t in "$@"; do
   rover-drake collect --task $t --condition seen --episodes 100 --seed 400 --out prm_demos/${t}_seen
 done
 for t in "$@"; do
-  rover-drake prm-proposals --data prm_demos/${t}_seen --policy-checkpoint models/checkpoints/dp --threads 1 --out props16a/${t}_seen
+  rover-drake prm-proposals --data prm_demos/${t}_seen --policy-checkpoint /work/main/models/checkpoints/dp --threads 1 --out props16a/${t}_seen
 done

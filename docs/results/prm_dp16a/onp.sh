@@ -4,7 +4,7 @@
 export OMP_NUM_THREADS=1
 cd /root/rover-work/p17
 while pgrep -f colC.sh >/dev/null; do sleep 10; done
-CK=models/checkpoints/dp
+CK=/work/main/models/checkpoints/dp
 for t in push_button stack_bowls pick_place; do
   rover-drake collect --task $t --episodes 40 --seed 500 --policy-checkpoint $CK --out onp/${t}_seen
 done

@@ -4,7 +4,7 @@
 export OMP_NUM_THREADS=1
 cd /root/rover-work/p17
 while [ ! -f runs/J/final/model.safetensors ]; do sleep 10; done
-rover-drake prm-proposals --data onp_view/pick_place_seen --policy-checkpoint models/checkpoints/dp --threads 1 --out props_onp_b/pick_place_seen &
+rover-drake prm-proposals --data onp_view/pick_place_seen --policy-checkpoint /work/main/models/checkpoints/dp --threads 1 --out props_onp_b/pick_place_seen &
 while [ ! -f props_onp/pick_place_seen/episode_000021.npz ]; do sleep 5; done
 pkill -f "prm-proposals --data onp/pick_place_seen"
 wait

@@ -10,6 +10,6 @@ D=/root/rover-work/r16/demos
 rover-drake train-prm --data $D/pp_a $D/pp_b $D/pp_c $D/pp_d $D/pb $D/sb anchor_demos/push_button_seen \
     prm_demos/pick_place_seen prm_demos/push_button_seen prm_demos/stack_bowls_seen \
     --proposals props16a/pick_place_seen props16a/push_button_seen props16a/stack_bowls_seen \
-    --perception-checkpoint models/checkpoints/dp \
+    --perception-checkpoint /work/main/models/checkpoints/dp \
     --preset small --subsample 1.0 --epochs 10 --threads 1 --set policy_tuple_fraction=1.0 \
     --set lambda_expert=10 --set reward_form=estimate "$@" --out $OUT $( [ -d $OUT/last ] && echo --resume )
