@@ -1,0 +1,33 @@
+"""Run 17c against run 16a on the same evaluation scenes: per cell, the scenes only one of them solved, and a
+one-sided sign test. `python docs/results/dp_run17/paired.py` from the repository root."""
+
+import collections
+import json
+import math
+from pathlib import Path
+
+RESULTS = Path("docs/results")
+
+
+def outcomes(folder: str) -> dict:
+    with open(RESULTS / folder / "results.jsonl") as f:
+        return {(r["task"], r["condition"], r["seed"]): bool(r["success"]) for r in map(json.loads, f)}
+
+
+def sign_test(wins: int, losses: int) -> float:
+    n = wins + losses
+    return sum(math.comb(n, i) for i in range(wins, n + 1)) / 2 ** n
+
+
+new, old = outcomes("eval_dp_base"), outcomes("eval_dp_base_run16a")
+cells = collections.defaultdict(lambda: [0, 0, 0, 0])  # new successes, old successes, only new, only old
+for key, ok in new.items():
+    c = cells[f"{key[0]}/{key[1]}"]
+    c[0] += ok
+    c[1] += old[key]
+    c[2] += ok and not old[key]
+    c[3] += old[key] and not ok
+for name, (n, o, w, l) in sorted(cells.items()):
+    print(f"{name:28s} 17c {n:2d}  16a {o:2d}  only 17c {w:2d}  only 16a {l:2d}  p = {sign_test(w, l):.3f}")
+w, l = sum(c[2] for c in cells.values()), sum(c[3] for c in cells.values())
+print(f"all: only 17c {w}, only 16a {l}, one-sided sign test p = {sign_test(w, l):.3f}")
