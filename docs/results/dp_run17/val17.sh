@@ -6,7 +6,7 @@ for r in 17c 17d; do
   python -c "import torch; from rover_drake.policies.diffusion import DiffusionModel as M; \
 M.from_pretrained('runs/dp$r/final').save_pretrained('dp${r}_fp16', weights_dtype=torch.float16)"
 done
-for r in 16a:/work/main/models/checkpoints/dp 17c:dp17c_fp16 17d:dp17d_fp16; do
+for r in 16a:models/checkpoints/dp 17c:dp17c_fp16 17d:dp17d_fp16; do
   name=${r%%:*}; ckpt=${r#*:}
   rover-drake eval --policy dp --policy-checkpoint $ckpt --tasks pick_place/seen --methods base --seeds val \
       --seed-offset 500 --episodes 50 --workers 2 --out val_$name > val_$name.log 2>&1
