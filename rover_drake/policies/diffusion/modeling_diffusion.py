@@ -31,6 +31,7 @@ from rover_drake.layers import ByteTokenizer, EncoderBlock
 
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, STATE_DIM
 
+from . import time_major
 from .configuration_diffusion import CAMERA_SIZE, STATE_FEATURE_DIM, DiffusionConfig
 
 
@@ -264,6 +265,9 @@ class Conv1dBlock(nn.Sequential):
     def __init__(self, c_in: int, c_out: int, kernel: int, groups: int):
         super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), nn.Mish())
 
+    def forward_time_major(self, h: torch.Tensor) -> torch.Tensor:  # [B, T, Cin] -> [B, T, Cout]
+        return F.mish(time_major.group_norm(self[1], time_major.conv1d(self[0], h)))
+
 
 class ConditionalResBlock1D(nn.Module):
     """Two conv blocks with FiLM between them: `x [B, Cin, T]`, `cond [B, Dc]` -> `[B, Cout, T]`.
@@ -283,6 +287,13 @@ class ConditionalResBlock1D(nn.Module):
         scale, bias = self.film(cond)[:, :, None].chunk(2, dim=1)  # each [B, Cout, 1]
         h = self.block2(scale * h + bias)
         return h + self.residual(x)
+
+    def forward_time_major(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """`forward` in time-major layout: `x [B, T, Cin]`, `cond [B or 1, Dc]` -> `[B, T, Cout]`."""
+        h = self.block1.forward_time_major(x)
+        scale, bias = self.film(cond)[:, None, :].chunk(2, dim=2)  # each [B or 1, 1, Cout]
+        h = self.block2.forward_time_major(torch.addcmul(bias, scale, h))
+        return h + (x if isinstance(self.residual, nn.Identity) else time_major.conv1d(self.residual, x))
 
 
 class ConditionalUnet1D(nn.Module):
@@ -331,6 +342,24 @@ class ConditionalUnet1D(nn.Module):
             h = torch.cat([h, skips.pop()], dim=1)
             h = up(res2(res1(h, cond), cond))
         return self.final(h).transpose(1, 2)  # [B, Tp, Da]
+
+    def forward_time_major(self, x: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
+        """`forward` for inference, in time-major layout (`time_major.py`), about twice as fast at B = 8 on a CPU.
+
+        `timesteps` and `global_cond` may have batch 1 when every row shares them (one observation's N
+        proposals at one DDIM step): the FiLM terms are then computed once and broadcast over the B rows of `x`."""
+        cond = torch.cat([self.step_embed(timesteps), global_cond], dim=-1)  # [B or 1, dsed + G]
+        h, skips = x, []  # [B, Tp, Da]
+        for res1, res2, down in self.down:
+            h = res2.forward_time_major(res1.forward_time_major(h, cond), cond)
+            skips.append(h)
+            h = time_major.conv1d(down, h) if isinstance(down, nn.Conv1d) else h
+        for res in self.mid:
+            h = res.forward_time_major(h, cond)
+        for res1, res2, up in self.up:
+            h = torch.cat([h, skips.pop()], dim=2)
+            h = time_major.conv_transpose1d(up, res2.forward_time_major(res1.forward_time_major(h, cond), cond))
+        return time_major.conv1d(self.final[1], self.final[0].forward_time_major(h))  # [B, Tp, Da]
 
 
 # ----------------------------------------------------------------------------- grounding targets
@@ -501,13 +530,17 @@ class DiffusionModel(nn.Module):
     # ------------------------------------------------------------------ sample
     @torch.no_grad()
     def sample(self, global_cond: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """DDIM (eta = 0, deterministic given the noise): `global_cond [B, G]`, `noise [B, Tp, 7]` -> raw actions
-        `[B, Tp, 7]` (unnormalized, not yet clipped)."""
+        """DDIM (eta = 0, deterministic given the noise): `global_cond [B, G]` (or `[1, G]`: one observation for
+        every row), `noise [B, Tp, 7]` -> raw actions `[B, Tp, 7]` (unnormalized, not yet clipped). The U-Net runs
+        in its time-major inference form."""
+        if global_cond.ndim != 2 or global_cond.shape[0] not in (1, noise.shape[0]):
+            raise ValueError(f"global_cond must be [{noise.shape[0]}, G] or [1, G] for noise of batch "
+                             f"{noise.shape[0]}; got {tuple(global_cond.shape)}")
         sched = self.sample_scheduler
         x = noise.to(self.device, torch.float32)
         for t in sched.timesteps:
-            tt = torch.full((x.shape[0],), int(t), device=self.device, dtype=torch.long)
-            eps = self.unet(x, tt, global_cond)
+            tt = torch.full((global_cond.shape[0],), int(t), device=self.device, dtype=torch.long)
+            eps = self.unet.forward_time_major(x, tt, global_cond)
             x = sched.step(eps, int(t), x).prev_sample
         return self.unnormalize_actions(x)
 

@@ -122,7 +122,7 @@ class DiffusionPolicy:
         cond = self.model.encode_observations(images, state, [text])  # [1, G], encoded once
         cfg = self.config
         noise = torch.from_numpy(rng.standard_normal((n, cfg.horizon, ACTION_DIM)).astype(np.float32))
-        actions = self.model.sample(cond.expand(n, -1), noise)  # [n, Tp, Da]
+        actions = self.model.sample(cond, noise)  # [n, Tp, Da]; the FiLM terms once for all n
         start = cfg.n_obs_steps - 1  # the action at the current (last observed) tick
         chunk = actions[:, start:start + self.chunk_length].double().cpu().numpy()  # [n, Ta, Da]
         return finite_clipped(chunk)

@@ -1,0 +1,97 @@
+"""The U-Net's time-major inference kernels (rover_drake/policies/diffusion/time_major.py) against PyTorch's own
+layers and the standard U-Net forward, on random weights. Pure torch; no Drake."""
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from rover_drake.policies.diffusion import DiffusionConfig
+from rover_drake.policies.diffusion import time_major
+from rover_drake.policies.diffusion.modeling_diffusion import ConditionalUnet1D
+
+TOL = 1e-5
+
+
+def _tm(x):  # [B, C, T] <-> [B, T, C]
+    return x.transpose(1, 2)
+
+
+@pytest.mark.parametrize("c_in,c_out,k,stride,pad,bias", [(3, 5, 5, 1, 2, True), (6, 6, 3, 2, 1, True),
+                                                          (4, 7, 1, 1, 0, False), (5, 4, 3, 1, 0, True)])
+def test_conv1d_matches_torch(c_in, c_out, k, stride, pad, bias):
+    g = torch.Generator().manual_seed(0)
+    conv = nn.Conv1d(c_in, c_out, k, stride, pad, bias=bias)
+    x = torch.randn(3, c_in, 9, generator=g)
+    with torch.no_grad():
+        want = conv(x)
+        got = time_major.conv1d(conv, _tm(x).contiguous())
+    assert got.shape == (3, want.shape[2], c_out)
+    torch.testing.assert_close(got, _tm(want), atol=TOL, rtol=TOL)
+
+
+@pytest.mark.parametrize("k,stride,pad", [(4, 2, 1), (3, 2, 0), (3, 1, 1)])
+def test_conv_transpose1d_matches_torch(k, stride, pad):
+    g = torch.Generator().manual_seed(1)
+    conv = nn.ConvTranspose1d(6, 4, k, stride, pad)
+    x = torch.randn(2, 6, 5, generator=g)
+    with torch.no_grad():
+        want = conv(x)
+        got = time_major.conv_transpose1d(conv, _tm(x).contiguous())
+    torch.testing.assert_close(got, _tm(want), atol=TOL, rtol=TOL)
+
+
+def test_group_norm_matches_torch():
+    norm = nn.GroupNorm(4, 12)
+    with torch.no_grad():
+        norm.weight.normal_()
+        norm.bias.normal_()
+        x = torch.randn(3, 12, 7) * 3 + 1
+        torch.testing.assert_close(time_major.group_norm(norm, _tm(x).contiguous()), _tm(norm(x)), atol=TOL, rtol=TOL)
+
+
+def test_unsupported_layers_are_refused():
+    with pytest.raises(ValueError, match="groups 1"):
+        time_major.conv1d(nn.Conv1d(4, 4, 3, groups=2), torch.zeros(1, 5, 4))
+    with pytest.raises(ValueError, match="output padding"):
+        time_major.conv_transpose1d(nn.ConvTranspose1d(4, 4, 3, 2, output_padding=1), torch.zeros(1, 5, 4))
+
+
+def _random_unet(seed=0):
+    config = DiffusionConfig.preset("tiny", horizon=16, down_dims=(16, 32, 64))
+    torch.manual_seed(seed)
+    unet = ConditionalUnet1D(config).eval()
+    with torch.no_grad():  # GroupNorm's affine starts at (1, 0): randomize it so that a dropped affine shows
+        for m in unet.modules():
+            if isinstance(m, nn.GroupNorm):
+                m.weight.normal_(1.0, 0.3)
+                m.bias.normal_(0.0, 0.3)
+    return config, unet
+
+
+def test_unet_time_major_forward_matches_forward():
+    config, unet = _random_unet()
+    g = torch.Generator().manual_seed(2)
+    x = torch.randn(5, config.horizon, 7, generator=g)
+    t = torch.tensor([3, 50, 99, 0, 17])
+    cond = torch.randn(5, config.global_cond_dim, generator=g)
+    with torch.no_grad():
+        want = unet(x, t, cond)
+        torch.testing.assert_close(unet.forward_time_major(x, t, cond), want, atol=TOL, rtol=TOL)
+        # one observation and one step for every row: the FiLM terms are computed once and broadcast
+        shared = unet(x, t[:1].expand(5), cond[:1].expand(5, -1))
+        torch.testing.assert_close(unet.forward_time_major(x, t[:1], cond[:1]), shared, atol=TOL, rtol=TOL)
+
+
+def test_packed_weights_follow_in_place_updates_and_replacement():
+    config, unet = _random_unet()
+    x = torch.randn(2, config.horizon, 7)
+    t, cond = torch.tensor([5, 5]), torch.randn(2, config.global_cond_dim)
+    with torch.no_grad():
+        unet.forward_time_major(x, t, cond)  # fills the caches
+        for p in unet.parameters():
+            p.mul_(0.9)  # what an optimizer or EMA step does
+        torch.testing.assert_close(unet.forward_time_major(x, t, cond), unet(x, t, cond), atol=TOL, rtol=TOL)
+        _, other = _random_unet(seed=1)
+        unet.load_state_dict(other.state_dict())
+        torch.testing.assert_close(unet.forward_time_major(x, t, cond), other(x, t, cond), atol=TOL, rtol=TOL)
