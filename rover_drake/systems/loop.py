@@ -146,6 +146,8 @@ def build_loop(
         builder.Connect(prm_sys.GetOutputPort("prm"), sel.GetInputPort("prm"))
     builder.Connect(state_port, sel.GetInputPort("state"))
     builder.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
+    if pol.HasInputPort("selects_in"):  # a policy with history stores only the frames a selection reads
+        builder.Connect(sel.GetOutputPort("selects_in"), pol.GetInputPort("selects_in"))
     builder.Connect(sel.GetOutputPort("action"), station.GetInputPort("right.action"))
     builder.ExportOutput(sel.GetOutputPort("diagnostics"), "diagnostics")
     builder.ExportOutput(sel.GetOutputPort("action"), "action")

@@ -22,10 +22,21 @@ HISTORY_KEYS = (*CAMERAS, OBS_STATE)  # what a policy with n_obs_steps > 1 recei
 
 @dataclass(frozen=True)
 class _History:
-    """The observations of the last ticks (the images and state only), newest last; part of the Context."""
+    """The observations of the last ticks (the images and state only), newest last; part of the Context.
+    `tick`: the last tick the store event handled; `ticks`: each frame's tick (a tick whose frame no selection
+    will read is skipped, see `selects_in`)."""
 
     tick: int = -1
     frames: tuple = ()
+    ticks: tuple = ()
+
+    def __deepcopy__(self, memo):
+        return self  # immutable (frozen, read-only arrays): Drake's clone at every simulator step can share it
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)  # stored frames are shared by the Context's copies of _History, never written
+    return a
 
 
 class PolicySystem(LeafSystem):
@@ -40,6 +51,11 @@ class PolicySystem(LeafSystem):
     A policy with `n_obs_steps = To > 1` (a Diffusion Policy, say) gets `overhead`, `wrist` as [To, H, W, 3] and
     `state` as [To, 8], oldest first; the earlier ticks' observations are abstract state of this system, stored at
     each tick by an update event, and at an episode's start the first observation stands in for the missing ones.
+
+    Optional input port `selects_in` (vector 1, from RoVerSelector): the ticks from this one until the selector
+    next queries the policy. A tick's frame is stored only when a query within To - 1 ticks can read it, so
+    between the chunks of a chunked policy the cameras are not rendered for nothing (with Ta = 4 and To = 2, two
+    ticks in four render nothing). Unconnected: every tick is stored.
     """
 
     __slots__ = ()  # see station/lifetime.py: keeps the diagram collectable
@@ -58,7 +74,9 @@ class PolicySystem(LeafSystem):
         if self._steps < 1:
             raise ValueError(f"policy.n_obs_steps must be an integer >= 1, got {self._steps!r}")
         self._history = None
+        self._selects_in = None
         if self._steps > 1:
+            self._selects_in = self.DeclareVectorInputPort("selects_in", 1)
             self._history = self.DeclareAbstractState(AbstractValue.Make(_History()))
             self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, weak_callback(self._store))
             self.DeclarePerStepUnrestrictedUpdateEvent(weak_callback(self._store))
@@ -81,26 +99,37 @@ class PolicySystem(LeafSystem):
         obs = self._obs.Eval(context)
         if self._history is None:
             return obs
-        past = self._past(context)
-        frames = (*past, {k: obs[k] for k in HISTORY_KEYS})
-        frames = (frames[0],) * (self._steps - len(frames)) + frames
-        return {**obs, **{k: np.stack([f[k] for f in frames]) for k in HISTORY_KEYS}}
-
-    def _past(self, context) -> tuple:
-        """The stored frames of ticks before this one (at most To - 1)."""
-        hist = context.get_abstract_state(self._history).get_value()
         k = tick_index(context.get_time(), self._dt)
-        frames = hist.frames if hist.tick < k else hist.frames[:-1]
-        return frames[-(self._steps - 1):]
+        ticks, past = self._past(context, k)
+        missing = sorted(set(range(max(k - self._steps + 1, 0), k)) - set(ticks))
+        if missing:
+            raise RuntimeError(f"PolicySystem: the observations of ticks {missing} were not stored, but the policy "
+                               f"is queried at tick {k} with n_obs_steps={self._steps}; the `selects_in` input "
+                               "must not exceed the ticks until the next query")
+        frames = (*past, {key: obs[key] for key in HISTORY_KEYS})
+        frames = (frames[0],) * (self._steps - len(frames)) + frames
+        return {**obs, **{key: np.stack([f[key] for f in frames]) for key in HISTORY_KEYS}}
+
+    def _past(self, context, k: int) -> tuple[tuple, tuple]:
+        """(ticks, frames) stored for ticks before `k`, at most To - 1 of them, oldest first."""
+        hist = context.get_abstract_state(self._history).get_value()
+        keep = [i for i, tick in enumerate(hist.ticks) if tick < k][-(self._steps - 1):]
+        return tuple(hist.ticks[i] for i in keep), tuple(hist.frames[i] for i in keep)
 
     def _store(self, context, state):
         k = tick_index(context.get_time(), self._dt)
-        if context.get_abstract_state(self._history).get_value().tick >= k:
+        hist = context.get_abstract_state(self._history).get_value()
+        if hist.tick >= k:
             return EventStatus.DidNothing()
-        obs = self._obs.Eval(context)
-        frame = {key: np.array(obs[key]) for key in HISTORY_KEYS}
-        state.get_mutable_abstract_state(self._history).set_value(
-            _History(tick=k, frames=(*self._past(context), frame)))
+        ticks, frames = self._past(context, k)
+        if (self._selects_in.HasValue(context)
+                and self._selects_in.Eval(context)[0] > self._steps - 1):  # no query within To - 1 ticks reads it
+            new = _History(tick=k, frames=frames, ticks=ticks)
+        else:
+            obs = self._obs.Eval(context)
+            frame = {key: _frozen(np.array(obs[key])) for key in HISTORY_KEYS}
+            new = _History(tick=k, frames=(*frames, frame), ticks=(*ticks, k))
+        state.get_mutable_abstract_state(self._history).set_value(new)
         return EventStatus.Succeeded()
 
     def _calc(self, context, output) -> None:

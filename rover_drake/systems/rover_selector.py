@@ -113,6 +113,11 @@ class RoVerSelector(LeafSystem):
         # feed the observation without an algebraic loop.
         self.DeclareVectorOutputPort("gripper_onehot", 2, weak_callback(self._calc_onehot),
                                      prerequisites_of_calc={self.abstract_state_ticket(self._held_index())})
+        # Ticks until the next fresh selection (0: this tick), from the held state alone: a PolicySystem with
+        # history stores only the frames a selection will read (PolicySystem's `selects_in`).
+        self.DeclareVectorOutputPort("selects_in", 1, weak_callback(self._calc_selects_in),
+                                     prerequisites_of_calc={self.abstract_state_ticket(self._held_index()),
+                                                            self.time_ticket()})
         # The periodic event makes the simulator stop at every tick; the per-step event stores the tick's selection
         # at the first simulator step that reaches the tick, whichever system's event brought it there (other
         # systems' periods put their events a few ulps before k * dt), so it is computed once per tick.
@@ -149,6 +154,14 @@ class RoVerSelector(LeafSystem):
     def _calc_onehot(self, context, output) -> None:
         closed = context.get_abstract_state(self._held).get_value().action[-1] >= 0.0
         output.SetFromVector([0.0, 1.0] if closed else [1.0, 0.0])
+
+    def _calc_selects_in(self, context, output) -> None:
+        held = context.get_abstract_state(self._held).get_value()
+        k = tick_index(context.get_time(), self._dt)
+        # Before this tick's update `held` is the previous tick's, after it this tick's; the rule of
+        # _calc_selection gives the next selection tick from either.
+        following = held.tick + 1 if self._reselect or held.chunk is None else held.chunk_start + len(held.chunk)
+        output.SetFromVector([float(max(following - k, 0))])
 
     def _calc_diagnostics(self, context, output) -> None:
         output.set_value(self._current(context).diagnostics)

@@ -126,9 +126,11 @@ class OraclePrm:
 
 
 def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), inner_period=None, selector_n=None,
-          chunk_score_steps=1, **sel_kwargs):
+          chunk_score_steps=1, selects_in=True, **sel_kwargs):
     """The RoVer loop around the fake station; returns (diagram, station, policy_sys, prm_sys, selector).
-    `selector_n` gives the selector's TtsConfig another N than the PolicySystem draws (a mis-wired loop)."""
+    `selector_n` gives the selector's TtsConfig another N than the PolicySystem draws (a mis-wired loop).
+    `selects_in`: wire the selector's `selects_in` to a history policy's, as `systems.loop` does (True), leave it
+    unconnected (False), or feed this constant instead (a float)."""
     b = DiagramBuilder()
     st = b.AddNamedSystem("station", FakeStation(rpy=rpy, inner_period=inner_period))
     obs = b.AddNamedSystem("observation", ObservationSystem())
@@ -141,6 +143,14 @@ def build(policy, prm=None, N=8, M=24, mode="dg", seed=0, rpy=(0.0, 0.0, 0.0), i
     b.Connect(obs.GetOutputPort("observation"), pol.GetInputPort("observation"))
     b.Connect(st.GetOutputPort("right.state"), sel.GetInputPort("state"))
     b.Connect(pol.GetOutputPort("proposals"), sel.GetInputPort("proposals"))
+    if pol.HasInputPort("selects_in") and selects_in is not False:
+        if selects_in is True:
+            b.Connect(sel.GetOutputPort("selects_in"), pol.GetInputPort("selects_in"))
+        else:
+            from pydrake.systems.primitives import ConstantVectorSource
+
+            const = b.AddNamedSystem("selects_in", ConstantVectorSource([float(selects_in)]))
+            b.Connect(const.get_output_port(), pol.GetInputPort("selects_in"))
     prm_sys = None
     if prm is not None:
         prm_sys = b.AddNamedSystem("prm", PrmSystem(prm))
