@@ -95,3 +95,18 @@ def test_packed_weights_follow_in_place_updates_and_replacement():
         _, other = _random_unet(seed=1)
         unet.load_state_dict(other.state_dict())
         torch.testing.assert_close(unet.forward_time_major(x, t, cond), other(x, t, cond), atol=TOL, rtol=TOL)
+
+
+def test_gradients_reach_every_weight_through_the_time_major_forward():
+    config, unet = _random_unet()
+    x = torch.randn(3, config.horizon, 7)
+    t, cond = torch.tensor([1, 2, 3]), torch.randn(3, config.global_cond_dim)
+    with torch.no_grad():
+        unet.forward_time_major(x, t, cond)  # a cached (no-grad) packing must not leak into a recorded pass
+    unet(x, t, cond).square().mean().backward()
+    want = {n: p.grad.clone() for n, p in unet.named_parameters()}
+    unet.zero_grad()
+    unet.forward_time_major(x, t, cond).square().mean().backward()
+    for n, p in unet.named_parameters():
+        assert p.grad is not None, n
+        torch.testing.assert_close(p.grad, want[n], atol=1e-5, rtol=1e-4, msg=n)

@@ -5,7 +5,8 @@ per-call overhead (12-35 GFLOP/s on one AVX-512 core, against 60 for a plain GEM
 convolution is one im2col copy and one GEMM whose output is already the next layer's input, the actions
 `[B, Tp, Da]` enter and leave without a transpose, and the FiLM terms broadcast over T. The same weights, the same
 math: `ConditionalUnet1D.forward_time_major` agrees with `forward` to float rounding (tests/policies). Training
-keeps the standard layout.
+keeps the standard layout: at training batches (64 windows x noise draws) oneDNN's backward is the faster one
+(measured 208 against 321 ms per step of the `tiny` U-Net at batch 320).
 
 Packed weights (the GEMM's right-hand side) are cached on the module and rebuilt when the parameter changes
 (its storage or its version counter, which every in-place update such as an optimizer step or `load_state_dict`
@@ -24,8 +25,11 @@ _PACKED = "_time_major_packed"
 
 
 def _packed(module: nn.Module, pack) -> torch.Tensor:
-    """`pack(module.weight)`, cached until the weight is replaced or modified in place."""
+    """`pack(module.weight)`, cached until the weight is replaced or modified in place; with autograd recording,
+    packed afresh (differentiable, so gradients reach the weight)."""
     w = module.weight
+    if torch.is_grad_enabled() and w.requires_grad:
+        return pack(w)
     key = (w.data_ptr(), w._version, w.shape, w.dtype, w.device)
     cached = module.__dict__.get(_PACKED)
     if cached is None or cached[0]() is not w or cached[1] != key:
