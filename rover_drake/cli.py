@@ -27,6 +27,7 @@ BENCHES = {
     "sim": ("rover_drake.bench.sim", "station speed: wall s per sim s, render ms"),
     "prm": ("rover_drake.bench.prm", "PRM scoring speed with and without the perception cache"),
     "loop": ("rover_drake.bench.loop", "closed-loop tick breakdown and real-time factor"),
+    "dp": ("rover_drake.bench.dp", "one Diffusion Policy call: the time-major U-Net against PyTorch's layers"),
 }
 
 

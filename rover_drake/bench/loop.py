@@ -70,6 +70,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
                     "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
+                    "torch_cpu_capability": str(torch.backends.cpu.get_cpu_capability()),
                     "device": str(getattr(prm, "device", "cpu")), "prm_dtype": dtype,
                     "prm_dtype_chosen": str(getattr(prm, "compute_dtype", "n/a"))},
     }

@@ -110,3 +110,19 @@ def test_gradients_reach_every_weight_through_the_time_major_forward():
     for n, p in unet.named_parameters():
         assert p.grad is not None, n
         torch.testing.assert_close(p.grad, want[n], atol=1e-5, rtol=1e-4, msg=n)
+
+
+def test_bench_dp_times_both_forms_and_finds_them_equal(tmp_path):
+    from rover_drake.bench.dp import bench_dp
+    from rover_drake.policies.diffusion import DiffusionModel
+
+    torch.manual_seed(0)
+    DiffusionModel(DiffusionConfig.preset("tiny"), device="cpu").save_pretrained(tmp_path / "dp")
+    report = bench_dp(str(tmp_path / "dp"), repeats=2, threads=1, sizes=(3,))
+    row = report["calls"]["N=3"]
+    assert set(row["call_ms_median"]) == {"time_major", "standard"} and min(row["call_ms_median"].values()) > 0
+    assert row["standard_over_time_major"] > 0
+    assert 0 <= row["max_abs_action_difference"] < 1e-4
+    assert report["setting"]["cpu_capability"] and report["setting"]["torch_threads"] == 1
+    with pytest.raises(ValueError, match="repeats"):
+        bench_dp(str(tmp_path / "dp"), repeats=0)

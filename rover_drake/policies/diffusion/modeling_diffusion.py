@@ -529,18 +529,20 @@ class DiffusionModel(nn.Module):
 
     # ------------------------------------------------------------------ sample
     @torch.no_grad()
-    def sample(self, global_cond: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    def sample(self, global_cond: torch.Tensor, noise: torch.Tensor, time_major: bool = True) -> torch.Tensor:
         """DDIM (eta = 0, deterministic given the noise): `global_cond [B, G]` (or `[1, G]`: one observation for
         every row), `noise [B, Tp, 7]` -> raw actions `[B, Tp, 7]` (unnormalized, not yet clipped). The U-Net runs
-        in its time-major inference form."""
+        in its time-major inference form (`time_major=False`: PyTorch's layers, for comparison)."""
         if global_cond.ndim != 2 or global_cond.shape[0] not in (1, noise.shape[0]):
             raise ValueError(f"global_cond must be [{noise.shape[0]}, G] or [1, G] for noise of batch "
                              f"{noise.shape[0]}; got {tuple(global_cond.shape)}")
         sched = self.sample_scheduler
         x = noise.to(self.device, torch.float32)
+        if not time_major:
+            global_cond = global_cond.expand(x.shape[0], -1)
         for t in sched.timesteps:
             tt = torch.full((global_cond.shape[0],), int(t), device=self.device, dtype=torch.long)
-            eps = self.unet.forward_time_major(x, tt, global_cond)
+            eps = (self.unet.forward_time_major if time_major else self.unet)(x, tt, global_cond)
             x = sched.step(eps, int(t), x).prev_sample
         return self.unnormalize_actions(x)
 
