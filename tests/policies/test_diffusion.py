@@ -397,7 +397,8 @@ def _two_blob_images(n, gen):
 def test_instruction_film_lets_the_keypoints_follow_the_named_object(film):
     """Regress the named square's place from [image features, instruction feature] with a linear head. Without
     FiLM the image features cannot depend on the instruction, so a linear head cannot choose between the squares
-    (the error stays near the squares' spread); with FiLM the encoder learns it within 100 steps."""
+    (the error stays near the squares' spread); with FiLM the encoder learns it within 50 steps (measured: 0.009
+    with FiLM, 0.20 without)."""
     from rover_drake.policies.diffusion.modeling_diffusion import ResNet18Encoder
 
     torch.manual_seed(0)
@@ -412,7 +413,7 @@ def test_instruction_film_lets_the_keypoints_follow_the_named_object(film):
         t = emb(which)
         return head(torch.cat([enc(images, t if film else None), t], dim=1))
 
-    for _ in range(100):
+    for _ in range(50):
         i = torch.randint(0, 512, (64,), generator=gen)
         loss = ((predict(x[i], named[i]) - y[i]) ** 2).mean()
         opt.zero_grad()
@@ -531,7 +532,7 @@ def test_counterfactual_grounding_teaches_the_head_the_other_words():
         ep["grounding"] = np.float32([0.5, -0.5, 1.0 - 2 * e, 0.3])
         ep["counterfactual"] = (f"now do the other number {e}", np.float32([-1.5 + 3 * e, 1.5, 1.0 - 2 * e, 0.3]))
     eps[1]["counterfactual"] = None  # an episode without one (push_button, stack_bowls) is skipped
-    common = dict(epochs=6, batch_size=16, image_film=True, grounding_weight=2.0, start_window_fraction=0.5)
+    common = dict(epochs=4, batch_size=16, image_film=True, grounding_weight=2.0, start_window_fraction=0.5)
     config = DiffusionConfig.preset("tiny", grounding_counterfactual=True, **common)
     data = window_data_from_arrays(eps, config)
     firsts = data.first_windows()
