@@ -28,7 +28,7 @@ from rover_drake.rollout.episode import TIMING_KEYS
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
                threads: int | None = None, warmup_steps: int = 3, policy: str | None = None,
                dtype: str = "auto", policy_checkpoint: str | None = None,
-               action_steps: int | None = None) -> dict[str, Any]:
+               action_steps: int | None = None, dp_time_major: bool = False) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -41,7 +41,8 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
 
     torch.set_num_threads(int(threads) if threads is not None else default_threads())
     settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype,
-                            policy_checkpoint=policy_checkpoint, action_steps=action_steps)
+                            policy_checkpoint=policy_checkpoint, action_steps=action_steps,
+                            dp_time_major=dp_time_major)
     prm, prm_what = make_prm(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
@@ -66,7 +67,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         # the DP's goal is half real time (its denoising runs every chunk); the scripted base's is real time
         "target": {"real_time_factor_at_least": goal, "met": bool(rv["real_time_factor"] >= goal)},
         "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint,
-                    "action_steps": action_steps, "seed": seed,
+                    "action_steps": action_steps, "dp_time_major": dp_time_major, "seed": seed,
                     "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
                     "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
@@ -94,12 +95,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")
     parser.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto", help="PRM scoring dtype")
+    parser.add_argument("--dp-time-major", action="store_true",
+                        help="the Diffusion Policy's U-Net in its time-major form (DiffusionPolicy(time_major=True))")
 
 
 def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
                         threads=args.threads, policy=args.policy, dtype=args.dtype,
-                        policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps)
+                        policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
+                        dp_time_major=args.dp_time_major)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
 """The U-Net's time-major inference kernels (rover_drake/policies/diffusion/time_major.py) against PyTorch's own
 layers and the standard U-Net forward, on random weights. Pure torch; no Drake."""
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -126,3 +127,21 @@ def test_bench_dp_times_both_forms_and_finds_them_equal(tmp_path):
     assert report["setting"]["cpu_capability"] and report["setting"]["torch_threads"] == 1
     with pytest.raises(ValueError, match="repeats"):
         bench_dp(str(tmp_path / "dp"), repeats=0)
+
+
+def test_the_policy_uses_pytorch_layers_unless_asked():
+    from rover_drake.policies.diffusion import DiffusionPolicy
+
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(DiffusionConfig.preset("tiny"), device="cpu")
+    fast = policy.with_time_major(True)
+    assert not policy.time_major and fast.time_major and fast.with_action_steps(2).time_major
+    rng = np.random.default_rng(0)
+    obs = {"overhead": rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8),
+           "wrist": rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8),
+           "state": np.zeros((2, 8), np.float32), "instruction": "push the red button"}
+    a = policy.predict_action(obs, 4, np.random.default_rng(1))
+    b = fast.predict_action(obs, 4, np.random.default_rng(1))
+    np.testing.assert_allclose(a, b, atol=1e-4)
+    with pytest.raises(ValueError, match="time_major"):
+        DiffusionPolicy(policy.model, time_major="yes")

@@ -529,10 +529,10 @@ class DiffusionModel(nn.Module):
 
     # ------------------------------------------------------------------ sample
     @torch.no_grad()
-    def sample(self, global_cond: torch.Tensor, noise: torch.Tensor, time_major: bool = True) -> torch.Tensor:
+    def sample(self, global_cond: torch.Tensor, noise: torch.Tensor, time_major: bool = False) -> torch.Tensor:
         """DDIM (eta = 0, deterministic given the noise): `global_cond [B, G]` (or `[1, G]`: one observation for
-        every row), `noise [B, Tp, 7]` -> raw actions `[B, Tp, 7]` (unnormalized, not yet clipped). The U-Net runs
-        in its time-major inference form (`time_major=False`: PyTorch's layers, for comparison)."""
+        every row), `noise [B, Tp, 7]` -> raw actions `[B, Tp, 7]` (unnormalized, not yet clipped). `time_major`:
+        the U-Net in its time-major inference form (`time_major.py`), faster on a CPU; see DiffusionPolicy."""
         if global_cond.ndim != 2 or global_cond.shape[0] not in (1, noise.shape[0]):
             raise ValueError(f"global_cond must be [{noise.shape[0]}, G] or [1, G] for noise of batch "
                              f"{noise.shape[0]}; got {tuple(global_cond.shape)}")

@@ -33,12 +33,19 @@ class DiffusionPolicy:
 
     `action_steps` (Ta, the executed chunk length) defaults to the config's `n_action_steps`; it is an inference
     choice (training does not depend on it), so it can be tuned on validation seeds without retraining.
+
+    `time_major=True` runs the U-Net in its time-major form (`time_major.py`): 1.8x faster at N = 8 on one CPU
+    core, actions within about 5e-5 of PyTorch's layers. Off by default: the evaluation with it on
+    (docs/results/eval_dp_base_time_major/) flipped 15 of 350 outcomes against PyTorch's layers, 12 of them to
+    failure, more one-sided than rounding noise should be; until that is understood the shipped numbers come
+    from PyTorch's layers.
     """
 
     frame = "world"
 
     def __init__(self, model: DiffusionModel | DiffusionConfig | None = None,
-                 device: str | torch.device | None = None, action_steps: int | None = None):
+                 device: str | torch.device | None = None, action_steps: int | None = None,
+                 time_major: bool = False):
         if model is None or isinstance(model, DiffusionConfig):
             model = DiffusionModel(model, device=device)
         elif not isinstance(model, DiffusionModel):
@@ -54,10 +61,17 @@ class DiffusionPolicy:
             raise ValueError(f"action_steps must be an integer in [1, {longest}] (horizon {model.config.horizon}, "
                              f"n_obs_steps {model.config.n_obs_steps}), got {action_steps!r}")
         self.chunk_length = int(ta)
+        if not isinstance(time_major, bool):
+            raise ValueError(f"time_major must be True or False, got {time_major!r}")
+        self.time_major = time_major
 
     def with_action_steps(self, action_steps: int | None) -> "DiffusionPolicy":
         """The same weights executing `action_steps` per chunk (None: the config's)."""
-        return DiffusionPolicy(self.model, action_steps=action_steps)
+        return DiffusionPolicy(self.model, action_steps=action_steps, time_major=self.time_major)
+
+    def with_time_major(self, time_major: bool) -> "DiffusionPolicy":
+        """The same weights and chunk length, the U-Net in its time-major form or PyTorch's layers."""
+        return DiffusionPolicy(self.model, action_steps=self.chunk_length, time_major=time_major)
 
     @property
     def device(self) -> torch.device:
@@ -122,7 +136,7 @@ class DiffusionPolicy:
         cond = self.model.encode_observations(images, state, [text])  # [1, G], encoded once
         cfg = self.config
         noise = torch.from_numpy(rng.standard_normal((n, cfg.horizon, ACTION_DIM)).astype(np.float32))
-        actions = self.model.sample(cond, noise)  # [n, Tp, Da]; the FiLM terms once for all n
+        actions = self.model.sample(cond, noise, time_major=self.time_major)  # [n, Tp, Da]
         start = cfg.n_obs_steps - 1  # the action at the current (last observed) tick
         chunk = actions[:, start:start + self.chunk_length].double().cpu().numpy()  # [n, Ta, Da]
         return finite_clipped(chunk)
