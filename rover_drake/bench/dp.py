@@ -1,6 +1,6 @@
 """`rover-drake bench dp`: one Diffusion Policy call (the encoding and 10 DDIM steps), the U-Net in its time-major
-inference form (`policies/diffusion/time_major.py`, the default) against PyTorch's own layers, interleaved in one
-run.
+inference form (`policies/diffusion/time_major.py`, opt-in) against PyTorch's own layers (the default),
+interleaved in one run.
 
 Setting: the shipped checkpoint (or `--policy-checkpoint`), a two-frame observation of random 128x128 images (the
 cost does not depend on the pixels), N = 8 and N = 1 proposals, `--repeats` calls of each form in alternation, one
@@ -24,7 +24,7 @@ import numpy as np
 
 def bench_dp(policy_checkpoint: str | None = None, repeats: int = 20, threads: int | None = None,
              sizes: tuple[int, ...] = (8, 1)) -> dict[str, Any]:
-    """Times `DiffusionModel.sample` in both forms after one shared encoding step (see the module doc)."""
+    """Times `DiffusionPolicy.predict_action` in both forms (see the module doc)."""
     import torch
 
     from rover_drake.policies.diffusion import DiffusionPolicy
@@ -40,28 +40,26 @@ def bench_dp(policy_checkpoint: str | None = None, repeats: int = 20, threads: i
                                 "config.json and model.safetensors)")
     torch.set_num_threads(int(threads) if threads is not None else default_threads())
     policy = DiffusionPolicy.from_pretrained(folder, device="cpu")
-    model, cfg = policy.model, policy.config
+    cfg = policy.config
     rng = np.random.default_rng(0)
     to = cfg.n_obs_steps
     obs = {cam: rng.integers(0, 256, (to, 128, 128, 3), dtype=np.uint8) for cam in ("overhead", "wrist")}
     obs.update(state=np.tile(np.array([0.45, -0.25, 0.3, np.pi, 0.0, 0.0, 1.0, 0.0], np.float32), (to, 1)),
                instruction="pick up the red block and place it on the blue plate")
 
-    def call(n: int, time_major: bool):
-        images, state, text = policy._prepare(obs)
-        with torch.inference_mode():
-            cond = model.encode_observations(images, state, [text])
-            noise = torch.from_numpy(np.random.default_rng(1).standard_normal((n, cfg.horizon, 7)).astype(np.float32))
-            return model.sample(cond, noise, time_major=time_major).numpy()
+    forms = {"time_major": policy.with_time_major(True), "standard": policy}
+
+    def call(n: int, form: str) -> np.ndarray:
+        return forms[form].predict_action(obs, n, np.random.default_rng(1))  # the same noise for both forms
 
     rows = {}
     for n in sizes:
         ms = {"time_major": [], "standard": []}
-        diff = float(np.abs(call(n, True) - call(n, False)).max())  # also the warm-up of both forms
+        diff = float(np.abs(call(n, "time_major") - call(n, "standard")).max())  # also the warm-up of both forms
         for _ in range(repeats):
             for form in ms:
                 t0 = time.perf_counter()
-                call(n, form == "time_major")
+                call(n, form)
                 ms[form].append(1e3 * (time.perf_counter() - t0))
         med = {form: float(np.median(v)) for form, v in ms.items()}
         rows[f"N={n}"] = {"call_ms_median": med, "standard_over_time_major": med["standard"] / med["time_major"],

@@ -143,7 +143,8 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
             policy = policy.with_action_steps(int(settings.action_steps))
         if settings.dp_time_major:
             policy = policy.with_time_major(True)
-        return policy, f"the Diffusion Policy {folder} (Ta = {policy.chunk_length})"
+        form = ", time-major U-Net" if policy.time_major else ""
+        return policy, f"the Diffusion Policy {folder} (Ta = {policy.chunk_length}{form})"
     from rover_drake.policies import ScriptedNoisyPolicy
 
     return (ScriptedNoisyPolicy(task, pose_noise=settings.pose_noise),

@@ -155,13 +155,16 @@ class RoVerSelector(LeafSystem):
         closed = context.get_abstract_state(self._held).get_value().action[-1] >= 0.0
         output.SetFromVector([0.0, 1.0] if closed else [1.0, 0.0])
 
+    def _next_selection(self, held: _Held) -> int:
+        """The tick of the fresh selection after `held`'s: the end of its chunk, or the next tick."""
+        if self._reselect or held.chunk is None:
+            return held.tick + 1
+        return held.chunk_start + len(held.chunk)
+
     def _calc_selects_in(self, context, output) -> None:
+        # Before this tick's update `held` is the previous tick's, after it this tick's: right from either.
         held = context.get_abstract_state(self._held).get_value()
-        k = tick_index(context.get_time(), self._dt)
-        # Before this tick's update `held` is the previous tick's, after it this tick's; the rule of
-        # _calc_selection gives the next selection tick from either.
-        following = held.tick + 1 if self._reselect or held.chunk is None else held.chunk_start + len(held.chunk)
-        output.SetFromVector([float(max(following - k, 0))])
+        output.SetFromVector([float(max(self._next_selection(held) - tick_index(context.get_time(), self._dt), 0))])
 
     def _calc_diagnostics(self, context, output) -> None:
         output.set_value(self._current(context).diagnostics)
@@ -178,7 +181,7 @@ class RoVerSelector(LeafSystem):
         prev = context.get_abstract_state(self._held).get_value()
         k = tick_index(context.get_time(), self._dt)
         arm = np.asarray(self._state.Eval(context), dtype=np.float64)
-        if not self._reselect and prev.chunk is not None and 0 < k - prev.chunk_start < len(prev.chunk):
+        if k < self._next_selection(prev):  # k > prev.tick here: inside the chunk selected earlier
             held = _continue_chunk(prev, k, arm)
         else:
             held = self._select(context, prev, k, arm)

@@ -344,7 +344,7 @@ class ConditionalUnet1D(nn.Module):
         return self.final(h).transpose(1, 2)  # [B, Tp, Da]
 
     def forward_time_major(self, x: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
-        """`forward` for inference, in time-major layout (`time_major.py`), about twice as fast at B = 8 on a CPU.
+        """`forward` for inference, in time-major layout (`time_major.py`), 1.5-1.8x faster at B = 8 on a CPU.
 
         `timesteps` and `global_cond` may have batch 1 when every row shares them (one observation's N
         proposals at one DDIM step): the FiLM terms are then computed once and broadcast over the B rows of `x`."""

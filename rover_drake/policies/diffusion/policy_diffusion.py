@@ -34,7 +34,7 @@ class DiffusionPolicy:
     `action_steps` (Ta, the executed chunk length) defaults to the config's `n_action_steps`; it is an inference
     choice (training does not depend on it), so it can be tuned on validation seeds without retraining.
 
-    `time_major=True` runs the U-Net in its time-major form (`time_major.py`): 1.8x faster at N = 8 on one CPU
+    `time_major=True` runs the U-Net in its time-major form (`time_major.py`): 1.5-1.8x faster at N = 8 on one CPU
     core, actions within about 5e-5 of PyTorch's layers. Off by default: the evaluation with it on
     (docs/results/eval_dp_base_time_major/) flipped 15 of 350 outcomes against PyTorch's layers, 12 of them to
     failure, more one-sided than rounding noise should be; until that is understood the shipped numbers come
