@@ -47,7 +47,7 @@ def bench_dp(policy_checkpoint: str | None = None, repeats: int = 20, threads: i
     obs.update(state=np.tile(np.array([0.45, -0.25, 0.3, np.pi, 0.0, 0.0, 1.0, 0.0], np.float32), (to, 1)),
                instruction="pick up the red block and place it on the blue plate")
 
-    forms = {"time_major": policy.with_time_major(True), "standard": policy}
+    forms = {"time_major": policy.with_time_major(True), "standard": policy.with_time_major(False)}
 
     def call(n: int, form: str) -> np.ndarray:
         return forms[form].predict_action(obs, n, np.random.default_rng(1))  # the same noise for both forms
@@ -64,7 +64,7 @@ def bench_dp(policy_checkpoint: str | None = None, repeats: int = 20, threads: i
         med = {form: float(np.median(v)) for form, v in ms.items()}
         rows[f"N={n}"] = {"call_ms_median": med, "standard_over_time_major": med["standard"] / med["time_major"],
                           "max_abs_action_difference": diff}
-    return {"calls": rows,
+    return {"calls": rows, "forms_time_major": {form: forms[form].time_major for form in forms},
             "setting": {"policy_checkpoint": str(folder), "repeats": repeats, "torch_threads": torch.get_num_threads(),
                         "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
                         "horizon": cfg.horizon, "num_inference_steps": cfg.num_inference_steps,

@@ -28,7 +28,7 @@ from rover_drake.rollout.episode import TIMING_KEYS
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
                threads: int | None = None, warmup_steps: int = 3, policy: str | None = None,
                dtype: str = "auto", policy_checkpoint: str | None = None,
-               action_steps: int | None = None, dp_time_major: bool = False) -> dict[str, Any]:
+               action_steps: int | None = None, dp_time_major: bool = True) -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
@@ -95,8 +95,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")
     parser.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto", help="PRM scoring dtype")
-    parser.add_argument("--dp-time-major", action="store_true",
-                        help="the Diffusion Policy's U-Net in its time-major form (DiffusionPolicy(time_major=True))")
+    parser.add_argument("--dp-time-major", action=argparse.BooleanOptionalAction, default=True,
+                        help="the Diffusion Policy's U-Net in its time-major form (default); --no-dp-time-major: "
+                             "PyTorch's conv layers")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,6 +24,7 @@ episodes) is refused.
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
 import os
@@ -36,8 +37,8 @@ PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (
 # config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
 # keys added to EvalConfig later, and what a results folder written before them ran with: every PRM scored in
-# fp32, as trained, candidates by their first action
-DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None}
+# fp32, as trained, candidates by their first action, the DP's U-Net in PyTorch's conv layers
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None, "dp_time_major": False}
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -88,6 +89,7 @@ class EvalConfig:
     policy: str | None = None
     policy_checkpoint: str | None = None
     action_steps: int | None = None  # the DP's executed chunk length Ta; None: its checkpoint's n_action_steps
+    dp_time_major: bool = True  # the DP's U-Net in time-major form; False: PyTorch's conv layers (LoopSettings)
     pose_noise: float = 0.3
     alpha_deg: float = 30.0
     chunk_score_steps: int = 1  # TtsConfig.chunk_score_steps: chunk steps a candidate is judged by (1: first only)
@@ -123,6 +125,8 @@ class EvalConfig:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
+        if self.policy != "dp":  # no U-Net to run: recorded as the folders written before the key
+            object.__setattr__(self, "dp_time_major", False)
         from rover_drake.prm.configuration_prm import check_score_form
         from rover_drake.tts import TtsConfig
 
@@ -216,7 +220,8 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     from rover_drake.rollout.settings import LoopSettings
 
     common = dict(task=task, condition=condition, policy=cfg.policy, policy_checkpoint=cfg.policy_checkpoint,
-                  action_steps=cfg.action_steps, pose_noise=cfg.pose_noise, alpha_deg=cfg.alpha_deg, expansion_sigma=sigma)
+                  action_steps=cfg.action_steps, dp_time_major=cfg.dp_time_major, pose_noise=cfg.pose_noise,
+                  alpha_deg=cfg.alpha_deg, expansion_sigma=sigma)
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
@@ -434,6 +439,9 @@ def add_arguments(p) -> None:
     p.add_argument("--policy-checkpoint", default=None, help="a Diffusion Policy checkpoint folder (--policy dp)")
     p.add_argument("--action-steps", type=int, default=None,
                    help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's n_action_steps)")
+    p.add_argument("--dp-time-major", action=argparse.BooleanOptionalAction, default=True,
+                   help="the Diffusion Policy's U-Net in its time-major form (default); --no-dp-time-major: "
+                        "PyTorch's conv layers, as docs/results/eval_dp_base/ ran")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
     p.add_argument("--chunk-score-steps", type=int, default=1,
                    help="judge a chunk's candidates by the mean PRM reward over this many of its steps, all at the "
@@ -461,7 +469,7 @@ def config_from_args(args) -> EvalConfig:
     return EvalConfig(tasks=tuple(args.tasks or ()), methods=tuple(args.methods), K=tuple(args.K or ()), N=args.N,
                       M=args.M, seeds=args.seeds, seed_offset=args.seed_offset, episodes=args.episodes,
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
-                      pose_noise=args.pose_noise,
+                      dp_time_major=args.dp_time_major, pose_noise=args.pose_noise,
                       alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, prm_score=args.prm_score,
                       expansion_sigma=args.expansion_sigma, prm=args.prm,
                       max_steps=args.max_steps, dtype=args.dtype)

@@ -26,7 +26,8 @@ class LoopSettings:
             "scripted" (the task's expert plus Gaussian pose noise); None: "dp" where its checkpoint exists.
         policy_checkpoint: a Diffusion Policy checkpoint folder (policy "dp"); None: models/checkpoints/dp.
         action_steps: the Diffusion Policy's executed chunk length Ta; None: its checkpoint's `n_action_steps`.
-        dp_time_major: run the Diffusion Policy's U-Net in its time-major form (`DiffusionPolicy(time_major=)`).
+        dp_time_major: the Diffusion Policy's U-Net in its time-major form (True, the default) or PyTorch's own
+            layers (False, as in the committed evaluation `docs/results/eval_dp_base/`); `DiffusionPolicy(time_major=)`.
         pose_noise: the scripted policy's pose-noise std, normalized action units.
         rover: False runs the base policy alone (its first proposal, no PRM).
         N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle
@@ -52,7 +53,7 @@ class LoopSettings:
     policy: str | None = None
     policy_checkpoint: str | None = None
     action_steps: int | None = None
-    dp_time_major: bool = False
+    dp_time_major: bool = True
     pose_noise: float = 0.3
     rover: bool = True
     N: int = 8
@@ -141,9 +142,9 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
         policy = _load_dp(str(folder))
         if settings.action_steps is not None:
             policy = policy.with_action_steps(int(settings.action_steps))
-        if settings.dp_time_major:
-            policy = policy.with_time_major(True)
-        form = ", time-major U-Net" if policy.time_major else ""
+        if policy.time_major != settings.dp_time_major:
+            policy = policy.with_time_major(bool(settings.dp_time_major))
+        form = ", time-major U-Net" if policy.time_major else ", PyTorch's conv layers"
         return policy, f"the Diffusion Policy {folder} (Ta = {policy.chunk_length}{form})"
     from rover_drake.policies import ScriptedNoisyPolicy
 

@@ -62,10 +62,12 @@ def test_a_torn_line_is_rerun_and_a_changed_setting_refused(run_dir, tiny_prm_di
         evaluate(_config(tiny_prm_dir, pose_noise=0.5), out, progress=False)
     with pytest.raises(ValueError, match="chunk_score_steps"):
         evaluate(_config(tiny_prm_dir, chunk_score_steps=2), out, progress=False)
-    # a folder written before chunk scoring existed ran first-action scores: it resumes under the default
+    # a folder written before chunk scoring existed ran first-action scores: it resumes under the default; one
+    # from before the DP's U-Net form was recorded resumes too (a scripted run records False, as such folders imply)
     cfg_path = out / "config.json"
     old = json.loads(cfg_path.read_text())
-    del old["chunk_score_steps"]
+    assert old["dp_time_major"] is False
+    del old["chunk_score_steps"], old["dp_time_major"]
     cfg_path.write_text(json.dumps(old))
     assert len(evaluate(_config(tiny_prm_dir), out, workers=1, progress=False)) == 5
 

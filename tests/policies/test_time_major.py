@@ -84,6 +84,33 @@ def test_unet_time_major_forward_matches_forward():
         torch.testing.assert_close(unet.forward_time_major(x, t[:1], cond[:1]), shared, atol=TOL, rtol=TOL)
 
 
+def test_sampling_computes_the_film_terms_of_all_steps_at_once():
+    """`sample` in time-major form takes every DDIM step's FiLM terms from one pass (`film_terms` over rows
+    (step, observation)); the actions equal the standard form's, for one shared observation and for one per row."""
+    from rover_drake.policies.diffusion import DiffusionModel
+
+    config = DiffusionConfig.preset("tiny", horizon=16, down_dims=(16, 32, 64))
+    torch.manual_seed(0)
+    model = DiffusionModel(config, device="cpu").eval()
+    _, model.unet = _random_unet()
+    g = torch.Generator().manual_seed(3)
+    noise = torch.randn(4, config.horizon, 7, generator=g)
+    for cond in (torch.randn(1, config.global_cond_dim, generator=g),
+                 torch.randn(4, config.global_cond_dim, generator=g)):
+        torch.testing.assert_close(model.sample(cond, noise, time_major=True), model.sample(cond, noise),
+                                   atol=TOL, rtol=TOL)
+    # rows of film_terms are independent: a block's terms for (t_i, c_i) are those of the single row
+    t, cond = torch.tensor([7, 90, 0]), torch.randn(3, config.global_cond_dim, generator=g)
+    with torch.no_grad():
+        rows = model.unet.film_terms(t, cond)
+        one = model.unet.film_terms(t[1:2], cond[1:2])
+    assert len(rows) == len(model.unet.res_blocks()) == 12
+    for (scale, bias), (s1, b1) in zip(rows, one):
+        assert scale.shape[:2] == (3, 1)
+        torch.testing.assert_close(scale[1:2], s1, atol=TOL, rtol=TOL)
+        torch.testing.assert_close(bias[1:2], b1, atol=TOL, rtol=TOL)
+
+
 def test_packed_weights_follow_in_place_updates_and_replacement():
     config, unet = _random_unet()
     x = torch.randn(2, config.horizon, 7)
@@ -122,6 +149,7 @@ def test_bench_dp_times_both_forms_and_finds_them_equal(tmp_path):
     report = bench_dp(str(tmp_path / "dp"), repeats=2, threads=1, sizes=(3,))
     row = report["calls"]["N=3"]
     assert set(row["call_ms_median"]) == {"time_major", "standard"} and min(row["call_ms_median"].values()) > 0
+    assert report["forms_time_major"] == {"time_major": True, "standard": False}  # whatever the policy's default
     assert row["standard_over_time_major"] > 0
     assert 0 <= row["max_abs_action_difference"] < 1e-4
     assert report["setting"]["cpu_capability"] and report["setting"]["torch_threads"] == 1
@@ -129,19 +157,33 @@ def test_bench_dp_times_both_forms_and_finds_them_equal(tmp_path):
         bench_dp(str(tmp_path / "dp"), repeats=0)
 
 
-def test_the_policy_uses_pytorch_layers_unless_asked():
-    from rover_drake.policies.diffusion import DiffusionPolicy
+def test_the_policy_runs_time_major_unless_asked_and_every_entry_point_can_choose(tmp_path):
+    from rover_drake.eval.runner import EvalConfig, loop_settings
+    from rover_drake.policies.diffusion import DiffusionModel, DiffusionPolicy
+    from rover_drake.rollout.settings import LoopSettings, make_policy
 
     torch.manual_seed(0)
     policy = DiffusionPolicy(DiffusionConfig.preset("tiny"), device="cpu")
-    fast = policy.with_time_major(True)
-    assert not policy.time_major and fast.time_major and fast.with_action_steps(2).time_major
+    layers = policy.with_time_major(False)
+    assert policy.time_major and not layers.time_major and not layers.with_action_steps(2).time_major
     rng = np.random.default_rng(0)
     obs = {"overhead": rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8),
            "wrist": rng.integers(0, 256, (2, 32, 32, 3), dtype=np.uint8),
            "state": np.zeros((2, 8), np.float32), "instruction": "push the red button"}
     a = policy.predict_action(obs, 4, np.random.default_rng(1))
-    b = fast.predict_action(obs, 4, np.random.default_rng(1))
+    b = layers.predict_action(obs, 4, np.random.default_rng(1))
     np.testing.assert_allclose(a, b, atol=1e-4)
     with pytest.raises(ValueError, match="time_major"):
         DiffusionPolicy(policy.model, time_major="yes")
+    # LoopSettings (and through it eval and bench loop) picks the form; the policy note says which ran
+    policy.model.save_pretrained(tmp_path / "dp")
+    for flag, note in ((True, "time-major U-Net"), (False, "PyTorch's conv layers")):
+        made, what = make_policy(LoopSettings(policy="dp", policy_checkpoint=str(tmp_path / "dp"),
+                                              dp_time_major=flag), None)
+        assert made.time_major is flag and note in what
+    cfg = EvalConfig(tasks=("push_button/seen",), methods=("base",), policy="dp", dp_time_major=False, episodes=1)
+    assert loop_settings(cfg, "base", "push_button", "seen", 1, 0, 0.1).dp_time_major is False
+    assert EvalConfig(tasks=("push_button/seen",), methods=("base",), policy="dp", episodes=1).dp_time_major
+    # the scripted policy has no U-Net: recorded False, as folders from before the setting imply
+    assert EvalConfig(tasks=("push_button/seen",), methods=("base",), policy="scripted", episodes=1).dp_time_major \
+        is False

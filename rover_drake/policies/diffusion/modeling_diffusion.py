@@ -288,10 +288,10 @@ class ConditionalResBlock1D(nn.Module):
         h = self.block2(scale * h + bias)
         return h + self.residual(x)
 
-    def forward_time_major(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """`forward` in time-major layout: `x [B, T, Cin]`, `cond [B or 1, Dc]` -> `[B, T, Cout]`."""
+    def forward_time_major(self, x: torch.Tensor, scale: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """`forward` in time-major layout: `x [B, T, Cin]` and this block's FiLM terms `[B or 1, 1, Cout]`
+        (`ConditionalUnet1D.film_terms`) -> `[B, T, Cout]`."""
         h = self.block1.forward_time_major(x)
-        scale, bias = self.film(cond)[:, None, :].chunk(2, dim=2)  # each [B or 1, 1, Cout]
         h = self.block2.forward_time_major(torch.addcmul(bias, scale, h))
         return h + (x if isinstance(self.residual, nn.Identity) else time_major.conv1d(self.residual, x))
 
@@ -343,22 +343,39 @@ class ConditionalUnet1D(nn.Module):
             h = up(res2(res1(h, cond), cond))
         return self.final(h).transpose(1, 2)  # [B, Tp, Da]
 
-    def forward_time_major(self, x: torch.Tensor, timesteps: torch.Tensor, global_cond: torch.Tensor) -> torch.Tensor:
+    def res_blocks(self) -> list[ConditionalResBlock1D]:
+        """The residual blocks in the order `forward` runs them."""
+        return [b for level in (*self.down, self.mid, *self.up) for b in level
+                if isinstance(b, ConditionalResBlock1D)]
+
+    def film_terms(self, timesteps: torch.Tensor, global_cond: torch.Tensor) -> list[tuple[torch.Tensor, ...]]:
+        """Every residual block's FiLM (scale, bias), each `[R, 1, Cout]`, for R rows of (`timesteps [R or 1]`,
+        `global_cond [R or 1, G]`). They depend on the step and the observation only, so inference computes them
+        for all DDIM steps at once: one GEMM per block per call instead of one per step (`DiffusionModel.sample`)."""
+        rows = max(timesteps.shape[0], global_cond.shape[0])
+        cond = torch.cat([self.step_embed(timesteps).expand(rows, -1), global_cond.expand(rows, -1)], dim=-1)
+        return [tuple(block.film(cond)[:, None, :].chunk(2, dim=2)) for block in self.res_blocks()]
+
+    def forward_time_major(self, x: torch.Tensor, timesteps: torch.Tensor | None = None,
+                           global_cond: torch.Tensor | None = None,
+                           film: Sequence[tuple[torch.Tensor, ...]] | None = None) -> torch.Tensor:
         """`forward` for inference, in time-major layout (`time_major.py`), 1.5-1.8x faster at B = 8 on a CPU.
 
         `timesteps` and `global_cond` may have batch 1 when every row shares them (one observation's N
-        proposals at one DDIM step): the FiLM terms are then computed once and broadcast over the B rows of `x`."""
-        cond = torch.cat([self.step_embed(timesteps), global_cond], dim=-1)  # [B or 1, dsed + G]
+        proposals at one DDIM step): the FiLM terms are then computed once and broadcast over the B rows of `x`.
+        `film`, instead of those two: the terms `film_terms` gives, for this step."""
+        terms = iter(self.film_terms(timesteps, global_cond) if film is None else film)
         h, skips = x, []  # [B, Tp, Da]
         for res1, res2, down in self.down:
-            h = res2.forward_time_major(res1.forward_time_major(h, cond), cond)
+            h = res2.forward_time_major(res1.forward_time_major(h, *next(terms)), *next(terms))
             skips.append(h)
             h = time_major.conv1d(down, h) if isinstance(down, nn.Conv1d) else h
         for res in self.mid:
-            h = res.forward_time_major(h, cond)
+            h = res.forward_time_major(h, *next(terms))
         for res1, res2, up in self.up:
             h = torch.cat([h, skips.pop()], dim=2)
-            h = time_major.conv_transpose1d(up, res2.forward_time_major(res1.forward_time_major(h, cond), cond))
+            h = res2.forward_time_major(res1.forward_time_major(h, *next(terms)), *next(terms))
+            h = time_major.conv_transpose1d(up, h)
         return time_major.conv1d(self.final[1], self.final[0].forward_time_major(h))  # [B, Tp, Da]
 
 
@@ -538,11 +555,19 @@ class DiffusionModel(nn.Module):
                              f"{noise.shape[0]}; got {tuple(global_cond.shape)}")
         sched = self.sample_scheduler
         x = noise.to(self.device, torch.float32)
-        if not time_major:
+        if time_major:  # the FiLM terms of all steps in one pass: rows (step, cond row), step-major
+            c = global_cond.shape[0]
+            steps = torch.tensor([int(t) for t in sched.timesteps], device=self.device, dtype=torch.long)
+            film = self.unet.film_terms(steps.repeat_interleave(c), global_cond.repeat(len(steps), 1))
+        else:
             global_cond = global_cond.expand(x.shape[0], -1)
-        for t in sched.timesteps:
-            tt = torch.full((global_cond.shape[0],), int(t), device=self.device, dtype=torch.long)
-            eps = (self.unet.forward_time_major if time_major else self.unet)(x, tt, global_cond)
+        for i, t in enumerate(sched.timesteps):
+            if time_major:
+                eps = self.unet.forward_time_major(x, film=[(s[i * c:(i + 1) * c], b[i * c:(i + 1) * c])
+                                                            for s, b in film])
+            else:
+                tt = torch.full((global_cond.shape[0],), int(t), device=self.device, dtype=torch.long)
+                eps = self.unet(x, tt, global_cond)
             x = sched.step(eps, int(t), x).prev_sample
         return self.unnormalize_actions(x)
 

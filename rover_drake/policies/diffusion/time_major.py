@@ -1,5 +1,5 @@
 """The 1-D U-Net's inference kernels in time-major layout: activations `[B, T, C]` instead of PyTorch's `[B, C, T]`
-(opt-in: `DiffusionPolicy(time_major=True)`, which says why it is not the default).
+(the default at inference: `DiffusionPolicy(time_major=True)`; `time_major=False` runs PyTorch's own layers).
 
 At inference the U-Net runs at B = N proposals (8) and T <= 16, where oneDNN's conv1d spends most of its time on
 per-call overhead (12-35 GFLOP/s on one AVX-512 core, against 60 for a plain GEMM). In time-major layout a
