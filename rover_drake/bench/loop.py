@@ -5,6 +5,9 @@ shipped Diffusion Policy where it exists, else the scripted expert plus pose noi
 (the shipped checkpoint when present; speed does not depend on the weights), N=8 proposals and M=24
 direction-guided expansions. The same run then drives the base policy alone (N=1, M=0, no PRM) over the same
 number of ticks, and reports the ratios. Both runs start with a short warm-up episode that is not timed.
+`tick_ms` is the mean per selection tick (render, policy, PRM, ...); `selection_ms_per_tick` spreads it over all
+ticks and `outside_selection_ms_per_tick` is the rest of the wall time per tick: the simulation, history-frame
+renders, the diagram's glue.
 
 `--threads` defaults to `rover_drake.threads.default_threads()`, the cores actually free (CPU affinity minus the
 1-minute load average, at least 1). `--dtype` (default auto) is the PRM's scoring dtype: bf16 only where it is
@@ -48,10 +51,22 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
     for name, rover in (("rover", True), ("base", False)):
         loop, _ = make_loop(dataclasses.replace(settings, rover=rover), scene_seed=seed, prm=prm)
         run_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
-        s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
+        diag_port, selections = loop.diagram.GetOutputPort("diagnostics"), []
+
+        def count(k, loop, context):  # the tick's selection is already computed (cached): reading it is free
+            selections.append(diag_port.Eval(context).source == "select")
+
+        s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False,
+                        on_tick=count)
+        wall_ms = 1e3 * s.wall_s / max(s.steps, 1)
+        selected_ms = s.tick_ms.get("total", 0.0) * sum(selections) / max(s.steps, 1)
         runs[name] = {"real_time_factor": s.real_time_factor, "wall_s": s.wall_s, "sim_s": s.sim_s,
                       "steps": s.steps, "tick_ms": {k: s.tick_ms.get(k, 0.0) for k in TIMING_KEYS},
-                      "wall_ms_per_tick": 1e3 * s.wall_s / max(s.steps, 1), "N": s.N, "M": s.M}
+                      "wall_ms_per_tick": wall_ms, "selection_ticks": int(sum(selections)),
+                      # per tick: the selections' measured parts, and the rest (the simulation, the renders of
+                      # history frames, the diagram's glue), which tick_ms does not show
+                      "selection_ms_per_tick": selected_ms, "outside_selection_ms_per_tick": wall_ms - selected_ms,
+                      "N": s.N, "M": s.M}
     rv, base = runs["rover"], runs["base"]
     goal = 0.5 if settings.policy == "dp" else 1.0
     return {
