@@ -1,5 +1,5 @@
 """`rover-drake bench dp`: one Diffusion Policy call (the encoding and 10 DDIM steps), the U-Net in its time-major
-inference form (`policies/diffusion/time_major.py`, opt-in) against PyTorch's own layers (the default),
+inference form (`policies/diffusion/time_major.py`, the default) against PyTorch's own layers (`time_major=False`),
 interleaved in one run.
 
 Setting: the shipped checkpoint (or `--policy-checkpoint`), a two-frame observation of random 128x128 images (the
