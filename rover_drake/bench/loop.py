@@ -51,18 +51,12 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
     for name, rover in (("rover", True), ("base", False)):
         loop, _ = make_loop(dataclasses.replace(settings, rover=rover), scene_seed=seed, prm=prm)
         run_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
-        diag_port, selections = loop.diagram.GetOutputPort("diagnostics"), []
-
-        def count(k, loop, context):  # the tick's selection is already computed (cached): reading it is free
-            selections.append(diag_port.Eval(context).source == "select")
-
-        s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False,
-                        on_tick=count)
+        s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
         wall_ms = 1e3 * s.wall_s / max(s.steps, 1)
-        selected_ms = s.tick_ms.get("total", 0.0) * sum(selections) / max(s.steps, 1)
+        selected_ms = s.tick_ms.get("total", 0.0) * s.selections / max(s.steps, 1)
         runs[name] = {"real_time_factor": s.real_time_factor, "wall_s": s.wall_s, "sim_s": s.sim_s,
                       "steps": s.steps, "tick_ms": {k: s.tick_ms.get(k, 0.0) for k in TIMING_KEYS},
-                      "wall_ms_per_tick": wall_ms, "selection_ticks": int(sum(selections)),
+                      "wall_ms_per_tick": wall_ms, "selection_ticks": s.selections,
                       # per tick: the selections' measured parts, and the rest (the simulation, the renders of
                       # history frames, the diagram's glue), which tick_ms does not show
                       "selection_ms_per_tick": selected_ms, "outside_selection_ms_per_tick": wall_ms - selected_ms,

@@ -36,6 +36,7 @@ class EpisodeResult:
     sim_s: float
     wall_s: float
     tick_ms: dict = field(default_factory=dict)  # mean per selection tick: render, policy, pre_encode, ...
+    selections: int = 0  # ticks that made a fresh selection (what tick_ms averages over)
     counters: dict = field(default_factory=dict)  # the selector's cumulative counters (fallbacks and events)
     rover: bool = True
     N: int = 1
@@ -153,7 +154,8 @@ def run_episode(
     result = EpisodeResult(
         task=loop.task.name, condition=loop.scene.condition, seed=int(seed), scene=loop.scene, success=success,
         failed=failed, steps=steps, sim_s=float(context.get_time()), wall_s=wall,
-        tick_ms={k: v / max(n_select, 1) for k, v in sums.items()}, counters=dict(diag.counters),
+        tick_ms={k: v / max(n_select, 1) for k, v in sums.items()}, selections=n_select,
+        counters=dict(diag.counters),
         rover=loop.rover, N=cfg.num_proposals, M=cfg.num_expansions, mode=cfg.mode,
     )
     if record and rec["action"]:

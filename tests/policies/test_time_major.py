@@ -159,7 +159,7 @@ def test_bench_dp_times_both_forms_and_finds_them_equal(tmp_path):
 
 def test_the_policy_runs_time_major_unless_asked_and_every_entry_point_can_choose(tmp_path):
     from rover_drake.eval.runner import EvalConfig, loop_settings
-    from rover_drake.policies.diffusion import DiffusionModel, DiffusionPolicy
+    from rover_drake.policies.diffusion import DiffusionPolicy
     from rover_drake.rollout.settings import LoopSettings, make_policy
 
     torch.manual_seed(0)
