@@ -39,6 +39,7 @@ def run(env, policy, seed: int, max_steps: int | None, prm=None, config=None) ->
     import numpy as np
 
     from rover_drake.gym import policy_observation
+    from rover_drake.systems.values import HandleScorer, PrmHandle
     from rover_drake.tts import hold_action, rover_select
 
     rng = np.random.default_rng(seed)
@@ -51,8 +52,11 @@ def run(env, policy, seed: int, max_steps: int | None, prm=None, config=None) ->
             action = policy.predict_action(full, 1, rng)[0]
         else:
             proposals = policy.predict_action(full, config.num_proposals, rng)
-            cache = prm.pre_encode(full)  # once per step; every candidate is scored against it
-            res = rover_select(proposals, lambda a: prm.score(cache, a), config, rng, hold=hold_action(obs["state"]))
+            # encoded once per step, every candidate scored against it (conditioned on the proposals where the
+            # PRM takes them: PrmConfig.proposal_context)
+            scorer = HandleScorer(PrmHandle(prm, prm.pre_encode(full)))
+            res = rover_select(proposals, scorer, config, rng, hold=hold_action(obs["state"]),
+                               condition=scorer.condition)
             action = res.action
         obs, reward, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
         total += reward

@@ -101,7 +101,7 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
 
     `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`); `source`
     the base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
-    from rover_drake.systems.values import PrmHandle
+    from rover_drake.systems.values import HandleScorer, PrmHandle
     from rover_drake.tts import TtsConfig, rover_select
 
     config = TtsConfig(num_proposals=n, num_expansions=n * expansions, mode="random", expansion_sigma=sigma)
@@ -127,8 +127,8 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
             obs = policy_observation(arrays, t, ep.instruction, steps)
             obs["expert_action"] = expert  # read only by RecordedExpertNoise
             props = first_actions(source, obs, n, rng)
-            handle = PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1)))
-            res = rover_select(props, handle.score, config, rng)
+            scorer = HandleScorer(PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))))
+            res = rover_select(props, scorer, config, rng, condition=scorer.condition)
             target = np.clip(expert[:POSE_DIM], -1.0, 1.0)
             others = {reference_rule(s): int(np.argmin(np.linalg.norm(
                 res.candidates[:, :POSE_DIM] - (target + s * ref_rng.standard_normal(POSE_DIM)), axis=1)))

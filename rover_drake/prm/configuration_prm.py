@@ -84,6 +84,12 @@ class PrmConfig(JsonConfig):
     # e, and the reward is a distance to a point estimate: the expert head alone, used as a ranker, ordered the
     # DP's proposals better than the reward head of the same model (PRM card).
     reward_form: str = "head"
+    # ours: one more prefix token, a summary of the base policy's N proposals at this tick (their pose mean and
+    # spread, `proposal_summary`), and the expert head then estimates a correction to their mean. Where the
+    # proposals' mean locates the expert better than this PRM's perception does (a DP at its training states,
+    # docs/results/prm_run17c/consensus_prior/), the verifier starts from it and learns where it is wrong.
+    # Scoring needs the tick's proposals: `RoVerPrm.condition(cache, proposals)`; training only ticks that have them.
+    proposal_context: bool = False
     lr: float = 3e-4
     weight_decay: float = 0.01
     grad_clip: float = 1.0
@@ -157,8 +163,13 @@ class PrmConfig(JsonConfig):
 
     @property
     def prefix_len(self) -> int:
-        """Observation tokens: text, state, then per camera a global token and the resampler latents (perception
-        "vit") or one feature token (perception "dp")."""
+        """Prefix tokens: text, state, then per camera a global token and the resampler latents (perception
+        "vit") or one feature token (perception "dp"); last, with `proposal_context`, the proposals' summary."""
+        return self.observation_len + int(self.proposal_context)
+
+    @property
+    def observation_len(self) -> int:
+        """The prefix tokens that come from the observation alone."""
         return 2 + len(CAMERAS) * (1 if self.perception == "dp" else 1 + self.resampler_latents)
 
     @property

@@ -4,12 +4,15 @@ Token order (causal attention, so every observation token comes before the actio
 
     [text, state, overhead global, overhead latents x9, wrist global, wrist latents x9 | action, reward q, dir q]
 
-(with perception "dp", one token per camera: [text, state, overhead, wrist | action, reward q, dir q]).
+(with perception "dp", one token per camera: [text, state, overhead, wrist | action, reward q, dir q]; with
+`proposal_context`, the summary of the base policy's proposals ends the prefix: [..., wrist, proposals | ...]).
 
 `pre_encode(obs)` runs the encoders and the transformer over the observation prefix once per control tick and keeps
 every layer's prefix keys and values (`PerceptionCache`). `score(cache, actions[K, 7])` then runs only the three
 suffix tokens of all K candidates through the layers in batched GEMMs. Because the prefix never attends to the
-suffix, this is exactly the full forward (`forward`), which re-runs everything per candidate.
+suffix, this is exactly the full forward (`forward`), which re-runs everything per candidate. A PRM with
+`proposal_context` also needs the tick's proposals: `condition(cache, proposals)` (or `pre_encode(obs, proposals=)`)
+appends their token to the cached prefix before any `score`.
 """
 
 from __future__ import annotations
@@ -86,6 +89,8 @@ class PerceptionCache:
     query_qkv0: torch.Tensor
     weights_version: int
     expert: torch.Tensor | None = None  # [6]: the expert head's pose estimate, where the model has one
+    context: torch.Tensor | None = None  # [2 * 6]: the proposals' summary in the prefix (`condition`), if any
+    dtype: torch.dtype = torch.float32  # what the prefix ran in (`condition` runs its token the same way)
     _lowp: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -99,6 +104,13 @@ class PerceptionCache:
         if dtype not in self._lowp:
             self._lowp[dtype] = (self.keys.to(dtype), self.values.to(dtype), self.query_qkv0.to(dtype))
         return self._lowp[dtype]
+
+
+def proposal_summary(proposals: torch.Tensor) -> torch.Tensor:
+    """The proposal-context input: proposals [B, N, 7] -> [B, 12], the per-dimension mean and spread (population
+    std) of their poses, clipped to [-1, 1] as RoVer clips what it scores."""
+    pose = proposals[..., :POSE_DIM].float().clamp(-1.0, 1.0)
+    return torch.cat([pose.mean(1), pose.std(1, correction=0)], dim=-1)
 
 
 def _as_tensor(x: Any, name: str) -> torch.Tensor:
@@ -168,6 +180,7 @@ class RoVerPrm(nn.Module):
                                 cfg.text_embed_dim)
         self.text_proj = nn.Linear(cfg.text_embed_dim, h)
         self.state_embed = nn.Linear(cfg.state_dim, h)
+        self.context_embed = nn.Linear(2 * POSE_DIM, h) if cfg.proposal_context else None
         # action channel: embedding, then the Action Amplifier H -> 2H -> H (GELU, LayerNorm)
         self.action_embed = nn.Linear(cfg.action_dim, h)
         self.amplifier = nn.Sequential(nn.Linear(h, 2 * h), nn.GELU(), nn.Linear(2 * h, h), nn.LayerNorm(h))
@@ -333,8 +346,33 @@ class RoVerPrm(nn.Module):
         return stacked, state.to(dev, dt), instructions
 
     # -------------------------------------------------------------- encoders
-    def encode_observation(self, obs: Mapping[str, Any], batched: bool = True) -> torch.Tensor:
-        """Observation tokens entering the transformer, positions added: [B, P, H]."""
+    @property
+    def needs_proposals(self) -> bool:
+        """Whether scoring needs the tick's proposals (`condition`): PrmConfig.proposal_context."""
+        return self.context_embed is not None
+
+    def _context(self, proposals: Any, batch: int | None) -> torch.Tensor | None:
+        """proposals [B, N, 7] (or [N, 7] with batch None) -> summaries [B, 12]; None where the PRM takes none."""
+        if self.context_embed is None:
+            return None
+        if proposals is None:
+            raise ValueError("this PRM conditions on the base policy's proposals (PrmConfig.proposal_context): "
+                             "pass proposals [B, N, 7] (forward) or condition(cache, proposals [N, 7]) (scoring)")
+        p = _as_tensor(proposals, "proposals")
+        shape = tuple(p.shape)
+        p = p.unsqueeze(0) if batch is None and p.ndim == 2 else p
+        b = 1 if batch is None else batch
+        if p.ndim != 3 or p.shape[0] != b or p.shape[1] < 1 or p.shape[2] != self.config.action_dim:
+            want = "[N >= 1, 7]" if batch is None else f"[{b}, N >= 1, 7] (one row per observation)"
+            raise ValueError(f"proposals must have shape {want}, got {shape}")
+        if not p.is_floating_point() or not torch.isfinite(p).all():
+            raise ValueError("proposals must be finite floats; pass the finite proposals RoVer scores")
+        return proposal_summary(p.to(self.device))
+
+    def encode_observation(self, obs: Mapping[str, Any], batched: bool = True,
+                           context: torch.Tensor | None = None) -> torch.Tensor:
+        """Observation tokens entering the transformer, positions added: [B, P, H]; with `context` (summaries
+        [B, 12], `proposal_summary`) the proposals' token ends them."""
         images, state, instructions = self._check_obs(obs, batched)
         b = images.shape[0]
         cams = len(CAMERAS)
@@ -356,6 +394,8 @@ class RoVerPrm(nn.Module):
             for i, cam in enumerate(CAMERAS):
                 tokens.append(self.camera_global[cam](glob[:, i]).unsqueeze(1))
                 tokens.append(self.camera_latents[cam](latents[:, i]))
+        if context is not None:
+            tokens.append(self.context_embed(context.to(state.dtype)).unsqueeze(1))
         x = torch.cat(tokens, dim=1)
         p = x.shape[1]
         return self.embed_drop(self.embed_ln(x + self.wpe.weight[:p]))
@@ -401,12 +441,14 @@ class RoVerPrm(nn.Module):
         direction = F.normalize(self.direction_head(h_dir).float(), dim=-1, eps=1e-12)
         return reward.float(), direction
 
-    def _expert(self, h_prefix_last: torch.Tensor) -> torch.Tensor:
-        """The auxiliary expert-pose estimate from the last prefix token's final hidden state: [N, H] -> [N, 6]."""
+    def _expert(self, h_prefix_last: torch.Tensor, context: torch.Tensor | None = None) -> torch.Tensor:
+        """The auxiliary expert-pose estimate from the last prefix token's final hidden state: [N, H] -> [N, 6];
+        with proposal context, a correction to the proposals' mean (context [N, 12])."""
         if self.expert_head is None:
             raise ValueError("this PRM has no expert head: it was built with PrmConfig.lambda_expert = 0 and "
                              'reward_form "head"')
-        return self.expert_head(self.ln_f(h_prefix_last)).float()
+        out = self.expert_head(self.ln_f(h_prefix_last)).float()
+        return out if context is None else out + context[:, :POSE_DIM].float()
 
     def _estimate_reward(self, pose: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
         """reward_form "estimate": -|pose - e|^2 / (2 tau^2) for candidate poses [..., 6] and estimates e [..., 6]."""
@@ -425,7 +467,7 @@ class RoVerPrm(nn.Module):
 
     # --------------------------------------------------------------- forward
     def forward(self, obs_batch: Mapping[str, Any], actions: Any, share_prefix: bool = False,
-                return_expert: bool = False) -> tuple[torch.Tensor, ...]:
+                return_expert: bool = False, proposals: Any = None) -> tuple[torch.Tensor, ...]:
         """Uncached forward for training: obs batch of B, actions [B, K, 7] -> rewards [B, K], dirs [B, K, 6]
         (and, with `return_expert`, the expert head's pose estimate [B, 6]; the head exists where
         PrmConfig.lambda_expert > 0 or reward_form is "estimate").
@@ -433,8 +475,11 @@ class RoVerPrm(nn.Module):
         Default: every (observation, candidate) pair runs its whole sequence through the transformer.
         `share_prefix=True` runs each observation's prefix once and its K suffixes against it (the same function,
         differentiable, ~(P + 3K) / (25K) of the cost; dropout masks in the prefix are then shared by the K).
+        `proposals` [B, N, 7]: each observation's base-policy proposals, for a PRM with proposal context.
         """
-        prefix = self.encode_observation(obs_batch, batched=True)
+        a = _as_tensor(actions, "actions")
+        context = self._context(proposals, a.shape[0]) if a.ndim == 3 else None  # else validate_actions raises
+        prefix = self.encode_observation(obs_batch, batched=True, context=context)
         b = prefix.shape[0]
         a = validate_actions(actions, batch_shape=(b,)).to(self.device)
         k = a.shape[1]
@@ -448,7 +493,7 @@ class RoVerPrm(nn.Module):
             reward, direction, h_last = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
             h_last = h_last.view(b, k, -1)[:, 0]  # causal: the same for an observation's K sequences
         reward = reward.view(b, k)
-        expert = self._expert(h_last) if return_expert or estimate else None
+        expert = self._expert(h_last, context) if return_expert or estimate else None
         if estimate:
             reward = reward + self._estimate_reward(a[..., :POSE_DIM], expert[:, None])
         out = (reward, direction.view(b, k, -1))
@@ -481,38 +526,76 @@ class RoVerPrm(nn.Module):
         return sum(p._version for p in self.parameters())
 
     @torch.inference_mode()
-    def pre_encode(self, obs: Mapping[str, Any], dtype: str | torch.dtype | None = None) -> PerceptionCache:
+    def pre_encode(self, obs: Mapping[str, Any], dtype: str | torch.dtype | None = None,
+                   proposals: Any = None) -> PerceptionCache:
         """Encode one observation (unbatched dict) once per control tick; see `PerceptionCache`.
 
         `dtype=torch.bfloat16` runs the encoders and the prefix in a bf16 copy of the model (the fast path, paired
-        with `score(..., dtype=torch.bfloat16)`); fp32 is exact. None: the model's `compute_dtype`."""
+        with `score(..., dtype=torch.bfloat16)`); fp32 is exact. None: the model's `compute_dtype`.
+        `proposals` [N, 7]: condition at once (`condition`); a PRM with proposal context needs it before `score`."""
         dtype = self.compute_dtype if dtype is None else resolve_dtype(dtype, self.device)
         src = self if dtype == torch.float32 else lowp_twin(self, dtype)
         was_training = self.training
         self.eval()
         try:
-            x = src.encode_observation(obs, batched=False)  # [1, P, H]
-            prefix = x[0].clone()
-            keys, values = [], []
-            for block in src.blocks:
-                q, k, v = block.qkv(x)
-                keys.append(k[0])
-                values.append(v[0])
-                x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
-            expert = src._expert(x[:, -1])[0].float() if src.expert_head is not None else None
+            x = src.encode_observation(obs, batched=False)  # [1, P, H]: the observation's tokens
             qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
             b0 = self.blocks[0]
             qkv0 = b0.c_attn(b0.ln_1(qs))
+            cache = self._prefix_cache(src, x, qkv0, dtype, None)
         finally:
             self.train(was_training)
+        return cache if proposals is None else self.condition(cache, proposals)
+
+    def _prefix_cache(self, src: "RoVerPrm", x: torch.Tensor, qkv0: torch.Tensor, dtype: torch.dtype,
+                      context: torch.Tensor | None) -> PerceptionCache:
+        """The prefix embeddings x [1, P, H] through every layer of `src` (self or its low-precision twin)."""
+        prefix = x[0].clone()
+        keys, values = [], []
+        for block in src.blocks:
+            q, k, v = block.qkv(x)
+            keys.append(k[0])
+            values.append(v[0])
+            x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
+        expert = None  # the estimate of a PRM with proposal context reads their token: made by `condition`
+        if src.expert_head is not None and (context is not None or self.context_embed is None):
+            expert = src._expert(x[:, -1], context)[0].float()
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
-                               self._weights_version(), expert)
+                               self._weights_version(), expert, None if context is None else context[0].float(),
+                               dtype)
+
+    @torch.inference_mode()
+    def condition(self, cache: PerceptionCache, proposals: Any) -> PerceptionCache:
+        """`pre_encode`'s cache with this tick's N proposals [N, 7] in the prefix (PrmConfig.proposal_context):
+        their summary token joins the observation's tokens, and the prefix (P tokens, cheap next to the encoders)
+        runs through the layers again. A PRM without proposal context returns the cache as it is."""
+        if self.context_embed is None:
+            return cache
+        self._check_cache(cache)
+        if cache.context is not None:
+            raise ValueError("this PerceptionCache is conditioned on proposals already; condition pre_encode's cache")
+        context = self._context(proposals, None)
+        src = self if cache.dtype == torch.float32 else lowp_twin(self, cache.dtype)
+        was_training = self.training
+        self.eval()
+        try:
+            obs_len = self.config.observation_len
+            tok = src.context_embed(context.to(cache.dtype)) + src.wpe.weight[obs_len]
+            x = torch.cat([cache.prefix_embeds.to(cache.dtype), src.embed_ln(tok)])[None]
+            out = self._prefix_cache(src, x, cache.query_qkv0, cache.dtype, context)
+        finally:
+            self.train(was_training)
+        return out
 
     def _check_cache(self, cache: PerceptionCache) -> None:
         if not isinstance(cache, PerceptionCache):
             raise ValueError(f"score needs a PerceptionCache from pre_encode(obs), got {type(cache).__name__}")
         if cache.weights_version != self._weights_version():
             raise ValueError("this PerceptionCache was made before the weights changed; call pre_encode again")
+        if cache.keys.shape[2] != (self.config.prefix_len if cache.context is not None else
+                                   self.config.observation_len):
+            raise ValueError(f"this PerceptionCache has {cache.keys.shape[2]} prefix tokens; this PRM's prefix has "
+                             f"{self.config.prefix_len} (was it made by another PRM?)")
 
     @torch.inference_mode()
     def score(self, cache: PerceptionCache, actions: Any, chunk_size: int = 512,
@@ -524,6 +607,9 @@ class RoVerPrm(nn.Module):
         AVX-512-BF16 / AMX and on GPUs; fp32 matches `forward` to < 1e-5. None: the model's `compute_dtype`.
         """
         self._check_cache(cache)
+        if self.context_embed is not None and cache.context is None:
+            raise ValueError("this PRM conditions on the base policy's proposals (PrmConfig.proposal_context): "
+                             "score condition(cache, proposals [N, 7]) instead of pre_encode's cache")
         a = validate_actions(actions).to(self.device)
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")

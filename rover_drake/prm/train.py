@@ -67,7 +67,8 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
     actions = _tuples(config, expert, gen).actions
     actions = mix_policy_tuples(actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
     aux = config.lambda_expert > 0
-    out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux)
+    out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux,
+                proposals=proposals if config.proposal_context else None)
     rewards, directions = out[0], out[1]
     dist = rmse_to_expert(expert, actions)
     losses = total_loss(rewards, directions, dist, direction_targets(expert, actions),
@@ -102,6 +103,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     aux = model.expert_head is not None
     expert_err = []
     has_proposals = data.has_proposals  # [N], once: a full pass over the proposals
+    context = config.proposal_context
     try:
         for start in range(0, len(data), batch_size):
             idx = np.arange(start, min(start + batch_size, len(data)))
@@ -110,7 +112,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             tup = _tuples(config, expert, gen)
             sweep_actions = sample_distance_sweep(expert, sweep, max_radius=5 * config.sigma_base, generator=gen)
             actions = torch.cat([tup.actions, sweep_actions], dim=1)
-            res = model(obs, actions, share_prefix=True, return_expert=aux)
+            props = None if data.proposals is None else torch.from_numpy(data.proposals[idx]).to(model.device)
+            res = model(obs, actions, share_prefix=True, return_expert=aux, proposals=props if context else None)
             rewards, directions = res[0], res[1]
             if aux:
                 expert_err.append((res[2] - expert[:, :POSE_DIM]).norm(dim=-1).cpu())
@@ -126,9 +129,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             weights.append(len(idx))
             has = torch.from_numpy(has_proposals[idx]).to(model.device)
             if bool(has.any()):
-                props = torch.from_numpy(data.proposals[idx]).to(model.device)
                 p_actions = mix_policy_tuples(tup.actions, props, 1.0, config.policy_expansion_sigma, pgen)
-                p_rewards, _ = model(obs, p_actions, share_prefix=True)
+                p_rewards, _ = model(obs, p_actions, share_prefix=True, proposals=props if context else None)
                 p_rewards, p_dist = p_rewards[has], rmse_to_expert(expert, p_actions)[has]
                 pairs = int(preference_mask(p_dist).sum())
                 pol["pairs"] += pairs
@@ -210,6 +212,12 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
         raise ValueError(f"need training and validation ticks, got {len(train_data)} and {len(val_data)}")
     if train_data.image_size != config.image_size:
         raise ValueError(f"data images are {train_data.image_size}px but config.image_size={config.image_size}")
+    if config.proposal_context:  # the prefix needs each tick's proposals: train and validate where they exist
+        train_data, val_data = (d.subset(np.flatnonzero(d.has_proposals)) if d.proposals is not None else
+                                d.subset(np.zeros(0, dtype=np.int64)) for d in (train_data, val_data))
+        if len(train_data) == 0 or len(val_data) == 0:
+            raise ValueError("PrmConfig.proposal_context needs ticks with recorded proposals (--proposals) in both "
+                             f"the training and the validation episodes; found {len(train_data)} and {len(val_data)}")
     start_epoch, step, history = 0, 0, []
     if resume:
         if out is None or not (out / LAST / TRAINER_STATE_NAME).is_file():

@@ -208,7 +208,7 @@ class RoVerSelector(LeafSystem):
         scorer = _Scorer(self._prm, context)
         seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
         res = rover_select(first, scorer, self._cfg, tick_rng(seed, k, SELECTOR_STREAM), hold=hold,
-                           later=None if self._reselect else later)
+                           later=None if self._reselect else later, condition=scorer.condition)
         action = np.asarray(res.action, dtype=np.float64)
         if not np.all(np.isfinite(action)):  # unreachable by construction; the robot must never see it
             action, res.fallback = hold, FALLBACK_HOLD
@@ -255,13 +255,18 @@ def _continue_chunk(prev: _Held, k: int, arm: np.ndarray) -> _Held:
 class _Scorer:
     """The score function `rover_select` calls for one tick: pulls the `prm` input on first use (Best-of-1
     without expansion never encodes) and turns a PRM's refusal (FloatingPointError) into non-finite scores, so
-    that the selection falls back and counts it instead of stopping the robot mid-episode."""
+    that the selection falls back and counts it instead of stopping the robot mid-episode. A PRM with proposal
+    context gets the tick's proposals (`condition`) in its handle, a copy of the input's cached one."""
 
     def __init__(self, port, context) -> None:
         self._port, self._context = port, context
         self.handle: PrmHandle | None = None
+        self._proposals: np.ndarray | None = None
         self.eval_s = 0.0  # seconds spent pulling the input (its render and pre_encode), kept out of "score"
         self.refused = 0
+
+    def condition(self, proposals: np.ndarray) -> None:
+        self._proposals = proposals  # read when the input is first pulled
 
     def __call__(self, cands: np.ndarray):
         try:
@@ -271,6 +276,8 @@ class _Scorer:
                     raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
                                      "use N = 1, M = 0 (the base policy alone)")
                 self.handle = self._port.Eval(self._context)
+                if self._proposals is not None:
+                    self.handle = self.handle.conditioned(self._proposals)
                 self.eval_s = time.perf_counter() - t
             return self.handle.score(cands)
         except FloatingPointError:  # from pre_encode (pulling the input) or from score

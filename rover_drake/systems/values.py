@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,28 @@ class PrmHandle:
         if self.prm is None:
             raise ValueError("this PrmHandle holds no PRM (was the PrmSystem's output evaluated?)")
         return self.prm.score(self.cache, np.asarray(actions, dtype=np.float32))
+
+    def conditioned(self, proposals: np.ndarray) -> "PrmHandle":
+        """This handle with its cache conditioned on the tick's proposals [N, 7] (`RoVerPrm.condition`, for a PRM
+        with proposal context); itself where the PRM takes none. A new handle: Drake's cached one stays as it is."""
+        condition = getattr(self.prm, "condition", None)
+        if condition is None or self.prm is None:
+            return self
+        return replace(self, cache=condition(self.cache, np.asarray(proposals, dtype=np.float32)))
+
+
+class HandleScorer:
+    """`rover_select`'s score function over one PrmHandle, conditioned on the tick's proposals when rover_select
+    passes them (`condition=scorer.condition`)."""
+
+    def __init__(self, handle: PrmHandle) -> None:
+        self.handle = handle
+
+    def condition(self, proposals: np.ndarray) -> None:
+        self.handle = self.handle.conditioned(proposals)
+
+    def __call__(self, actions: np.ndarray):
+        return self.handle.score(actions)
 
 
 # Cumulative per-episode counters in Diagnostics.counters. Fallbacks that picked the action: best_finite,

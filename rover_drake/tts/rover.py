@@ -73,6 +73,7 @@ def rover_select(
     rng: np.random.Generator,
     hold: np.ndarray | None = None,
     later: np.ndarray | None = None,
+    condition: Callable[[np.ndarray], None] | None = None,
 ) -> TtsResult:
     """Expand N world-frame proposals, score all candidates in one batched call and return the argmax.
 
@@ -85,6 +86,8 @@ def rover_select(
         later: [N, L, 7] world-frame later steps of each proposal's chunk (rows as in `proposals`), read when
             `config.chunk_score_steps` S > 1: a candidate's reward is then the mean over itself and its parent's
             next min(S - 1, L) steps, scored in the same batched call. None (single actions): first-action scores.
+        condition: called once, before the first score call, with the proposals as they are scored ([n, 7], the
+            finite rows, gripper voted, poses clipped): how a PRM that conditions on them learns this tick's.
     """
     proposals = np.asarray(proposals, dtype=np.float64)
     if proposals.ndim != 2 or proposals.shape[1] != ACTION_DIM or proposals.shape[0] < 1:
@@ -116,6 +119,8 @@ def rover_select(
             chosen_parent=int(idx[0]), nonfinite_proposals=n_bad, clipped=n_clipped + extra, timings=timings,
         )
 
+    if condition is not None:
+        condition(props)
     calls = 0
     dirs_p = None
     if config.mode == "dg" and M > 0:  # M = 0 is Best-of-N: no directions are needed

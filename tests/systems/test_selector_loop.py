@@ -270,3 +270,34 @@ def test_a_prm_that_refuses_to_encode_falls_back_to_the_first_proposal():
     assert _diag(sim, sel).counters["first_finite_proposal"] == 3
     for (_, a), (_, props, _) in zip(st.log, pol.calls):
         assert np.array_equal(a[:6], _in_range(props[0])[:6])
+
+
+class _ContextPrm(OraclePrm):
+    """A PRM that conditions on the tick's proposals, as RoVerPrm with proposal context: it scores only a
+    conditioned cache, and condition() returns a new one."""
+
+    def __init__(self, policy):
+        super().__init__(policy)
+        self.conditioned_on = []
+
+    def condition(self, cache, proposals):
+        self.conditioned_on.append(np.array(proposals))
+        return {**cache, "proposals": np.array(proposals)}
+
+    def score(self, cache, actions):
+        assert "proposals" in cache, "scored an unconditioned cache"
+        return super().score(cache, actions)
+
+
+def test_a_prm_that_conditions_on_the_proposals_gets_each_ticks_proposals_as_scored():
+    pol = TargetPolicy()
+    prm = _ContextPrm(pol)
+    d, st, _, prm_sys, sel = build(pol, prm, N=8, M=24)
+    sim = simulate(d, 0.95)
+    assert len(prm.conditioned_on) == prm.pre_encode_calls == 10  # once per tick
+    assert prm.score_batches == [8, 32] * 10
+    diag = _diag(sim, sel)
+    # the proposals RoVer scored (in float32, as the handle passes candidates to score)
+    np.testing.assert_allclose(prm.conditioned_on[-1], diag.candidates[:8], atol=1e-7, rtol=0)
+    handle = prm_sys.GetOutputPort("prm").Eval(prm_sys.GetMyContextFromRoot(sim.get_context()))
+    assert "proposals" not in handle.cache  # Drake's cached handle is left as it was

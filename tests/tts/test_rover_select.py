@@ -207,3 +207,29 @@ def test_chunk_score_checks():
     with pytest.raises(ValueError, match=r"later must have shape \[N, L, 7\]"):
         rover_select(chunks[:, 0], OracleScore(target), TtsConfig(num_proposals=2, num_expansions=0,
                      chunk_score_steps=2), np.random.default_rng(0), later=chunks[:1, 1:])
+
+
+def test_condition_gets_the_proposals_as_scored_once_before_any_score():
+    rng = np.random.default_rng(0)
+    target = np.append(rng.uniform(-0.5, 0.5, 6), 1.0)
+    props = np.repeat(target[None], 5, axis=0)
+    props[:, :6] += rng.normal(0, 0.3, size=(5, 6))
+    props[1, 0] = 1.7  # clipped before it is scored
+    props[3, 2] = np.nan  # dropped
+    props[4, 6] = -1.0  # outvoted gripper
+    oracle = OracleScore(target)
+    seen = []
+
+    def condition(p):
+        assert oracle.batches == [], "condition must come before the first score call"
+        seen.append(p.copy())
+
+    res = rover_select(props, oracle, TtsConfig(num_proposals=5, num_expansions=8, mode="dg"), rng,
+                       condition=condition)
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0], res.candidates[:4])
+    assert seen[0][1, 0] == 1.0 and np.all(seen[0][:, 6] == 1.0) and np.isfinite(seen[0]).all()
+    # nothing to score (N = 1, M = 0): no condition either
+    seen.clear()
+    rover_select(props[:1], oracle, TtsConfig(num_proposals=1, num_expansions=0), rng, condition=condition)
+    assert seen == []
