@@ -207,6 +207,10 @@ class RoVerPrm(nn.Module):
         # larger scale keeps reward gradients alive at the start (a 0.02-init 3-layer head starts ~constant).
         self.blocks.apply(self._init_weights)
         nn.init.normal_(self.wpe.weight, std=0.02)
+        if self.context_embed is not None and self.expert_head is not None:
+            # the estimate is a correction to the proposals' mean: start at none, i.e. at consensus's point
+            nn.init.zeros_(self.expert_head.weight)
+            nn.init.zeros_(self.expert_head.bias)
         if cfg.freeze_vision and self.vision is not None:
             freeze_module(self.vision)
         if cfg.freeze_text:

@@ -67,16 +67,17 @@ def test_the_token_ends_the_prefix_and_the_cached_scores_equal_the_full_forward(
     assert cache.context is None and cache.keys.shape[2] == cfg.observation_len
 
 
-def test_the_expert_estimate_corrects_the_proposals_mean(context_model):
-    """With the expert head zeroed, the estimate is the proposals' mean pose: where the verifier starts."""
+def test_the_expert_estimate_corrects_the_proposals_mean_and_starts_at_it(context_model):
+    """Untrained, the estimate is the proposals' mean pose (consensus's point); trained, a correction to it."""
     model = RoVerPrm(context_model.config, device="cpu", dtype="fp32").eval()
-    model.load_state_dict(context_model.state_dict())
-    with torch.no_grad():
-        model.expert_head.weight.zero_()
-        model.expert_head.bias.zero_()
     props = _proposals()
-    cache = model.condition(model.pre_encode(make_obs(model.config, seed=1)), props)
-    torch.testing.assert_close(cache.expert, torch.from_numpy(props[:, :6].clip(-1, 1).mean(0)), atol=1e-6, rtol=0)
+    obs = make_obs(model.config, seed=1)
+    mean = torch.from_numpy(props[:, :6].clip(-1, 1).mean(0))
+    torch.testing.assert_close(model.condition(model.pre_encode(obs), props).expert, mean, atol=1e-6, rtol=0)
+    with torch.no_grad():
+        model.expert_head.bias.copy_(torch.arange(6.0) / 10)
+    torch.testing.assert_close(model.condition(model.pre_encode(obs), props).expert, mean + torch.arange(6.0) / 10,
+                               atol=1e-6, rtol=0)
 
 
 def test_missing_or_bad_proposals_are_refused(context_model, tiny_model):
