@@ -1,0 +1,19 @@
+#!/bin/sh
+# PRM through DP run 17c's frozen encoders, on every training tick with recorded DP proposals:
+# 17c's at expert states (p29, seeds 2700-2799), 16a's at expert states (p17/prm_demos, 400-499) and 16a's on-policy
+# episodes (p17/onp, 500-539). usage: train.sh OUT [extra train-prm args]; resumable.
+set -e
+. /root/venv/bin/activate
+export OMP_NUM_THREADS=1
+cd /root/rover-work/p30
+OUT=$1; shift
+A=/root/rover-work/p29; B=/root/rover-work/p17
+rover-drake train-prm --data $A/demos/pick_place_seen $A/demos/push_button_seen $A/demos/stack_bowls_seen \
+    $B/prm_demos/pick_place_seen $B/prm_demos/push_button_seen $B/prm_demos/stack_bowls_seen \
+    $B/onp/pick_place_seen $B/onp/push_button_seen $B/onp/stack_bowls_seen \
+    --proposals $A/props17c/pick_place_seen $A/props17c/push_button_seen $A/props17c/stack_bowls_seen \
+    $B/props16a/pick_place_seen $B/props16a/push_button_seen $B/props16a/stack_bowls_seen \
+    $B/props_onp/pick_place_seen $B/props_onp/push_button_seen $B/props_onp/stack_bowls_seen \
+    --perception-checkpoint /work/main/models/checkpoints/dp \
+    --preset small --subsample 1.0 --epochs 8 --threads 1 --set policy_tuple_fraction=1.0 \
+    --set lambda_expert=10 --set reward_form=estimate "$@" --out $OUT $( [ -d $OUT/last ] && echo --resume )
