@@ -101,6 +101,7 @@ def test_missing_or_bad_proposals_are_refused(context_model, tiny_model):
     with pytest.raises(ValueError, match="conditioned on proposals already"):
         context_model.condition(cond, _proposals())
     # a PRM without proposal context ignores them: the same cache, the same scores
+    assert context_model.needs_proposals and not tiny_model.needs_proposals
     plain = tiny_model.pre_encode(make_obs(tiny_model.config, seed=1))
     assert tiny_model.condition(plain, _proposals()) is plain
     with pytest.raises(ValueError, match="prefix tokens"):  # a cache of another PRM's layout
