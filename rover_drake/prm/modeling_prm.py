@@ -546,14 +546,14 @@ class RoVerPrm(nn.Module):
             qs = self._suffix_embeds(torch.zeros(1, self.config.hidden_size, device=self.device))[0, 1:]
             b0 = self.blocks[0]
             qkv0 = b0.c_attn(b0.ln_1(qs))
-            cache = self._prefix_cache(src, x, qkv0, dtype, None)
+            cache = self._prefix_cache(src, x, qkv0, dtype)
         finally:
             self.train(was_training)
         return cache if proposals is None else self.condition(cache, proposals)
 
-    def _prefix_cache(self, src: "RoVerPrm", x: torch.Tensor, qkv0: torch.Tensor, dtype: torch.dtype,
-                      context: torch.Tensor | None) -> PerceptionCache:
-        """The prefix embeddings x [1, P, H] through every layer of `src` (self or its low-precision twin)."""
+    def _prefix_cache(self, src: "RoVerPrm", x: torch.Tensor, qkv0: torch.Tensor, dtype: torch.dtype) -> PerceptionCache:
+        """The observation's prefix embeddings x [1, P, H] through every layer of `src` (self or its low-precision
+        twin). A PRM with proposal context gets its expert estimate from `condition`, which reads their token."""
         prefix = x[0].clone()
         keys, values = [], []
         for block in src.blocks:
@@ -561,35 +561,44 @@ class RoVerPrm(nn.Module):
             keys.append(k[0])
             values.append(v[0])
             x = block.finish(x, F.scaled_dot_product_attention(q, k, v, is_causal=True))
-        expert = None  # the estimate of a PRM with proposal context reads their token: made by `condition`
-        if src.expert_head is not None and (context is not None or self.context_embed is None):
-            expert = src._expert(x[:, -1], context)[0].float()
+        expert = src._expert(x[:, -1])[0].float() if src.expert_head is not None and not self.needs_proposals else None
         return PerceptionCache(prefix.float(), torch.stack(keys).float(), torch.stack(values).float(), qkv0.float(),
-                               self._weights_version(), expert, None if context is None else context[0].float(),
-                               dtype)
+                               self._weights_version(), expert, dtype=dtype)
 
     @torch.inference_mode()
     def condition(self, cache: PerceptionCache, proposals: Any) -> PerceptionCache:
         """`pre_encode`'s cache with this tick's N proposals [N, 7] in the prefix (PrmConfig.proposal_context):
-        their summary token joins the observation's tokens, and the prefix (P tokens, cheap next to the encoders)
-        runs through the layers again. A PRM without proposal context returns the cache as it is."""
+        their summary token runs through the layers against the cached keys and values (causal, so the
+        observation's tokens are unchanged) and joins them. A PRM without proposal context returns the cache as it
+        is."""
         if self.context_embed is None:
             return cache
         self._check_cache(cache)
         if cache.context is not None:
             raise ValueError("this PerceptionCache is conditioned on proposals already; condition pre_encode's cache")
         context = self._context(proposals, None)
-        src = self if cache.dtype == torch.float32 else lowp_twin(self, cache.dtype)
+        dt = cache.dtype
+        src = self if dt == torch.float32 else lowp_twin(self, dt)
         was_training = self.training
         self.eval()
         try:
-            obs_len = self.config.observation_len
-            tok = src.context_embed(context.to(cache.dtype)) + src.wpe.weight[obs_len]
-            x = torch.cat([cache.prefix_embeds.to(cache.dtype), src.embed_ln(tok)])[None]
-            out = self._prefix_cache(src, x, cache.query_qkv0, cache.dtype, context)
+            tok = src.embed_ln(src.context_embed(context.to(dt)) + src.wpe.weight[self.config.observation_len])
+            x = tok[None]  # [1, 1, H]
+            keys, values = [], []
+            for li, block in enumerate(src.blocks):
+                q, k, v = block.qkv(x)
+                keys.append(k[0])
+                values.append(v[0])
+                k_all = torch.cat([cache.keys[li].to(dt), k[0]], dim=1)[None]
+                v_all = torch.cat([cache.values[li].to(dt), v[0]], dim=1)[None]
+                x = block.finish(x, F.scaled_dot_product_attention(q, k_all, v_all))
+            expert = src._expert(x[:, -1], context)[0].float() if src.expert_head is not None else None
         finally:
             self.train(was_training)
-        return out
+        return PerceptionCache(torch.cat([cache.prefix_embeds, tok.float()]),
+                               torch.cat([cache.keys, torch.stack(keys).float()], dim=2),
+                               torch.cat([cache.values, torch.stack(values).float()], dim=2), cache.query_qkv0,
+                               cache.weights_version, expert, context[0].float(), dt)
 
     def _check_cache(self, cache: PerceptionCache) -> None:
         if not isinstance(cache, PerceptionCache):

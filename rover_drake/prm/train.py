@@ -213,8 +213,7 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
     if train_data.image_size != config.image_size:
         raise ValueError(f"data images are {train_data.image_size}px but config.image_size={config.image_size}")
     if config.proposal_context:  # the prefix needs each tick's proposals: train and validate where they exist
-        train_data, val_data = (d.subset(np.flatnonzero(d.has_proposals)) if d.proposals is not None else
-                                d.subset(np.zeros(0, dtype=np.int64)) for d in (train_data, val_data))
+        train_data, val_data = (d.subset(np.flatnonzero(d.has_proposals)) for d in (train_data, val_data))
         if len(train_data) == 0 or len(val_data) == 0:
             raise ValueError("PrmConfig.proposal_context needs ticks with recorded proposals (--proposals) in both "
                              f"the training and the validation episodes; found {len(train_data)} and {len(val_data)}")

@@ -41,7 +41,7 @@ class PrmHandle:
         """This handle with its cache conditioned on the tick's proposals [N, 7] (`RoVerPrm.condition`, for a PRM
         with proposal context); itself where the PRM takes none. A new handle: Drake's cached one stays as it is."""
         condition = getattr(self.prm, "condition", None)
-        if condition is None or self.prm is None:
+        if condition is None:
             return self
         return replace(self, cache=condition(self.cache, np.asarray(proposals, dtype=np.float32)))
 

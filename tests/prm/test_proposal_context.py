@@ -59,7 +59,7 @@ def test_the_token_ends_the_prefix_and_the_cached_scores_equal_the_full_forward(
             torch.testing.assert_close(d, df[0], atol=1e-5, rtol=0)
             torch.testing.assert_close(cond.expert, ef[0], atol=1e-5, rtol=0)
     # pre_encode(proposals=) is the same as conditioning afterwards
-    r2, _ = context_model.score(context_model.pre_encode(obs, proposals=props), acts)
+    r2, _ = context_model.score(context_model.pre_encode(obs, proposals=props), acts, chunk_size=4)
     torch.testing.assert_close(r2, r, atol=0, rtol=0)
     # other proposals, other scores; and the cache they were conditioned on stays as it was
     r3, _ = context_model.score(context_model.condition(cache, props + 0.2), acts)
