@@ -56,10 +56,13 @@ def untrained():
 
 @pytest.fixture(scope="module")
 def overfit():
-    """A tiny DP trained to memorize two episodes (160 epochs of one step over all 20 windows). 16 px images (the
+    """A tiny DP trained to memorize two episodes (100 epochs of one step over all 20 windows). 16 px images (the
     frames are one colour each) cost a third less than 32 px and learn the same; the per-epoch validation loss,
-    logged only, runs on two windows (measured: 58 s for the fixture before, 50 s now, on one core)."""
-    config = DiffusionConfig.preset("tiny", epochs=160, batch_size=64, image_size=16)
+    logged only, runs on two windows. One U-Net level (no down/up-sampling; the two-level form is tested for shapes,
+    the time-major path and checkpoints elsewhere in this module) learns the windows in fewer, cheaper steps
+    (measured on one core: loss ratio 14.6 after 100 epochs in 21 s, against 17.3 after 160 in 39 s with two levels;
+    15.5-15.7 with other training seeds)."""
+    config = DiffusionConfig.preset("tiny", epochs=100, batch_size=64, image_size=16, down_dims=(32,))
     episodes = synthetic_episodes()
     data = window_data_from_arrays(episodes, config)
     torch.manual_seed(0)
@@ -117,8 +120,8 @@ def test_overfits_a_known_answer(overfit):
     assert loss_after < loss_before / 10, (loss_before, loss_after)
     pol = result.policy
     # Known answer: every sampled chunk is (close to) one of the 20 training chunks. Matching the chunk of the
-    # very window it was conditioned on needs ~3x more steps than a one-core unit test can afford (measured:
-    # mean error to the own chunk 0.15 after 160 steps, 0.08 after 320), so that is only checked loosely.
+    # very window it was conditioned on needs more steps than a one-core unit test can afford (measured: mean
+    # error to the own chunk 0.127 after these 100 steps, 0.29 untrained), so that is only checked loosely.
     _, _, _, actions = data.batch(np.arange(len(data)))
     chunks = actions[:, 1:1 + pol.chunk_length].numpy()  # [W, Ta, 7], from index To-1
     fresh = DiffusionModel(result.model.config, device="cpu")
@@ -137,7 +140,7 @@ def test_overfits_a_known_answer(overfit):
 
     nearest, own = errors(pol)
     nearest0, own0 = errors(DiffusionPolicy(fresh))  # untrained, same normalization: the chance level
-    assert nearest < 0.2 and nearest < 0.6 * nearest0, (nearest, nearest0)  # measured 0.126 vs 0.249
+    assert nearest < 0.2 and nearest < 0.6 * nearest0, (nearest, nearest0)  # measured 0.109 vs 0.237
     assert own < 0.35 and own < own0, (own, own0)
 
 
