@@ -15,3 +15,6 @@ wait
 $C --task stack_bowls --out onp_val17c/stack_bowls_seen
 rover-drake prm-ranking --data onp_val17c/pick_place_seen onp_val17c/push_button_seen onp_val17c/stack_bowls_seen \
     --proposals dp --prm models/checkpoints/prm_small --out H_onpolicy
+# a second draw at 17c's own states (2026-12-18)
+rover-drake prm-ranking --data onp_val17c/pick_place_seen onp_val17c/push_button_seen onp_val17c/stack_bowls_seen \
+    --proposals dp --prm models/checkpoints/prm_small --seed 1 --out H_onpolicy_seed1
