@@ -11,3 +11,4 @@ $E --episodes 20 --methods oracle --expansion-sigma 0.2 --out s0.2
 $E --episodes 20 --methods oracle --expansion-sigma 0.3 --out s0.3
 $E --episodes 10 --methods rover_dg --expansion-sigma 0.1 --out dg0.1
 $E --episodes 10 --methods rover_dg --expansion-sigma 0.2 --out dg0.2
+$E --episodes 10 --methods rover_dg --expansion-sigma 0.1 --prm-score head --out dghead0.1  # the reward head alone

@@ -9,7 +9,8 @@ root = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).parent)
 CELLS = ["pick_place/seen", "pick_place/unseen_object", "stack_bowls/unseen_position"]
 rows = collections.defaultdict(lambda: collections.defaultdict(list))  # label -> cell -> [(seed, success)]
 for d in sorted(root.glob("*/results.jsonl")):
-    sigma = d.parent.name.lstrip("sdg")
+    name = d.parent.name
+    sigma = name.lstrip("sdghead") + (", reward head alone" if name.startswith("dghead") else "")
     for line in d.read_text().splitlines():
         r = json.loads(line)
         label = "base" if r["method"] == "base" else f"{r['method']}, sigma {sigma}"
