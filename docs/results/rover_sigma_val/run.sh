@@ -12,3 +12,6 @@ $E --episodes 20 --methods oracle --expansion-sigma 0.3 --out s0.3
 $E --episodes 10 --methods rover_dg --expansion-sigma 0.1 --out dg0.1
 $E --episodes 10 --methods rover_dg --expansion-sigma 0.2 --out dg0.2
 $E --episodes 10 --methods rover_dg --expansion-sigma 0.1 --prm-score head --out dghead0.1  # the reward head alone
+# exploratory: the estimate term replaced by cos(a, e) / (2 tau^2) (cosine.py patches the PRM in its own process)
+python cosine.py dgcos0.1_a pick_place/seen stack_bowls/unseen_position
+python cosine.py dgcos0.1_b pick_place/unseen_object

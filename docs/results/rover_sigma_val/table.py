@@ -10,7 +10,8 @@ CELLS = ["pick_place/seen", "pick_place/unseen_object", "stack_bowls/unseen_posi
 rows = collections.defaultdict(lambda: collections.defaultdict(list))  # label -> cell -> [(seed, success)]
 for d in sorted(root.glob("*/results.jsonl")):
     name = d.parent.name
-    sigma = name.lstrip("sdghead") + (", reward head alone" if name.startswith("dghead") else "")
+    sigma = name.lstrip("sdgheadcos").split("_")[0]
+    sigma += ", reward head alone" if name.startswith("dghead") else ", cosine term" if name.startswith("dgcos") else ""
     for line in d.read_text().splitlines():
         r = json.loads(line)
         label = "base" if r["method"] == "base" else f"{r['method']}, sigma {sigma}"
