@@ -194,13 +194,14 @@ def test_estimate_reward_form_scores_by_distance_to_the_expert_estimate(tiny_con
     r, d = model.score(cache, acts)
     batch = {k: (v[None] if k != "instruction" else [v]) for k, v in obs.items() if k != "time"}
     rf, df, est = model(batch, acts[None], return_expert=True)
-    torch.testing.assert_close(r, rf[0], atol=1e-5, rtol=0)
+    # rewards here are in the hundreds (a sharp distance term), so fp32 agreement is relative: a few ulps
+    torch.testing.assert_close(r, rf[0], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(cache.expert, est[0], atol=1e-5, rtol=0)
     # the same model without the distance term (the weights shared): the difference is exactly that term
     head_only = RoVerPrm(dataclasses.replace(cfg, reward_form="head", lambda_expert=1.0), device="cpu", dtype="fp32")
     head_only.load_state_dict({k: v for k, v in model.state_dict().items() if k != "estimate_log_tau"})
     r_head, _ = head_only.eval().score(head_only.pre_encode(obs), acts)
-    tau = math.exp(float(model.estimate_log_tau))
+    tau = math.exp(float(model.estimate_log_tau.detach()))
     expected = r_head - ((acts[:, :6] - cache.expert) ** 2).sum(-1) / (2 * tau ** 2)
     torch.testing.assert_close(r, expected, atol=1e-4, rtol=1e-5)
     # score form "head" at test time: the same model ranks by its reward head alone, directions unchanged

@@ -35,8 +35,14 @@ def test_loop_case_matches_the_recording(case, prm, recorded):
     assert np.array_equal(now["chosen"], recorded[f"{case}/chosen"])
     assert np.array_equal(now["chosen_parent"], recorded[f"{case}/chosen_parent"])
     assert np.array_equal(now["steps"], recorded[f"{case}/steps"])
-    np.testing.assert_allclose(now["action"], recorded[f"{case}/action"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(now["rewards"], recorded[f"{case}/rewards"], rtol=0, atol=1e-5, equal_nan=True)
+    # The first tick sees the recorded observation exactly, so it agrees to fp32 rounding. Later ticks drift:
+    # CPUs with other SIMD kernels round the PRM differently (recorded on an Intel Xeon; an AVX2 EPYC is up to
+    # 3e-7 off at tick 0) and contact amplifies that to ~1e-4 in an action, ~1e-3 in a reward by tick 8.
+    # A changed selection still fails the exact index checks above.
+    np.testing.assert_allclose(now["action"][0], recorded[f"{case}/action"][0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(now["rewards"][0], recorded[f"{case}/rewards"][0], rtol=0, atol=1e-5, equal_nan=True)
+    np.testing.assert_allclose(now["action"], recorded[f"{case}/action"], rtol=0, atol=1e-3)
+    np.testing.assert_allclose(now["rewards"], recorded[f"{case}/rewards"], rtol=0, atol=5e-3, equal_nan=True)
     np.testing.assert_array_equal(now["counts"], recorded[f"{case}/counts"])
     np.testing.assert_allclose(now["q_default"], recorded[f"{case}/q_default"], atol=1e-12)
 
