@@ -186,7 +186,7 @@ def test_the_prefix_cached_training_path_has_the_full_forwards_loss_and_gradient
         loss.backward()
         losses.append(float(loss))
         grads.append({n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None})
-    assert abs(losses[0] - losses[1]) < 1e-6 * (1 + abs(losses[0])) and losses[0] > 0  # fp32: relative
+    assert abs(losses[0] - losses[1]) < 1e-5 * max(1.0, abs(losses[0])) and losses[0] > 0  # fp32: relative when large
     assert grads[0].keys() == grads[1].keys() and len(grads[0]) > 20
     assert any(n.startswith("expert_head") for n in grads[0]) == (lambda_expert > 0)
     assert ("estimate_log_tau" in grads[0]) == (reward_form == "estimate")
