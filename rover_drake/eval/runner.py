@@ -215,6 +215,19 @@ def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
     return sigma, note, sha
 
 
+def policy_sha256(config: EvalConfig) -> str | None:
+    """The SHA-256 of the Diffusion Policy's weights file (the given checkpoint or the shipped one), None for the
+    scripted policy or a missing checkpoint. It, not the folder's path, says whether two runs used the same DP: a
+    clone elsewhere, or the shipped folder named by path or left to the default, is the same policy."""
+    from rover_drake.checkpoints import weights_sha256
+    from rover_drake.rollout.settings import dp_checkpoint
+
+    if config.policy != "dp":
+        return None
+    folder = Path(config.policy_checkpoint) if config.policy_checkpoint else dp_checkpoint()
+    return weights_sha256(folder) if folder is not None and (folder / "model.safetensors").is_file() else None
+
+
 def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: int, M: int, sigma: float):
     """The LoopSettings of one method on one task-condition at budget (N, M)."""
     from rover_drake.rollout.settings import LoopSettings
@@ -330,17 +343,23 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
     out.mkdir(parents=True, exist_ok=True)
     cfg_dict = json.loads(json.dumps(asdict(config)))
     sigma, prm_note, prm_sha = prm_facts(config)
+    dp_sha = policy_sha256(config)
     record_cfg = {**cfg_dict, "resolved": {"expansion_sigma": sigma, "budgets": config.budgets,
-                                           "prm_sha256": prm_sha,
+                                           "prm_sha256": prm_sha, "policy_sha256": dp_sha,
                                            "seed_list": [config.seed_list[0], config.seed_list[-1]],
                                            "K_rule": "N = K // 4, M = K - N", "prm": prm_note,
                                            "oracle_consensus_expansion": "random (Gaussian), same sigma"}}
     cfg_path = out / "config.json"
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
+        old_dp_sha = old.get("resolved", {}).get("policy_sha256")  # folders written before it have none
+        # with both hashes known, the weights say whether the DP is the same, whatever path named it
+        by_hash = ("policy_checkpoint",) if old_dp_sha is not None and dp_sha is not None else ()
         changed = sorted(k for k in set(old) | set(record_cfg)
-                         if k not in GROWABLE + ("resolved",)
+                         if k not in GROWABLE + ("resolved",) + by_hash
                          and old.get(k, DEFAULTS_OF_NEWER_KEYS.get(k)) != record_cfg.get(k))
+        if by_hash and old_dp_sha != dp_sha:
+            changed.append("resolved.policy_sha256 (the Diffusion Policy's weights)")
         old_sigma = old.get("resolved", {}).get("expansion_sigma")
         if old_sigma is not None and old_sigma != sigma:
             changed.append("resolved.expansion_sigma")

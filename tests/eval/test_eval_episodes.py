@@ -163,3 +163,34 @@ def test_the_prm_score_form_reaches_the_loaded_prm(tiny_prm_dir):
     prm, _ = make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir), prm_score="head"))
     assert prm.score_form == "head"
     assert make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir)))[0].score_form is None
+
+
+def test_the_diffusion_policy_is_named_by_its_weights_not_its_path(tmp_path):
+    """A results folder resumes with the same DP weights under another path (a clone elsewhere) and refuses other
+    weights under any path; a folder written before the hash was kept still compares the path."""
+    import shutil
+
+    first = tmp_path / "dp_a"
+    first.mkdir()
+    (first / "config.json").write_text("{}")
+    (first / "model.safetensors").write_bytes(b"weights one")
+    same = tmp_path / "elsewhere" / "dp"
+    shutil.copytree(first, same)
+    cfg = dict(tasks=("pick_place/seen",), methods=("base",), episodes=1, policy="dp")
+    out = tmp_path / "eval"
+    out.mkdir()
+    row = {"task": "pick_place", "condition": "seen", "method": "base", "policy": "dp", "N": 1, "M": 0,
+           "seed": 100000, "success": True, "steps": 5}
+    (out / "results.jsonl").write_text(json.dumps(row) + "\n")  # the one episode is done: nothing runs
+    assert len(evaluate(EvalConfig(**cfg, policy_checkpoint=str(first)), out, progress=False)) == 1
+    sha = json.loads((out / "config.json").read_text())["resolved"]["policy_sha256"]
+    assert isinstance(sha, str) and len(sha) == 64
+    assert len(evaluate(EvalConfig(**cfg, policy_checkpoint=str(same)), out, progress=False)) == 1
+    (same / "model.safetensors").write_bytes(b"weights two")
+    with pytest.raises(ValueError, match="policy_sha256"):
+        evaluate(EvalConfig(**cfg, policy_checkpoint=str(same)), out, progress=False)
+    old = json.loads((out / "config.json").read_text())
+    del old["resolved"]["policy_sha256"]
+    (out / "config.json").write_text(json.dumps(old))
+    with pytest.raises(ValueError, match="policy_checkpoint"):
+        evaluate(EvalConfig(**cfg, policy_checkpoint=str(first)), out, progress=False)
