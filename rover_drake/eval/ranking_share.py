@@ -197,6 +197,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stride", type=int, default=2, help="measure every stride-th tick")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dtype", default="auto", help="PRM scoring dtype: auto, fp32, bf16")
+    p.add_argument("--consensus-prior", type=float, default=0.0,
+                   help="rank by the PRM under a consensus prior of this weight (rover_drake/prm/consensus_prior.py)")
     p.add_argument("--reference-noise", type=float, nargs="*", default=[],
                    help="yardsticks estimate@S: the candidate nearest the expert plus N(0, S^2) pose noise")
     p.add_argument("--out", required=True)
@@ -218,6 +220,10 @@ def run(args: argparse.Namespace) -> int:
     if prm_path is None:
         raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
     prm = RoVerPrm.from_pretrained(prm_path, dtype=args.dtype)
+    if args.consensus_prior:
+        from rover_drake.prm.consensus_prior import ConsensusPrior
+
+        prm = ConsensusPrior(prm, args.consensus_prior)
     episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
     report: dict[str, Any] = {}
     for spec, kind, noise in sources:
@@ -238,7 +244,8 @@ def run(args: argparse.Namespace) -> int:
                   f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"prm": str(prm_path), "policy_checkpoint": args.policy_checkpoint, "N": args.N,
+    meta = {"prm": str(prm_path), "consensus_prior": args.consensus_prior,
+            "policy_checkpoint": args.policy_checkpoint, "N": args.N,
             "reference_noise": list(args.reference_noise),
             "expansions_per_proposal": args.expansions, "sigma": args.sigma, "stride": args.stride,
             "seed": args.seed, "data": [str(d) for d in args.data],

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -38,7 +39,8 @@ PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (
 GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
 # keys added to EvalConfig later, and what a results folder written before them ran with: every PRM scored in
 # fp32, as trained, candidates by their first action, the DP's U-Net in PyTorch's conv layers
-DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None, "dp_time_major": False}
+DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None, "dp_time_major": False,
+                          "consensus_prior": 0.0}
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -97,6 +99,7 @@ class EvalConfig:
     prm: str | None = None
     max_steps: int | None = None
     prm_score: str | None = None  # what the PRM ranks by: None as trained, "head" the reward head alone
+    consensus_prior: float = 0.0  # rover_* rank by the PRM under a consensus prior of this weight (LoopSettings)
     dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
 
     def __post_init__(self) -> None:
@@ -131,6 +134,9 @@ class EvalConfig:
         from rover_drake.tts import TtsConfig
 
         check_score_form(self.prm_score)
+        prior = self.consensus_prior
+        if isinstance(prior, bool) or not isinstance(prior, (int, float)) or not (math.isfinite(prior) and prior >= 0):
+            raise ValueError(f"consensus_prior must be a finite weight >= 0, got {prior!r}")
         TtsConfig(chunk_score_steps=self.chunk_score_steps)  # its checks, before any worker starts
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
             raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
@@ -186,11 +192,12 @@ def load_results(path: Path) -> list[dict]:
 
 
 @functools.lru_cache(maxsize=2)
-def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None):
-    """One loaded PRM per checkpoint, dtype, score form and process (it keeps no episode state)."""
+def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None, consensus_prior: float = 0.0):
+    """One loaded PRM per checkpoint, dtype, score form, prior and process (it keeps no episode state)."""
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
-    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score))
+    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score,
+                                 consensus_prior=consensus_prior))
 
 
 def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
@@ -239,7 +246,8 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
                         prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype, chunk_score_steps=cfg.chunk_score_steps,
-                        prm_score=cfg.prm_score if method in PRM_METHODS else None)
+                        prm_score=cfg.prm_score if method in PRM_METHODS else None,
+                        consensus_prior=cfg.consensus_prior if method in PRM_METHODS else 0.0)
 
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
@@ -247,7 +255,7 @@ def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
 
     if method in PRM_METHODS:
-        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score)
+        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score, cfg.consensus_prior)
     if method == "oracle":
         return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
     if method == "consensus":
@@ -471,6 +479,9 @@ def add_arguments(p) -> None:
     p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
     p.add_argument("--prm-score", choices=REWARD_FORMS, default=None,
                    help="what the PRM ranks by (default: as trained); head: its reward head alone")
+    p.add_argument("--consensus-prior", type=float, default=0.0,
+                   help="rank rover_* candidates by the PRM's reward minus W x |pose - the proposals' mean|^2 / "
+                        "(2 tau^2), tau the PRM's own scale (default 0: the PRM alone)")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
     p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",
                    help="PRM scoring dtype (auto: bf16 only where the CPU has it natively or on CUDA, else fp32); "
@@ -490,7 +501,7 @@ def config_from_args(args) -> EvalConfig:
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                       dp_time_major=args.dp_time_major, pose_noise=args.pose_noise,
                       alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, prm_score=args.prm_score,
-                      expansion_sigma=args.expansion_sigma, prm=args.prm,
+                      consensus_prior=args.consensus_prior, expansion_sigma=args.expansion_sigma, prm=args.prm,
                       max_steps=args.max_steps, dtype=args.dtype)
 
 

@@ -44,6 +44,9 @@ class LoopSettings:
             expert's action from it.
         prm_score: what the PRM ranks by (`RoVerPrm.set_score_form`): None as trained, "head" the reward head
             alone (drops an "estimate" model's distance to its expert-pose regression).
+        consensus_prior: rank by the PRM's reward under a consensus prior of this weight
+            (`rover_drake.prm.consensus_prior.ConsensusPrior`: minus weight x |pose - mean of the proposals|^2 /
+            (2 tau^2)); 0 ranks by the PRM alone.
         prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
             elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
     """
@@ -69,6 +72,7 @@ class LoopSettings:
     privileged: bool = False
     prm_dtype: str = "auto"
     prm_score: str | None = None
+    consensus_prior: float = 0.0
 
     def __post_init__(self) -> None:
         from rover_drake.prm.precision import check_dtype_name
@@ -90,6 +94,9 @@ class LoopSettings:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
+        if isinstance(self.consensus_prior, bool) or not isinstance(self.consensus_prior, (int, float)) \
+                or not (math.isfinite(self.consensus_prior) and self.consensus_prior >= 0):
+            raise ValueError(f"consensus_prior must be a finite weight >= 0, got {self.consensus_prior!r}")
 
 
 def dp_checkpoint(settings: "LoopSettings | None" = None):
@@ -163,6 +170,11 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
         prm, what = default_prm(device=device)
     prm.set_dtype(settings.prm_dtype)
     prm.set_score_form(settings.prm_score)
+    if settings.consensus_prior > 0:
+        from rover_drake.prm.consensus_prior import ConsensusPrior
+
+        prm = ConsensusPrior(prm, settings.consensus_prior)
+        what += f", under a consensus prior of weight {settings.consensus_prior:g}"
     return prm, what
 
 

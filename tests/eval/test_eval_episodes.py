@@ -194,3 +194,22 @@ def test_the_diffusion_policy_is_named_by_its_weights_not_its_path(tmp_path):
     (out / "config.json").write_text(json.dumps(old))
     with pytest.raises(ValueError, match="policy_checkpoint"):
         evaluate(EvalConfig(**cfg, policy_checkpoint=str(first)), out, progress=False)
+
+
+def test_the_consensus_prior_reaches_the_prm_methods_only(tiny_prm_dir, tmp_path):
+    from rover_drake.eval.runner import _scorer, loop_settings
+    from rover_drake.prm.consensus_prior import ConsensusPrior
+
+    cfg = config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--consensus-prior", "1.5",
+                                                      "--prm", str(tiny_prm_dir), "--out", "x"]))
+    assert cfg.consensus_prior == 1.5
+    assert loop_settings(cfg, "rover_dg", "pick_place", "seen", 8, 24, 0.1).consensus_prior == 1.5
+    assert loop_settings(cfg, "consensus", "pick_place", "seen", 8, 24, 0.1).consensus_prior == 0.0
+    prm, note = _scorer(cfg, "rover_random", "pick_place", 8)
+    assert isinstance(prm, ConsensusPrior) and prm.weight == 1.5 and "consensus prior of weight 1.5" in note
+    plain, _ = _scorer(_config(tiny_prm_dir), "rover_dg", "pick_place", 8)
+    assert not isinstance(plain, ConsensusPrior)
+    with pytest.raises(ValueError, match="consensus_prior"):
+        _config(tiny_prm_dir, consensus_prior=-1.0)
+    rows = evaluate(_config(tiny_prm_dir, methods=("rover_dg",), consensus_prior=1.0), tmp_path, progress=False)
+    assert rows[0]["steps"] == 3 and rows[0]["ranking"]["ticks"] == 3 and "consensus prior" in rows[0]["prm"]
