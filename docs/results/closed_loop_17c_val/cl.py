@@ -1,0 +1,61 @@
+"""Closed-loop screening on val seeds: one line per finished episode in OUT (resumable).
+
+    python cl.py OUT CELLS METHODS FIRST_SEED COUNT      (from the repository root, 2 worker processes)
+
+As run (2026-12-21; the folder's paths made relative afterwards):
+    C=pick_place/seen,pick_place/unseen_position,stack_bowls/unseen_position
+    python cl.py cl1.jsonl $C dg_w1,base,dg,consensus 50700 20
+    python cl.py cl2.jsonl $C toward_0.5,bon_oracle,bon_prm 50700 20
+    python cl.py cl3.jsonl $C toward_0.25 50700 20
+"""
+import sys, json, os, itertools
+from multiprocessing import Pool
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+OUT = sys.argv[1]
+CELLS = sys.argv[2].split(",")
+METHODS = sys.argv[3].split(",")
+SEEDS = range(int(sys.argv[4]), int(sys.argv[4]) + int(sys.argv[5]))
+CK = os.path.abspath("models/checkpoints/dp")
+
+def one(key):
+    import torch
+    torch.set_num_threads(1)
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+    from rover_drake.rollout.episode import run_episode
+    from rover_drake.eval.selectors import ConsensusScorer
+    from prior import ConsensusPrior
+    cell, method, seed = key
+    task, cond = cell.split("/")
+    common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
+    if method == "base":
+        s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
+    elif method == "consensus":
+        s, scorer = LoopSettings(**common, rover=True, N=8, M=24, mode="random"), ConsensusScorer(8)
+    elif method.startswith("toward"):  # toward_F: nearest to (1-F) m + F expert, random expansion, K = 32
+        from half import TowardExpert
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        scorer = TowardExpert(task, float(method.split("_")[1]))
+    elif method.startswith("bon"):  # bon_oracle / bon_prm: best of the 8 proposals, no expansion
+        from rover_drake.eval.selectors import OracleScorer
+        s = LoopSettings(**common, rover=True, N=8, M=0, mode="random", prm_dtype="fp32")
+        scorer = OracleScorer(task) if method == "bon_oracle" else make_prm(s)[0]
+    else:
+        mode = "dg" if method.startswith("dg") else "random"
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode=mode, prm_dtype="fp32")
+        prm, _ = make_prm(s)
+        w = float(method.split("_w")[1]) if "_w" in method else 0.0
+        scorer = ConsensusPrior(prm, w) if w > 0 else prm
+    loop, _ = make_loop(s, scene_seed=seed, prm=scorer)
+    r = run_episode(loop, seed=seed).as_dict()
+    return {"cell": cell, "method": method, "seed": seed, "success": bool(r["success"]), "steps": r.get("steps")}
+
+if __name__ == "__main__":
+    done = set()
+    if os.path.exists(OUT):
+        for line in open(OUT):
+            d = json.loads(line); done.add((d["cell"], d["method"], d["seed"]))
+    todo = [k for k in itertools.product(CELLS, METHODS, SEEDS) if k not in done]
+    todo.sort(key=lambda k: (k[2], k[0], k[1]))  # seed-major: every method advances together
+    with Pool(2, maxtasksperchild=8) as pool, open(OUT, "a") as f:
+        for row in pool.imap_unordered(one, todo):
+            f.write(json.dumps(row) + "\n"); f.flush()
