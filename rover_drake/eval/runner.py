@@ -408,34 +408,43 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
     return rows
 
 
-def pick_video_seed(rows: list[dict], budget: tuple[int, int]) -> tuple | None:
-    """(task, condition, seed) where the methods' outcomes differ at `budget` (base at its own), preferring one
-    where rover_dg succeeds and base fails; None when they agree everywhere."""
+def video_seed_candidates(rows: list[dict], budget: tuple[int, int]) -> list[tuple]:
+    """Every (task, condition, seed) where the methods' outcomes differ at `budget` (base at its own), those where
+    rover_dg succeeds and base fails first, then in the rows' order."""
     groups: dict[tuple, dict] = {}
     for r in rows:
         if r["method"] == "base" or (int(r["N"]), int(r["M"])) == tuple(budget):
             groups.setdefault((r["task"], r["condition"], int(r["seed"])), {})[r["method"]] = bool(r["success"])
     differing = [k for k, v in groups.items() if len(set(v.values())) > 1]
-    if not differing:
-        return None
     best = [k for k in differing if groups[k].get("rover_dg") and groups[k].get("base") is False]
-    return (best or differing)[0]
+    return best + [k for k in differing if k not in best]
 
 
-def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float) -> dict:
+def pick_video_seed(rows: list[dict], budget: tuple[int, int]) -> tuple | None:
+    """The first of `video_seed_candidates`; None when the methods agree everywhere."""
+    candidates = video_seed_candidates(rows, budget)
+    return candidates[0] if candidates else None
+
+
+def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float, tries: int = 3) -> dict:
     """Reruns one seed where the methods differ (at the largest budget), once per method, recording both
-    cameras into `video_<method>.mp4`; `videos.json` says which seed and whether each rerun reproduced its row."""
+    cameras into `video_<method>.mp4`; `videos.json` says which seed and whether each rerun reproduced its row.
+
+    A rerun can flip an outcome recorded on another CPU (trajectories near contacts are chaotic), and then the
+    videos would not show the difference the rows claim: up to `tries` candidate seeds are rerun, in
+    `video_seed_candidates`' order, until every method reproduces its row; the seeds passed over are listed."""
     budget = max(config.budgets, key=lambda b: b[0] + b[1])
-    pick = pick_video_seed(rows, budget)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    candidates = video_seed_candidates(rows, budget)[:max(1, int(tries))]
     info: dict = {"budget": list(budget)}
-    if pick is None:
+    if not candidates:
         info["note"] = "no seed where the methods' outcomes differ; no videos written"
-    else:
+    cfg_dict = json.loads(json.dumps(asdict(config)))
+    for k, pick in enumerate(candidates):
         task, cond, seed = pick
         info.update(task=task, condition=cond, seed=seed, videos={})
         by_method = {r["method"]: r for r in rows if (r["task"], r["condition"], int(r["seed"])) == pick
                      and (r["method"] == "base" or (int(r["N"]), int(r["M"])) == tuple(budget))}
-        cfg_dict = json.loads(json.dumps(asdict(config)))
         for method in config.methods:
             n, m = (1, 0) if method == "base" else budget
             path = Path(out) / f"video_{method}.mp4"
@@ -443,6 +452,15 @@ def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float) 
             recorded = by_method.get(method, {}).get("success")
             info["videos"][method] = {"file": path.name, "success": again["success"],
                                       "reproduces_row": recorded is None or recorded == again["success"]}
+        flipped = [mt for mt, v in info["videos"].items() if not v["reproduces_row"]]
+        if not flipped:
+            break
+        if k + 1 < len(candidates):
+            info.setdefault("passed_over", []).append({"task": task, "condition": cond, "seed": seed,
+                                                       "flipped_on_rerun": flipped})
+        else:
+            info["note"] = f"no candidate seed of the {len(candidates)} tried reproduced every row; these videos " \
+                           f"are of the last one"
     (Path(out) / "videos.json").write_text(json.dumps(info, indent=2))
     return info
 

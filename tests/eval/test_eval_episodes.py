@@ -157,6 +157,26 @@ def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir):
     assert json.loads((tmp_path / "videos.json").read_text())["task"] == "pick_place"
 
 
+def test_videos_pass_over_a_seed_whose_rerun_flips_a_row(tmp_path, tiny_prm_dir):
+    """Seed 100000's oracle row says success, which a 2-tick rerun cannot reproduce: it is passed over for
+    100001, where the outcomes differ in a method not rerun here and base and oracle reproduce their rows."""
+    cfg = _config(tiny_prm_dir, methods=("base", "oracle"), max_steps=2)
+
+    def row(method, seed, ok):
+        n, m = (1, 0) if method == "base" else (2, 6)
+        return {"task": "pick_place", "condition": "seen", "method": method, "N": n, "M": m, "seed": seed,
+                "success": ok}
+
+    rows = [row("base", 100000, False), row("oracle", 100000, True),
+            row("base", 100001, False), row("oracle", 100001, False), row("consensus", 100001, True)]
+    info = write_videos(cfg, rows, tmp_path, sigma=0.1)
+    assert info["seed"] == 100001 and "note" not in info
+    assert info["passed_over"] == [{"task": "pick_place", "condition": "seen", "seed": 100000,
+                                    "flipped_on_rerun": ["oracle"]}]
+    assert all(v["reproduces_row"] for v in info["videos"].values())
+    assert write_videos(cfg, rows, tmp_path / "one", sigma=0.1, tries=1)["seed"] == 100000
+
+
 def test_the_prm_score_form_reaches_the_loaded_prm(tiny_prm_dir):
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
