@@ -1,0 +1,1 @@
+cd "$(dirname "$0")/../../.." && mkdir -p tr && for s in 50701 50702 50703 50704 50705 50706 50707 50708; do python docs/results/closed_loop_17c_val/trace.py $1 $2 rover_dg $s tr/dg_$1_$2_$s.json 2>&1 | grep -v WARN | tail -1; done
