@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -134,9 +133,9 @@ class EvalConfig:
         from rover_drake.tts import TtsConfig
 
         check_score_form(self.prm_score)
-        prior = self.consensus_prior
-        if isinstance(prior, bool) or not isinstance(prior, (int, float)) or not (math.isfinite(prior) and prior >= 0):
-            raise ValueError(f"consensus_prior must be a finite weight >= 0, got {prior!r}")
+        from rover_drake.prm.consensus_prior import check_prior_weight
+
+        check_prior_weight(self.consensus_prior)
         TtsConfig(chunk_score_steps=self.chunk_score_steps)  # its checks, before any worker starts
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
             raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
@@ -226,13 +225,13 @@ def policy_sha256(config: EvalConfig) -> str | None:
     """The SHA-256 of the Diffusion Policy's weights file (the given checkpoint or the shipped one), None for the
     scripted policy or a missing checkpoint. It, not the folder's path, says whether two runs used the same DP: a
     clone elsewhere, or the shipped folder named by path or left to the default, is the same policy."""
-    from rover_drake.checkpoints import weights_sha256
+    from rover_drake.checkpoints import WEIGHTS_NAME, weights_sha256
     from rover_drake.rollout.settings import dp_checkpoint
 
     if config.policy != "dp":
         return None
     folder = Path(config.policy_checkpoint) if config.policy_checkpoint else dp_checkpoint()
-    return weights_sha256(folder) if folder is not None and (folder / "model.safetensors").is_file() else None
+    return weights_sha256(folder) if folder is not None and (folder / WEIGHTS_NAME).is_file() else None
 
 
 def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: int, M: int, sigma: float):

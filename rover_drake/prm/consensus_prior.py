@@ -27,14 +27,19 @@ import numpy as np
 from rover_drake.interfaces import POSE_DIM
 
 
+def check_prior_weight(weight: Any, name: str = "consensus_prior") -> float:
+    """`weight` as a float if it is a finite number >= 0 (not a bool), else a ValueError naming `name`."""
+    if isinstance(weight, bool) or not isinstance(weight, (int, float)) \
+            or not (math.isfinite(weight) and weight >= 0):
+        raise ValueError(f"{name} must be a finite weight >= 0, got {weight!r}")
+    return float(weight)
+
+
 class ConsensusPrior:
     """A PRM whose rewards carry a consensus prior of `weight` (>= 0, in units of the PRM's own precision)."""
 
     def __init__(self, prm: Any, weight: float) -> None:
-        weight = float(weight)
-        if not math.isfinite(weight) or weight < 0:
-            raise ValueError(f"consensus prior weight must be finite and >= 0, got {weight!r}")
-        self.prm, self.weight = prm, weight
+        self.prm, self.weight = prm, check_prior_weight(weight, "the consensus prior's weight")
         log_tau = getattr(prm, "estimate_log_tau", None)
         if log_tau is not None:
             self.tau = float(math.exp(float(log_tau.detach())))

@@ -94,9 +94,9 @@ class LoopSettings:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
-        if isinstance(self.consensus_prior, bool) or not isinstance(self.consensus_prior, (int, float)) \
-                or not (math.isfinite(self.consensus_prior) and self.consensus_prior >= 0):
-            raise ValueError(f"consensus_prior must be a finite weight >= 0, got {self.consensus_prior!r}")
+        from rover_drake.prm.consensus_prior import check_prior_weight
+
+        check_prior_weight(self.consensus_prior)
 
 
 def dp_checkpoint(settings: "LoopSettings | None" = None):

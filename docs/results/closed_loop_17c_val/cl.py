@@ -2,7 +2,7 @@
 
     python cl.py OUT CELLS METHODS FIRST_SEED COUNT      (from the repository root, 2 worker processes)
 
-As run (2026-12-21; the folder's paths made relative afterwards):
+As run (2026-12-21; paths made relative and the prototype prior replaced by the library class afterwards):
     C=pick_place/seen,pick_place/unseen_position,stack_bowls/unseen_position
     python cl.py cl1.jsonl $C dg_w1,base,dg,consensus 50700 20
     python cl.py cl2.jsonl $C toward_0.5,bon_oracle,bon_prm 50700 20
@@ -23,7 +23,7 @@ def one(key):
     from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
     from rover_drake.rollout.episode import run_episode
     from rover_drake.eval.selectors import ConsensusScorer
-    from prior import ConsensusPrior
+    from rover_drake.prm.consensus_prior import ConsensusPrior
     cell, method, seed = key
     task, cond = cell.split("/")
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
