@@ -84,6 +84,9 @@ class Episode:
             }
 
 
+ON_POLICY_EXECUTORS = ("policy", "rover")  # collect's header "executor" of expert-labelled on-policy folders
+
+
 class EpisodeDataset:
     """The kept episodes under `root`, in index order (rejected records and temp folders are not episodes)."""
 
@@ -114,8 +117,9 @@ class EpisodeDataset:
 
     @property
     def on_policy(self) -> bool:
-        """True for `collect --policy-checkpoint` folders: a policy executed, the expert labelled each state."""
-        return self.header.get("executor") == "policy"
+        """True for `collect --policy-checkpoint` folders: a policy (alone, or under RoVer with `--prm-checkpoint`)
+        executed, the expert labelled each state."""
+        return self.header.get("executor") in ON_POLICY_EXECUTORS
 
     def labelled(self) -> list[Episode]:
         """The episodes whose actions a learner may take as expert labels: the successful demonstrations, or every

@@ -7,6 +7,9 @@ records the clean expert action at each visited state: corrections from states o
 `--policy-checkpoint DP` (on-policy, DAgger-style) executes a trained Diffusion Policy's first proposal and records
 the expert's action at each state the policy visits; every episode is kept, failed ones too, since the states after
 the policy's mistakes are the point (the header says `"executor": "policy"` and names the weights' SHA-256).
+With it, `--prm-checkpoint PRM` executes RoVer instead (that DP's proposals, direction-guided expansion, the PRM's
+pick; `TtsConfig`'s defaults, K = 32) and the expert labels the states the verifier's own choices lead to
+(`"executor": "rover"`, with the PRM's SHA-256): the states a PRM trained on the DP's own episodes has not seen.
 With it, `--direct-labels` records the expert's action without its rise-first rule (`"labels": "direct"`): where a
 policy hovers low and far from its goal, the expert's own action is a pure rise, which never says where to go.
 Each finished episode is renamed into place whole, so an interrupted run leaves only complete episodes, and running
@@ -54,7 +57,8 @@ def episode_meta(result, index: int, control_period: float) -> dict:
 
 def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int = 0, keep_failed: bool = False,
             scenario=None, progress: bool = True, action_noise: float = 0.0,
-            policy_checkpoint: str | Path | None = None, direct_labels: bool = False) -> CollectSummary:
+            policy_checkpoint: str | Path | None = None, direct_labels: bool = False,
+            prm_checkpoint: str | Path | None = None) -> CollectSummary:
     """Run the scripted expert (or, with `policy_checkpoint`, a policy it labels) on seeds seed .. seed + episodes - 1
     and write the episodes into `out`.
 
@@ -65,6 +69,7 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     `action_noise` > 0: DART demonstrations (`run_expert_episode`); the recorded actions are the clean expert's.
     `policy_checkpoint`: on-policy episodes (`run_policy_episode`) of that Diffusion Policy, expert-labelled, all kept.
     `direct_labels` (with `policy_checkpoint`): label with the expert's `rise_first=False` action.
+    `prm_checkpoint` (with `policy_checkpoint`): RoVer with that PRM executes, the expert labels; all kept.
     """
     from rover_drake.station import load_scenario
     from rover_drake.tasks import get_task
@@ -84,6 +89,9 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     if direct_labels and policy_checkpoint is None:
         raise ValueError("direct_labels needs policy_checkpoint: only on-policy episodes record labels at states "
                          "the expert did not choose")
+    if prm_checkpoint is not None and policy_checkpoint is None:
+        raise ValueError("prm_checkpoint needs policy_checkpoint: RoVer ranks a base policy's proposals, and the "
+                         "scripted expert's demonstrations need no verifier")
     if scenario is None:
         scenario = load_scenario()
     for cam in ("overhead", "wrist"):
@@ -111,6 +119,17 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
         if direct_labels:  # only then: folders written before the option existed still resume
             header["labels"] = "direct"
         keep_failed = True
+    prm = config = None
+    if prm_checkpoint is not None:
+        from rover_drake.checkpoints import weights_sha256
+        from rover_drake.prm.modeling_prm import RoVerPrm
+        from rover_drake.tts import TtsConfig
+
+        prm = RoVerPrm.from_pretrained(prm_checkpoint)
+        prm.set_dtype("auto")
+        config = TtsConfig(expansion_sigma=float(prm.config.sigma_base))  # as `eval` sets it
+        header["executor"] = "rover"
+        header["prm_sha256"] = weights_sha256(prm_checkpoint)
     root = open_dataset(out, header)
     done = done_indices(root)
     summary = CollectSummary(out=root)
@@ -123,7 +142,7 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
                                         action_noise=action_noise)
         else:
             result = run_policy_episode(t, policy, condition, seed + i, scenario=scenario,
-                                        rise_first_labels=not direct_labels)
+                                        rise_first_labels=not direct_labels, prm=prm, config=config)
         meta = episode_meta(result, i, scenario.control_period)
         summary.attempted += 1
         summary.successes += int(result.success)
@@ -155,6 +174,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--direct-labels", action="store_true",
                         help="with --policy-checkpoint: label with the expert moving across while it rises, not "
                              "its rise-in-place-first action")
+    parser.add_argument("--prm-checkpoint", default=None,
+                        help="with --policy-checkpoint: execute RoVer (that policy + this PRM, direction-guided, "
+                             "K = 32) and record the expert's action at its states")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -166,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     s = collect(args.task, args.condition, args.episodes, args.out, seed=args.seed, keep_failed=args.keep_failed,
                 scenario=scenario, progress=not args.quiet, action_noise=args.action_noise,
-                policy_checkpoint=args.policy_checkpoint, direct_labels=args.direct_labels)
+                policy_checkpoint=args.policy_checkpoint, direct_labels=args.direct_labels,
+                prm_checkpoint=args.prm_checkpoint)
     print(f"{s.out}: ran {s.attempted} episodes ({s.successes} successful), kept {s.kept}, "
           f"{s.skipped} already done")
     return 0

@@ -201,17 +201,20 @@ def run_expert_episode(task, condition: str = "seen", seed: int = 0, *, render: 
 
 def run_policy_episode(task, policy: Any, condition: str = "seen", seed: int = 0, *, record: bool = True,
                        max_steps: int | None = None, scenario: Any = None,
-                       rise_first_labels: bool = True) -> EpisodeResult:
+                       rise_first_labels: bool = True, prm: Any = None, config: Any = None) -> EpisodeResult:
     """A learned base policy alone (its first proposal executes, as `base` does) on the scene of `seed`, with the
     scripted expert's action recorded at every visited state: DAgger-style labels (Ross et al. 2011) on the states
     the policy itself reaches, including those after its own mistakes, which expert demonstrations never visit.
-    `rise_first_labels=False`: labels without the expert's rise-first rule (see `run_episode`)."""
+    `rise_first_labels=False`: labels without the expert's rise-first rule (see `run_episode`).
+    `prm` (with `config`, default TtsConfig()): RoVer executes instead, the policy's proposals ranked and expanded by
+    that PRM, so the labels come from the states the verifier's own choices lead to."""
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 
     if isinstance(task, str):
         task = get_task(task)
     scene = task.sample_scene(seed, condition)
-    loop = build_loop(task, scene, policy=policy, rover=False, scenario=scenario, privileged=True)
+    loop = build_loop(task, scene, policy=policy, prm=prm, config=config, rover=prm is not None, scenario=scenario,
+                      privileged=True)
     return run_episode(loop, seed=seed, max_steps=max_steps, record=record, expert_labels=True,
                        rise_first_labels=rise_first_labels)

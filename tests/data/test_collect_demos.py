@@ -223,3 +223,33 @@ def test_direct_labels_reach_the_labeller_and_the_header(tmp_path, monkeypatch):
     assert header["labels"] == "direct" and EpisodeDataset(out).on_policy
     with pytest.raises(ValueError, match="direct_labels needs policy_checkpoint"):
         collect("push_button", "seen", 1, tmp_path / "bad", progress=False, direct_labels=True)
+
+
+def test_rover_collection_executes_rover_and_records_the_expert(tmp_path, monkeypatch):
+    """`prm_checkpoint`: RoVer (the DP's proposals ranked by that PRM, K = 32) executes; the labels stay the expert's."""
+    import rover_drake.rollout.episode as episode_mod
+    from rover_drake.checkpoints import weights_sha256
+    from rover_drake.paths import checkpoints_dir
+    from rover_drake.rollout import run_expert_episode
+
+    loops, real = [], episode_mod.run_episode
+
+    def spy(loop, **kw):
+        loops.append(loop)
+        return real(loop, **{**kw, "max_steps": 3})
+
+    monkeypatch.setattr(episode_mod, "run_episode", spy)
+    dp, prm = checkpoints_dir() / "dp", checkpoints_dir() / "prm_small"
+    out = tmp_path / "onr"
+    s = collect("push_button", "seen", 1, out, seed=600, progress=False, policy_checkpoint=dp, prm_checkpoint=prm)
+    (loop,) = loops
+    assert loop.rover and (loop.config.num_proposals, loop.config.num_expansions, loop.config.mode) == (8, 24, "dg")
+    header = json.loads((out / "dataset.json").read_text())
+    assert header["executor"] == "rover" and header["prm_sha256"] == weights_sha256(prm)
+    assert header["policy_sha256"] == weights_sha256(dp)
+    data = EpisodeDataset(out)
+    assert s.kept == 1 and data.on_policy and len(data.labelled()) == 1
+    expert = run_expert_episode("push_button", "seen", 600, record=True, max_steps=1).record
+    np.testing.assert_allclose(data[0].arrays()["action"][0], expert["action"][0], atol=1e-6)
+    with pytest.raises(ValueError, match="prm_checkpoint needs policy_checkpoint"):
+        collect("push_button", "seen", 1, tmp_path / "bad", progress=False, prm_checkpoint=prm)
