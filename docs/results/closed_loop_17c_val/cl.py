@@ -7,7 +7,8 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl1.jsonl $C dg_w1,base,dg,consensus 50700 20
     python cl.py cl2.jsonl $C toward_0.5,bon_oracle,bon_prm 50700 20
     python cl.py cl3.jsonl $C toward_0.25 50700 20
-A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/).
+A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
+that PRM's best of the 8 proposals.
 """
 import sys, json, os, itertools
 from multiprocessing import Pool
@@ -28,7 +29,12 @@ def one(key):
     cell, method, seed = key
     task, cond = cell.split("/")
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
-    if method == "base":
+    if ":" in method:  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+        mode, folder = method.split(":", 1)
+        n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
+        s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
+        scorer = make_prm(s)[0]
+    elif method == "base":
         s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
     elif method == "consensus":
         s, scorer = LoopSettings(**common, rover=True, N=8, M=24, mode="random"), ConsensusScorer(8)
@@ -40,10 +46,6 @@ def one(key):
         from rover_drake.eval.selectors import OracleScorer
         s = LoopSettings(**common, rover=True, N=8, M=0, mode="random", prm_dtype="fp32")
         scorer = OracleScorer(task) if method == "bon_oracle" else make_prm(s)[0]
-    elif ":" in method:  # dg:PRM_FOLDER / random:PRM_FOLDER: RoVer with another PRM checkpoint
-        mode, folder = method.split(":", 1)
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
-        scorer = make_prm(s)[0]
     else:
         mode = "dg" if method.startswith("dg") else "random"
         s = LoopSettings(**common, rover=True, N=8, M=24, mode=mode, prm_dtype="fp32")
