@@ -209,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rover_drake.data import EpisodeDataset
     from rover_drake.prm.checkpoint import find_prm_checkpoint
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.rollout.settings import LoopSettings, make_prm
 
     torch.set_num_threads(1)
     sources = [(spec, *parse_source(spec)) for spec in args.proposals]
@@ -219,11 +219,8 @@ def run(args: argparse.Namespace) -> int:
     prm_path = Path(args.prm) if args.prm else find_prm_checkpoint()
     if prm_path is None:
         raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
-    prm = RoVerPrm.from_pretrained(prm_path, dtype=args.dtype)
-    if args.consensus_prior:
-        from rover_drake.prm.consensus_prior import ConsensusPrior
-
-        prm = ConsensusPrior(prm, args.consensus_prior)
+    prm, _ = make_prm(LoopSettings(policy="scripted", prm=str(prm_path), prm_dtype=args.dtype,
+                                   consensus_prior=args.consensus_prior))
     episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
     report: dict[str, Any] = {}
     for spec, kind, noise in sources:

@@ -419,12 +419,6 @@ def video_seed_candidates(rows: list[dict], budget: tuple[int, int]) -> list[tup
     return best + [k for k in differing if k not in best]
 
 
-def pick_video_seed(rows: list[dict], budget: tuple[int, int]) -> tuple | None:
-    """The first of `video_seed_candidates`; None when the methods agree everywhere."""
-    candidates = video_seed_candidates(rows, budget)
-    return candidates[0] if candidates else None
-
-
 def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float, tries: int = 3) -> dict:
     """Reruns one seed where the methods differ (at the largest budget), once per method, recording both
     cameras into `video_<method>.mp4`; `videos.json` says which seed and whether each rerun reproduced its row.

@@ -122,12 +122,12 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     prm = config = None
     if prm_checkpoint is not None:
         from rover_drake.checkpoints import weights_sha256
-        from rover_drake.prm.modeling_prm import RoVerPrm
-        from rover_drake.tts import TtsConfig
+        from rover_drake.rollout.settings import LoopSettings, make_prm, tts_config
 
-        prm = RoVerPrm.from_pretrained(prm_checkpoint)
-        prm.set_dtype("auto")
-        config = TtsConfig(expansion_sigma=float(prm.config.sigma_base))  # as `eval` sets it
+        settings = LoopSettings(task=task, condition=condition, policy="dp", policy_checkpoint=str(policy_checkpoint),
+                                prm=str(prm_checkpoint))  # RoVer's defaults, loaded as `eval` loads them
+        prm, _ = make_prm(settings)
+        config = tts_config(settings, prm)
         header["executor"] = "rover"
         header["prm_sha256"] = weights_sha256(prm_checkpoint)
     root = open_dataset(out, header)

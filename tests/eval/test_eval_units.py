@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rover_drake.eval.report import SUMMARY_KEYS, markdown_tables, summarize, wilson_interval, write_report
-from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, pick_video_seed
+from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, video_seed_candidates
 from rover_drake.eval.selectors import ConsensusScorer, OracleScorer, pose_distance, rankdata, spearman
 from rover_drake.tasks import task_conditions
 from rover_drake.tts import TtsConfig, rover_select
@@ -146,5 +146,5 @@ def test_video_seed_is_one_where_the_methods_differ():
     rows = [_row("pick_place", "seen", "base", 0, True), _row("pick_place", "seen", "rover_dg", 0, True),
             _row("pick_place", "seen", "base", 1, False), _row("pick_place", "seen", "rover_dg", 1, True),
             _row("pick_place", "seen", "rover_dg", 2, False, 2, 6), _row("pick_place", "seen", "base", 2, True)]
-    assert pick_video_seed(rows, (8, 24)) == ("pick_place", "seen", 1)
-    assert pick_video_seed(rows[:2], (8, 24)) is None
+    assert video_seed_candidates(rows, (8, 24))[0] == ("pick_place", "seen", 1)
+    assert video_seed_candidates(rows[:2], (8, 24)) == []
