@@ -198,12 +198,15 @@ def make_optimizer(model: RoVerPrm, config: PrmConfig) -> torch.optim.AdamW:
 
 def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_dir: str | Path | None = None,
               resume: bool = False, device: str | torch.device | None = None, progress: bool = True,
-              max_steps_per_epoch: int | None = None, init_from: str | Path | None = None) -> TrainResult:
+              max_steps_per_epoch: int | None = None, init_from: str | Path | None = None,
+              perception_from: str | Path | None = None) -> TrainResult:
     """Train a PRM; with `out_dir`, checkpoint every epoch, log metrics and plot curves there.
 
     `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised).
     `init_from`: a fresh run starts from that PRM checkpoint's weights (fine-tuning; `config` must build the same
     network, e.g. `PrmConfig.load` of its config.json with other training settings) and a new optimizer.
+    `perception_from` (with `init_from`, for a PRM that sees through a Diffusion Policy): that DP checkpoint's
+    frozen encoders replace the ones inside the `init_from` checkpoint; everything else starts from its weights.
     """
     from tqdm.auto import tqdm
 
@@ -241,8 +244,23 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
             from rover_drake.checkpoints import check_state_dict
 
             start = RoVerPrm.from_pretrained(init_from, device="cpu").state_dict()
-            check_state_dict(model.state_dict(), start, f"--init-from {init_from}")
-            model.load_state_dict(start)
+            if perception_from is None:
+                check_state_dict(model.state_dict(), start, f"--init-from {init_from}")
+                model.load_state_dict(start)
+            else:  # another DP's encoders: the checkpoint's own are neither compared nor kept
+                if model.dp_perception is None:
+                    raise ValueError("perception_from needs a PRM that sees through a Diffusion Policy "
+                                     '(PrmConfig.perception = "dp")')
+                ours = "dp_perception."
+                start = {k: v for k, v in start.items() if not k.startswith(ours)}
+                check_state_dict({k: v for k, v in model.state_dict().items() if not k.startswith(ours)}, start,
+                                 f"--init-from {init_from}")
+                missing, unexpected = model.load_state_dict(start, strict=False)
+                assert not unexpected and all(k.startswith(ours) for k in missing), (missing, unexpected)
+                model.dp_perception.load_policy_weights(perception_from)
+        elif perception_from is not None:
+            raise ValueError("perception_from applies to fine-tuning (init_from); a fresh PRM reads its encoders "
+                             "from config.perception_checkpoint")
         elif model.dp_perception is not None and config.perception_checkpoint:
             model.dp_perception.load_policy_weights(config.perception_checkpoint)
         optimizer = make_optimizer(model, config)
@@ -340,7 +358,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--set policy_tuple_fraction=F")
     parser.add_argument("--perception-checkpoint", type=Path, default=None,
                         help="a Diffusion Policy checkpoint folder whose image encoders the PRM sees through, "
-                             "frozen (sets perception=dp; dp_perception.py)")
+                             "frozen (sets perception=dp; dp_perception.py); with --init-from they replace the "
+                             "checkpoint's own")
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
     parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
@@ -381,8 +400,9 @@ def run(args: argparse.Namespace) -> int:
         print("train-prm: --proposals given but policy_tuple_fraction is 0: the proposals are only validated on")
     train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
     print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
-    result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device,
-                       init_from=getattr(args, "init_from", None))
+    init = getattr(args, "init_from", None)
+    result = train_prm(config, train, val, out_dir=args.out, resume=args.resume, device=args.device, init_from=init,
+                       perception_from=args.perception_checkpoint if init is not None else None)
     per_task = evaluate_by_task(result.model, val, config)
     (args.out / VAL_BY_TASK_NAME).write_text(json.dumps(per_task, indent=1) + "\n")
     for name, m in per_task.items():

@@ -11,9 +11,9 @@ from rover_drake.prm.configuration_prm import PrmConfig
 from rover_drake.prm.modeling_prm import RoVerPrm
 
 
-def perturbed_dp_folder(folder, **overrides):
+def perturbed_dp_folder(folder, seed=0, **overrides):
     """A tiny Diffusion Policy with instruction FiLM, weights perturbed so that its features are not ~0."""
-    torch.manual_seed(0)
+    torch.manual_seed(seed)
     dp = DiffusionModel(DiffusionConfig.preset("tiny", image_film=True, **overrides), device="cpu")
     with torch.no_grad():
         for p in dp.parameters():
@@ -119,3 +119,25 @@ def test_features_follow_the_policys_overhead_crop(tmp_path):
     moved["overhead"][:16] = 0  # outside the crop: the features do not change
     images2, _, _ = prm._check_obs(moved, batched=False)
     torch.testing.assert_close(prm.dp_perception(images2, instructions)[0], feats, atol=0, rtol=0)
+
+
+def test_fine_tuning_can_swap_in_another_policys_encoders(dp_prm, dp_folder, tmp_path):
+    """`train_prm(init_from=PRM, perception_from=DP)`: the DP's frozen encoders replace the checkpoint's own, and
+    every other weight starts from the checkpoint; without init_from the option is refused by name."""
+    from rover_drake.prm.dataset import synthetic_steps
+    from rover_drake.prm.train import train_prm
+
+    start = dp_prm.save_pretrained(tmp_path / "prm")
+    other = perturbed_dp_folder(tmp_path / "other_dp", seed=1)
+    data = synthetic_steps(40, image_size=dp_prm.config.image_size, seed=0)
+    tuned = train_prm(dp_prm.config, data, data, progress=False, max_steps_per_epoch=0, init_from=start,
+                      perception_from=other).model
+    new_dp = DiffusionModel.from_pretrained(other, device="cpu")
+    for name, p in new_dp.encoders.state_dict().items():
+        torch.testing.assert_close(tuned.dp_perception.encoders.state_dict()[name], p, atol=0, rtol=0)
+    assert any(not torch.equal(p, dp_prm.dp_perception.encoders.state_dict()[n])
+               for n, p in new_dp.encoders.state_dict().items())  # the two policies' encoders differ
+    old = {k: v for k, v in dp_prm.state_dict().items() if not k.startswith("dp_perception.")}
+    assert all(torch.equal(tuned.state_dict()[k].cpu(), v.cpu()) for k, v in old.items())
+    with pytest.raises(ValueError, match="perception_from"):
+        train_prm(dp_prm.config, data, data, progress=False, max_steps_per_epoch=0, perception_from=other)
