@@ -29,7 +29,7 @@ def one(key):
     cell, method, seed = key
     task, cond = cell.split("/")
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
-    if ":" in method:  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+    if ":" in method and not method.startswith("estt"):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
@@ -38,6 +38,16 @@ def one(key):
         s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
     elif method == "consensus":
         s, scorer = LoopSettings(**common, rover=True, N=8, M=24, mode="random"), ConsensusScorer(8)
+    elif method.startswith("estt"):  # estt / estt:PRM: nearest to (the PRM's estimate in t, m in r), dg, K = 32
+        from half import EstimateTranslation
+        folder = method.split(":", 1)[1] if ":" in method else None
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
+                         **({"prm": os.path.abspath(folder)} if folder else {}))
+        scorer = EstimateTranslation(make_prm(s)[0])
+    elif method.startswith(("towardt_", "towardr_")):  # towardt_F / towardr_F: toward the expert in t or r dims only
+        from half import TowardExpertIn
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        scorer = TowardExpertIn(task, float(method.split("_")[1]), method[6])
     elif method.startswith("toward"):  # toward_F: nearest to (1-F) m + F expert, random expansion, K = 32
         from half import TowardExpert
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
@@ -52,6 +62,12 @@ def one(key):
         prm, _ = make_prm(s)
         w = float(method.split("_w")[1]) if "_w" in method else 0.0
         scorer = ConsensusPrior(prm, w) if w > 0 else prm
+        if method.startswith("dgrot_"):  # dgrot_LAM: RoVer-DG, the PRM's reward less LAM |rot(a) - rot(m)|^2
+            from half import rotation_prior
+            scorer = rotation_prior(prm, float(method.split("_")[1]))
+    if "carry" in method:  # dgcarry...: the chosen refinement also shifts the parent chunk's later steps
+        from half import carry_refinement
+        carry_refinement()
     loop, _ = make_loop(s, scene_seed=seed, prm=scorer)
     r = run_episode(loop, seed=seed).as_dict()
     return {"cell": cell, "method": method, "seed": seed, "success": bool(r["success"]), "steps": r.get("steps")}

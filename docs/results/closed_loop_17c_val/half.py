@@ -16,3 +16,67 @@ class TowardExpert:
         t = np.clip(ex[:6], -1, 1)
         target = np.concatenate([(1 - self.f) * m + self.f * t, [0.0]])
         return -pose_distance(actions, target), np.zeros((len(actions), 6))
+
+
+class TowardExpertIn(TowardExpert):
+    """TowardExpert in the translation ("t", pose dims 0-2) or rotation ("r", dims 3-5) dims only; m elsewhere."""
+    def __init__(self, task, f, dims):
+        super().__init__(task, f)
+        self.mask = np.zeros(6); self.mask[{"t": slice(0, 3), "r": slice(3, 6)}[dims]] = 1.0
+    def score(self, cache, actions):
+        ex, m = cache
+        t = m + self.f * self.mask * (np.clip(ex[:6], -1, 1) - m)
+        return -pose_distance(actions, np.concatenate([t, [0.0]])), np.zeros((len(actions), 6))
+
+
+def rotation_prior(prm, lam):
+    """The PRM's reward minus lam * |rotation(a) - rotation(m)|^2 (pose dims 3-5 only; lam raw, not in tau units)."""
+    from rover_drake.prm.consensus_prior import ConsensusPrior
+
+    class _RotationPrior(ConsensusPrior):
+        def score(self, cache, actions):
+            inner, mean = cache
+            rewards, directions = self.prm.score(inner, actions)
+            a = np.asarray(actions, dtype=np.float64)[:, 3:6]
+            return np.asarray(rewards, dtype=np.float64) - lam * ((a - mean[3:6]) ** 2).sum(axis=1), directions
+    return _RotationPrior(prm, 1.0)
+
+
+class EstimateTranslation:
+    """reward = -|pose - target|, target = the PRM's expert-pose estimate in translation, the proposals' mean m in
+    rotation (the estimate beats m in translation and trails it in rotation at RoVer's states); the PRM's
+    directions, for direction-guided expansion."""
+    def __init__(self, prm):
+        self.prm = prm
+    def pre_encode(self, obs):
+        return (self.prm.pre_encode(obs), None)
+    def condition(self, cache, proposals):
+        inner = cache[0]
+        cond = getattr(self.prm, "condition", None)
+        inner = cond(inner, proposals) if cond is not None else inner
+        return (inner, np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+    def score(self, cache, actions):
+        inner, m = cache
+        _, directions = self.prm.score(inner, actions)
+        e = np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:6]
+        target = np.concatenate([np.clip(e[:3], -1, 1), m[3:6], [0.0]])
+        return -pose_distance(actions, target), directions
+
+
+def carry_refinement():
+    """Prototype (world-frame chunks): the chosen candidate's offset from its parent proposal's first action is
+    added to the later steps of the parent's chunk too, so a refinement acts on the whole chunk, not on one step."""
+    from rover_drake.systems import rover_selector as rs
+    if getattr(rs.RoVerSelector, "_carry", False):
+        return
+    orig = rs.RoVerSelector._select
+
+    def _select(self, context, prev, k, arm):
+        held = orig(self, context, prev, k, arm)
+        d = held.diagnostics
+        if held.chunk is not None and held.chunk_frame == "world" and d.chosen_parent >= 0:
+            delta = np.asarray(held.action)[:6] - np.asarray(d.candidates)[d.chosen_parent][:6]
+            held.chunk[1:, :6] += delta
+        return held
+    rs.RoVerSelector._select = _select
+    rs.RoVerSelector._carry = True
