@@ -7,6 +7,11 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl1.jsonl $C dg_w1,base,dg,consensus 50700 20
     python cl.py cl2.jsonl $C toward_0.5,bon_oracle,bon_prm 50700 20
     python cl.py cl3.jsonl $C toward_0.25 50700 20
+    python cl.py cl4.jsonl $C towardt_0.5,towardr_0.5 50700 20              (a second session, the same day)
+    python cl.py cl5.jsonl $C dgrot_30,dgrot_100 50700 20
+    python cl.py cl6.jsonl $C estt,estt:../prm_rover_dagger/runs/R1/final 50700 20
+    python cl.py cl7.jsonl $C noisyt_0.5 50700 20
+A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
 """
@@ -29,7 +34,7 @@ def one(key):
     cell, method, seed = key
     task, cond = cell.split("/")
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
-    if ":" in method and not method.startswith("estt"):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+    if ":" in method and not method.startswith(("estt", "ens:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
@@ -44,6 +49,16 @@ def one(key):
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
                          **({"prm": os.path.abspath(folder)} if folder else {}))
         scorer = EstimateTranslation(make_prm(s)[0])
+    elif method.startswith("ens:"):  # ens:A+B+...: RoVer-DG with the ensemble of those PRM checkpoint folders
+        from half import Ensemble
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32")
+        scorer = Ensemble([make_prm(LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
+                                                 **({"prm": os.path.abspath(f)} if f != "shipped" else {})))[0]
+                           for f in method[4:].split("+")])
+    elif method.startswith("noisyt_"):  # noisyt_S: nearest (x_t + N(0, S^2), m_r), random expansion, K = 32
+        from half import NoisyExpertTranslation
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        scorer = NoisyExpertTranslation(task, float(method.split("_")[1]), seed)
     elif method.startswith(("towardt_", "towardr_")):  # towardt_F / towardr_F: toward the expert in t or r dims only
         from half import TowardExpertIn
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
@@ -62,6 +77,9 @@ def one(key):
         prm, _ = make_prm(s)
         w = float(method.split("_w")[1]) if "_w" in method else 0.0
         scorer = ConsensusPrior(prm, w) if w > 0 else prm
+        if method.startswith("dgrotx_"):  # dgrotx_LAM: the same toward m_r + 0.5 (x_r - m_r) (a yardstick hybrid)
+            from half import RotationTowardExpert
+            scorer = RotationTowardExpert(prm, task, float(method.split("_")[1]))
         if method.startswith("dgrot_"):  # dgrot_LAM: RoVer-DG, the PRM's reward less LAM |rot(a) - rot(m)|^2
             from half import rotation_prior
             scorer = rotation_prior(prm, float(method.split("_")[1]))

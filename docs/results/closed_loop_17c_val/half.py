@@ -80,3 +80,53 @@ def carry_refinement():
         return held
     rs.RoVerSelector._select = _select
     rs.RoVerSelector._carry = True
+
+
+class NoisyExpertTranslation(TowardExpert):
+    """reward = -|pose - (x_t + N(0, s^2 I), m_r)|: the expert's translation with fresh zero-mean noise at each
+    selection (seeded per episode), the proposals' mean rotation: a verifier whose translation errors are
+    unbiased and independent from tick to tick."""
+    def __init__(self, task, s, seed):
+        super().__init__(task, 1.0)
+        self.s, self.rng = float(s), np.random.default_rng([int(seed), 7])
+    def score(self, cache, actions):
+        ex, m = cache
+        t = np.concatenate([np.clip(ex[:3], -1, 1) + self.rng.normal(0.0, self.s, 3), m[3:6], [0.0]])
+        return -pose_distance(actions, t), np.zeros((len(actions), 6))
+
+
+class RotationTowardExpert:
+    """Yardstick hybrid: the PRM's reward less lam |rot(a) - (m_r + f (x_r - m_r))|^2, x the expert's action: the
+    PRM judges translation, a partly privileged rotation target the rest; the PRM's directions for expansion."""
+    def __init__(self, prm, task, lam, f=0.5):
+        from rover_drake.tasks import get_task
+        self.prm, self.task, self.lam, self.f = prm, get_task(task), float(lam), float(f)
+    def pre_encode(self, obs):
+        return (self.prm.pre_encode(obs), expert_action(self.task, obs), None)
+    def condition(self, cache, proposals):
+        inner, ex, _ = cache
+        cond = getattr(self.prm, "condition", None)
+        return (cond(inner, proposals) if cond is not None else inner, ex,
+                np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+    def score(self, cache, actions):
+        inner, ex, m = cache
+        rewards, directions = self.prm.score(inner, actions)
+        target = m[3:6] + self.f * (np.clip(ex[3:6], -1, 1) - m[3:6])
+        a = np.asarray(actions, dtype=np.float64)[:, 3:6]
+        return np.asarray(rewards, dtype=np.float64) - self.lam * ((a - target) ** 2).sum(1), directions
+
+
+class Ensemble:
+    """Several PRMs as one: the mean of their rewards, the normalized mean of their directions."""
+    def __init__(self, prms):
+        self.prms = list(prms)
+    def pre_encode(self, obs):
+        return [p.pre_encode(obs) for p in self.prms]
+    def condition(self, cache, proposals):
+        return [getattr(p, "condition")(c, proposals) if hasattr(p, "condition") else c
+                for p, c in zip(self.prms, cache)]
+    def score(self, cache, actions):
+        out = [p.score(c, actions) for p, c in zip(self.prms, cache)]
+        r = np.mean([np.asarray(o[0], dtype=np.float64) for o in out], axis=0)
+        d = np.mean([np.asarray(o[1], dtype=np.float64) for o in out], axis=0)
+        return r, d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
