@@ -11,6 +11,9 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl5.jsonl $C dgrot_30,dgrot_100 50700 20
     python cl.py cl6.jsonl $C estt,estt:../prm_rover_dagger/runs/R1/final 50700 20
     python cl.py cl7.jsonl $C noisyt_0.5 50700 20
+    python cl.py cl8.jsonl $C dgrotx_30 50700 20
+    R=../prm_rover_dagger/runs; P=../prm_grounded/runs     (absolute paths as run; made relative in the file)
+    python cl.py cl9.jsonl $C ens:shipped+$R/R1/final+$R/R2/final+$P/P1/final+$P/P2/final 50700 20
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
@@ -55,10 +58,11 @@ def one(key):
         scorer = Ensemble([make_prm(LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
                                                  **({"prm": os.path.abspath(f)} if f != "shipped" else {})))[0]
                            for f in method[4:].split("+")])
-    elif method.startswith("noisyt_"):  # noisyt_S: nearest (x_t + N(0, S^2), m_r), random expansion, K = 32
-        from half import NoisyExpertTranslation
+    elif method.startswith("noisyt_"):  # noisyt_S[_RHO]: nearest (x_t + N(0, S^2), m_r), random expansion, K = 32;
+        from half import NoisyExpertTranslation  # RHO: the noise's correlation from one selection to the next
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
-        scorer = NoisyExpertTranslation(task, float(method.split("_")[1]), seed)
+        parts = method.split("_")
+        scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
     elif method.startswith(("towardt_", "towardr_")):  # towardt_F / towardr_F: toward the expert in t or r dims only
         from half import TowardExpertIn
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")

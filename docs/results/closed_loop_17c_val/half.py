@@ -83,15 +83,17 @@ def carry_refinement():
 
 
 class NoisyExpertTranslation(TowardExpert):
-    """reward = -|pose - (x_t + N(0, s^2 I), m_r)|: the expert's translation with fresh zero-mean noise at each
-    selection (seeded per episode), the proposals' mean rotation: a verifier whose translation errors are
-    unbiased and independent from tick to tick."""
-    def __init__(self, task, s, seed):
+    """reward = -|pose - (x_t + n_k, m_r)|: the expert's translation plus zero-mean noise n_k ~ N(0, s^2 I), the
+    proposals' mean rotation. rho = 0: fresh noise at each selection (errors independent from tick to tick); rho > 0:
+    AR(1) noise, n_k = rho n_(k-1) + sqrt(1 - rho^2) N(0, s^2 I), the same size but persisting. Seeded per episode."""
+    def __init__(self, task, s, seed, rho=0.0):
         super().__init__(task, 1.0)
-        self.s, self.rng = float(s), np.random.default_rng([int(seed), 7])
+        self.s, self.rho, self.rng = float(s), float(rho), np.random.default_rng([int(seed), 7])
+        self.n = self.rng.normal(0.0, self.s, 3)
     def score(self, cache, actions):
         ex, m = cache
-        t = np.concatenate([np.clip(ex[:3], -1, 1) + self.rng.normal(0.0, self.s, 3), m[3:6], [0.0]])
+        t = np.concatenate([np.clip(ex[:3], -1, 1) + self.n, m[3:6], [0.0]])
+        self.n = self.rho * self.n + np.sqrt(1 - self.rho ** 2) * self.rng.normal(0.0, self.s, 3)
         return -pose_distance(actions, t), np.zeros((len(actions), 6))
 
 
