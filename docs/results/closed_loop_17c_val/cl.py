@@ -14,6 +14,7 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl8.jsonl $C dgrotx_30 50700 20
     R=../prm_rover_dagger/runs; P=../prm_grounded/runs     (absolute paths as run; made relative in the file)
     python cl.py cl9.jsonl $C ens:shipped+$R/R1/final+$R/R2/final+$P/P1/final+$P/P2/final 50700 20
+    python cl.py cl10.jsonl $C noisyt_0.5_0.5,noisyt_0.5_0.9 50700 20
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
@@ -58,6 +59,11 @@ def one(key):
         scorer = Ensemble([make_prm(LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
                                                  **({"prm": os.path.abspath(f)} if f != "shipped" else {})))[0]
                            for f in method[4:].split("+")])
+    elif method.startswith("fieldt_"):  # fieldt_S_CELL: nearest (x_t + n(tool position), m_r), random expansion
+        from half import FieldNoiseTranslation
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        parts = method.split("_")
+        scorer = FieldNoiseTranslation(task, float(parts[1]), seed, float(parts[2]))
     elif method.startswith("noisyt_"):  # noisyt_S[_RHO]: nearest (x_t + N(0, S^2), m_r), random expansion, K = 32;
         from half import NoisyExpertTranslation  # RHO: the noise's correlation from one selection to the next
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")

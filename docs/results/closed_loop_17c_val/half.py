@@ -132,3 +132,22 @@ class Ensemble:
         r = np.mean([np.asarray(o[0], dtype=np.float64) for o in out], axis=0)
         d = np.mean([np.asarray(o[1], dtype=np.float64) for o in out], axis=0)
         return r, d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+
+class FieldNoiseTranslation(TowardExpert):
+    """reward = -|pose - (x_t + n(p), m_r)|, n(p) ~ N(0, s^2 I) a fixed function of the tool's position p: constant
+    on cubes of `cell` metres, drawn per episode seed. Zero-mean, as fresh noise, but the same wherever the arm
+    returns, as an error that depends on the state is."""
+    def __init__(self, task, s, seed, cell=0.02):
+        super().__init__(task, 1.0)
+        self.s, self.seed, self.cell = float(s), int(seed), float(cell)
+    def pre_encode(self, obs):
+        key = np.floor(np.asarray(obs["state"], dtype=np.float64)[:3] / self.cell).astype(np.int64)
+        n = np.random.default_rng([self.seed, 11, *(int(k) + 10_000 for k in key)]).normal(0.0, self.s, 3)
+        return (expert_action(self.task, obs), n)
+    def condition(self, cache, proposals):
+        return (cache[0], cache[1], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+    def score(self, cache, actions):
+        ex, n, m = cache
+        t = np.concatenate([np.clip(ex[:3], -1, 1) + n, m[3:6], [0.0]])
+        return -pose_distance(actions, t), np.zeros((len(actions), 6))
