@@ -15,6 +15,8 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     R=../prm_rover_dagger/runs; P=../prm_grounded/runs     (absolute paths as run; made relative in the file)
     python cl.py cl9.jsonl $C ens:shipped+$R/R1/final+$R/R2/final+$P/P1/final+$P/P2/final 50700 20
     python cl.py cl10.jsonl $C noisyt_0.5_0.5,noisyt_0.5_0.9 50700 20
+    python cl.py cl11.jsonl $C fieldt_0.5_0.02 50700 20
+    python cl.py cl12.jsonl $C dgcarry 50700 20
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
