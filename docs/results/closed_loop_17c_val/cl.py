@@ -17,6 +17,7 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl10.jsonl $C noisyt_0.5_0.5,noisyt_0.5_0.9 50700 20
     python cl.py cl11.jsonl $C fieldt_0.5_0.02 50700 20
     python cl.py cl12.jsonl $C dgcarry 50700 20
+    python cl.py cl13.jsonl $C shrinkt_0.6 50700 20
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
@@ -61,6 +62,10 @@ def one(key):
         scorer = Ensemble([make_prm(LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
                                                  **({"prm": os.path.abspath(f)} if f != "shipped" else {})))[0]
                            for f in method[4:].split("+")])
+    elif method.startswith("shrinkt_"):  # shrinkt_G: nearest (G x_t, m_r), random expansion, K = 32
+        from half import ShrunkExpertTranslation
+        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        scorer = ShrunkExpertTranslation(task, float(method.split("_")[1]))
     elif method.startswith("fieldt_"):  # fieldt_S_CELL: nearest (x_t + n(tool position), m_r), random expansion
         from half import FieldNoiseTranslation
         s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")

@@ -151,3 +151,15 @@ class FieldNoiseTranslation(TowardExpert):
         ex, n, m = cache
         t = np.concatenate([np.clip(ex[:3], -1, 1) + n, m[3:6], [0.0]])
         return -pose_distance(actions, t), np.zeros((len(actions), 6))
+
+
+class ShrunkExpertTranslation(TowardExpert):
+    """reward = -|pose - (g x_t, m_r)|: the expert's translation scaled by g < 1, the same direction but slower; a
+    verifier biased toward moving less."""
+    def __init__(self, task, g):
+        super().__init__(task, 1.0)
+        self.g = float(g)
+    def score(self, cache, actions):
+        ex, m = cache
+        t = np.concatenate([self.g * np.clip(ex[:3], -1, 1), m[3:6], [0.0]])
+        return -pose_distance(actions, t), np.zeros((len(actions), 6))
