@@ -244,19 +244,15 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
             from rover_drake.checkpoints import check_state_dict
 
             start = RoVerPrm.from_pretrained(init_from, device="cpu").state_dict()
-            if perception_from is None:
-                check_state_dict(model.state_dict(), start, f"--init-from {init_from}")
-                model.load_state_dict(start)
-            else:  # another DP's encoders: the checkpoint's own are neither compared nor kept
+            own = model.state_dict()
+            if perception_from is not None:  # another DP's encoders: the checkpoint's own are not compared or kept
                 if model.dp_perception is None:
                     raise ValueError("perception_from needs a PRM that sees through a Diffusion Policy "
                                      '(PrmConfig.perception = "dp")')
-                ours = "dp_perception."
-                start = {k: v for k, v in start.items() if not k.startswith(ours)}
-                check_state_dict({k: v for k, v in model.state_dict().items() if not k.startswith(ours)}, start,
-                                 f"--init-from {init_from}")
-                missing, unexpected = model.load_state_dict(start, strict=False)
-                assert not unexpected and all(k.startswith(ours) for k in missing), (missing, unexpected)
+                start, own = ({k: v for k, v in d.items() if not k.startswith("dp_perception.")} for d in (start, own))
+            check_state_dict(own, start, f"--init-from {init_from}")  # the same keys and shapes, or a named error
+            model.load_state_dict(start, strict=perception_from is None)
+            if perception_from is not None:
                 model.dp_perception.load_policy_weights(perception_from)
         elif perception_from is not None:
             raise ValueError("perception_from applies to fine-tuning (init_from); a fresh PRM reads its encoders "

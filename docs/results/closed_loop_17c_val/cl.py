@@ -41,6 +41,8 @@ def one(key):
     cell, method, seed = key
     task, cond = cell.split("/")
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
+    k32 = lambda mode="random", **kw: LoopSettings(**common, rover=True, N=8, M=24, mode=mode, **kw)  # K = 32
+    prm_at = lambda f: {"prm": os.path.abspath(f)} if f and f != "shipped" else {}  # a PRM folder's settings
     if ":" in method and not method.startswith(("estt", "ens:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
@@ -49,40 +51,37 @@ def one(key):
     elif method == "base":
         s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
     elif method == "consensus":
-        s, scorer = LoopSettings(**common, rover=True, N=8, M=24, mode="random"), ConsensusScorer(8)
+        s, scorer = k32(), ConsensusScorer(8)
     elif method.startswith("estt"):  # estt / estt:PRM: nearest to (the PRM's estimate in t, m in r), dg, K = 32
         from half import EstimateTranslation
         folder = method.split(":", 1)[1] if ":" in method else None
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
-                         **({"prm": os.path.abspath(folder)} if folder else {}))
+        s = k32("dg", prm_dtype="fp32", **prm_at(folder))
         scorer = EstimateTranslation(make_prm(s)[0])
     elif method.startswith("ens:"):  # ens:A+B+...: RoVer-DG with the ensemble of those PRM checkpoint folders
         from half import Ensemble
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32")
-        scorer = Ensemble([make_prm(LoopSettings(**common, rover=True, N=8, M=24, mode="dg", prm_dtype="fp32",
-                                                 **({"prm": os.path.abspath(f)} if f != "shipped" else {})))[0]
-                           for f in method[4:].split("+")])
+        s = k32("dg", prm_dtype="fp32")
+        scorer = Ensemble([make_prm(k32("dg", prm_dtype="fp32", **prm_at(f)))[0] for f in method[4:].split("+")])
     elif method.startswith("shrinkt_"):  # shrinkt_G: nearest (G x_t, m_r), random expansion, K = 32
         from half import ShrunkExpertTranslation
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        s = k32()
         scorer = ShrunkExpertTranslation(task, float(method.split("_")[1]))
     elif method.startswith("fieldt_"):  # fieldt_S_CELL: nearest (x_t + n(tool position), m_r), random expansion
         from half import FieldNoiseTranslation
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        s = k32()
         parts = method.split("_")
         scorer = FieldNoiseTranslation(task, float(parts[1]), seed, float(parts[2]))
     elif method.startswith("noisyt_"):  # noisyt_S[_RHO]: nearest (x_t + N(0, S^2), m_r), random expansion, K = 32;
         from half import NoisyExpertTranslation  # RHO: the noise's correlation from one selection to the next
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
     elif method.startswith(("towardt_", "towardr_")):  # towardt_F / towardr_F: toward the expert in t or r dims only
         from half import TowardExpertIn
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        s = k32()
         scorer = TowardExpertIn(task, float(method.split("_")[1]), method[6])
     elif method.startswith("toward"):  # toward_F: nearest to (1-F) m + F expert, random expansion, K = 32
         from half import TowardExpert
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode="random")
+        s = k32()
         scorer = TowardExpert(task, float(method.split("_")[1]))
     elif method.startswith("bon"):  # bon_oracle / bon_prm: best of the 8 proposals, no expansion
         from rover_drake.eval.selectors import OracleScorer
@@ -90,16 +89,14 @@ def one(key):
         scorer = OracleScorer(task) if method == "bon_oracle" else make_prm(s)[0]
     else:
         mode = "dg" if method.startswith("dg") else "random"
-        s = LoopSettings(**common, rover=True, N=8, M=24, mode=mode, prm_dtype="fp32")
+        s = k32(mode, prm_dtype="fp32")
         prm, _ = make_prm(s)
         w = float(method.split("_w")[1]) if "_w" in method else 0.0
         scorer = ConsensusPrior(prm, w) if w > 0 else prm
-        if method.startswith("dgrotx_"):  # dgrotx_LAM: the same toward m_r + 0.5 (x_r - m_r) (a yardstick hybrid)
-            from half import RotationTowardExpert
-            scorer = RotationTowardExpert(prm, task, float(method.split("_")[1]))
-        if method.startswith("dgrot_"):  # dgrot_LAM: RoVer-DG, the PRM's reward less LAM |rot(a) - rot(m)|^2
-            from half import rotation_prior
-            scorer = rotation_prior(prm, float(method.split("_")[1]))
+        if method.startswith(("dgrot_", "dgrotx_")):  # dgrot_LAM: RoVer-DG, the PRM's reward less LAM |rot(a) -
+            from half import RotationTowardExpert     # rot(m)|^2; dgrotx_LAM: toward m_r + 0.5 (x_r - m_r) instead
+            f = 0.5 if method.startswith("dgrotx_") else 0.0
+            scorer = RotationTowardExpert(prm, task, float(method.split("_")[1]), f)
     if "carry" in method:  # dgcarry...: the chosen refinement also shifts the parent chunk's later steps
         from half import carry_refinement
         carry_refinement()

@@ -32,7 +32,7 @@ def one(seed):
         c = np.asarray(d.candidates)[:, :6]
         x = np.clip(expert_action(lp.task, obs)[:6], -1, 1)
         e = np.asarray(prm.pre_encode(obs).expert, dtype=float).reshape(-1)[:6]
-        scene = lp.task.sample_scene(seed, COND)
+        scene = lp.scene
         blocks = {o.name: np.asarray(obs["privileged"]["objects"][o.name]["position"])[:2]
                   for o in scene.objects if o.name.startswith("block")}
         named = scene.target["object"]

@@ -1,71 +1,145 @@
-"""Screening scorers: the candidate nearest a point between the proposals' mean and the expert's action."""
+"""Screening scorers (prototypes for cl.py, not library code).
+
+Yardsticks read the scripted expert's action x (the privileged scene) and reward closeness to a target pose built
+from x and the mean m of the tick's proposals; the PRM wrappers re-rank a PRM's candidates."""
 import numpy as np
 from rover_drake.eval.selectors import expert_action, pose_distance
 
+T, R = slice(0, 3), slice(3, 6)  # translation and rotation dims of the 6-D pose
+
+
+def _mean_pose(proposals):
+    return np.asarray(proposals, dtype=np.float64)[:, :6].mean(0)
+
+
+def _condition(prm, cache, proposals):
+    """A PRM's cache conditioned on the tick's proposals where it takes them."""
+    cond = getattr(prm, "condition", None)
+    return cond(cache, proposals) if cond is not None else cache
+
+
 class TowardExpert:
-    """reward = -|pose - ((1 - f) m + f expert)|: f = 1 is the oracle, f = 0 consensus."""
+    """reward = -|pose - target(x, m)|; here target = (1 - f) m + f x: f = 1 is the oracle, f = 0 consensus.
+    Subclasses change `target` (and `observe`, what else they read from the tick's observation)."""
     def __init__(self, task, f):
         from rover_drake.tasks import get_task
         self.task, self.f = get_task(task), float(f)
+    def observe(self, obs):
+        return None
     def pre_encode(self, obs):
-        return (expert_action(self.task, obs), None)
+        return (expert_action(self.task, obs), self.observe(obs), None)
     def condition(self, cache, proposals):
-        return (cache[0], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+        return (cache[0], cache[1], _mean_pose(proposals))
+    def target(self, x, m, seen):
+        return (1 - self.f) * m + self.f * x
     def score(self, cache, actions):
-        ex, m = cache
-        t = np.clip(ex[:6], -1, 1)
-        target = np.concatenate([(1 - self.f) * m + self.f * t, [0.0]])
-        return -pose_distance(actions, target), np.zeros((len(actions), 6))
-
-
-class TowardExpertIn(TowardExpert):
-    """TowardExpert in the translation ("t", pose dims 0-2) or rotation ("r", dims 3-5) dims only; m elsewhere."""
-    def __init__(self, task, f, dims):
-        super().__init__(task, f)
-        self.mask = np.zeros(6); self.mask[{"t": slice(0, 3), "r": slice(3, 6)}[dims]] = 1.0
-    def score(self, cache, actions):
-        ex, m = cache
-        t = m + self.f * self.mask * (np.clip(ex[:6], -1, 1) - m)
+        ex, seen, m = cache
+        t = self.target(np.clip(ex[:6], -1, 1), m, seen)
         return -pose_distance(actions, np.concatenate([t, [0.0]])), np.zeros((len(actions), 6))
 
 
-def rotation_prior(prm, lam):
-    """The PRM's reward minus lam * |rotation(a) - rotation(m)|^2 (pose dims 3-5 only; lam raw, not in tau units)."""
-    from rover_drake.prm.consensus_prior import ConsensusPrior
+class TowardExpertIn(TowardExpert):
+    """TowardExpert in the translation ("t") or rotation ("r") dims only; m elsewhere."""
+    def __init__(self, task, f, dims):
+        super().__init__(task, f)
+        self.mask = np.zeros(6); self.mask[{"t": T, "r": R}[dims]] = 1.0
+    def target(self, x, m, seen):
+        return m + self.f * self.mask * (x - m)
 
-    class _RotationPrior(ConsensusPrior):
-        def score(self, cache, actions):
-            inner, mean = cache
-            rewards, directions = self.prm.score(inner, actions)
-            a = np.asarray(actions, dtype=np.float64)[:, 3:6]
-            return np.asarray(rewards, dtype=np.float64) - lam * ((a - mean[3:6]) ** 2).sum(axis=1), directions
-    return _RotationPrior(prm, 1.0)
+
+class NoisyExpertTranslation(TowardExpert):
+    """target = (x_t + n_k, m_r), zero-mean noise n_k ~ N(0, s^2 I). rho = 0: fresh noise at each selection (errors
+    independent from tick to tick); rho > 0: AR(1) noise, n_k = rho n_(k-1) + sqrt(1 - rho^2) N(0, s^2 I), the same
+    size but persisting. Seeded per episode."""
+    def __init__(self, task, s, seed, rho=0.0):
+        super().__init__(task, 1.0)
+        self.s, self.rho, self.rng = float(s), float(rho), np.random.default_rng([int(seed), 7])
+        self.n = self.rng.normal(0.0, self.s, 3)
+    def target(self, x, m, seen):
+        t = np.concatenate([x[T] + self.n, m[R]])
+        self.n = self.rho * self.n + np.sqrt(1 - self.rho ** 2) * self.rng.normal(0.0, self.s, 3)
+        return t
+
+
+class FieldNoiseTranslation(TowardExpert):
+    """target = (x_t + n(p), m_r), n(p) ~ N(0, s^2 I) a fixed function of the tool's position p: constant on cubes
+    of `cell` metres, drawn per episode seed. Zero-mean, as fresh noise, but the same wherever the arm returns, as
+    an error that depends on the state is."""
+    def __init__(self, task, s, seed, cell=0.02):
+        super().__init__(task, 1.0)
+        self.s, self.seed, self.cell = float(s), int(seed), float(cell)
+    def observe(self, obs):
+        key = np.floor(np.asarray(obs["state"], dtype=np.float64)[:3] / self.cell).astype(np.int64)
+        return np.random.default_rng([self.seed, 11, *(int(k) + 10_000 for k in key)]).normal(0.0, self.s, 3)
+    def target(self, x, m, n):
+        return np.concatenate([x[T] + n, m[R]])
+
+
+class ShrunkExpertTranslation(TowardExpert):
+    """target = (g x_t, m_r): the expert's translation scaled by g < 1, the same direction but slower; a verifier
+    biased toward moving less."""
+    def __init__(self, task, g):
+        super().__init__(task, 1.0)
+        self.g = float(g)
+    def target(self, x, m, seen):
+        return np.concatenate([self.g * x[T], m[R]])
+
+
+class RotationTowardExpert:
+    """The PRM's reward less lam |rot(a) - (m_r + f (x_r - m_r))|^2, its directions for expansion. f = 0 is a
+    rotation prior around m; f > 0 a yardstick hybrid: the PRM judges translation, a partly privileged rotation
+    target the rest."""
+    def __init__(self, prm, task, lam, f=0.5):
+        from rover_drake.tasks import get_task
+        self.prm, self.task, self.lam, self.f = prm, get_task(task), float(lam), float(f)
+    def pre_encode(self, obs):
+        return (self.prm.pre_encode(obs), expert_action(self.task, obs), None)
+    def condition(self, cache, proposals):
+        inner, ex, _ = cache
+        return (_condition(self.prm, inner, proposals), ex, _mean_pose(proposals))
+    def score(self, cache, actions):
+        inner, ex, m = cache
+        rewards, directions = self.prm.score(inner, actions)
+        target = m[R] + self.f * (np.clip(ex[R], -1, 1) - m[R])
+        a = np.asarray(actions, dtype=np.float64)[:, R]
+        return np.asarray(rewards, dtype=np.float64) - self.lam * ((a - target) ** 2).sum(1), directions
 
 
 class EstimateTranslation:
-    """reward = -|pose - target|, target = the PRM's expert-pose estimate in translation, the proposals' mean m in
-    rotation (the estimate beats m in translation and trails it in rotation at RoVer's states); the PRM's
-    directions, for direction-guided expansion."""
+    """reward = -|pose - (e_t, m_r)|, e the PRM's expert-pose estimate (it beats m in translation and trails it in
+    rotation at RoVer's states); the PRM's directions, for direction-guided expansion."""
     def __init__(self, prm):
         self.prm = prm
     def pre_encode(self, obs):
         return (self.prm.pre_encode(obs), None)
     def condition(self, cache, proposals):
-        inner = cache[0]
-        cond = getattr(self.prm, "condition", None)
-        inner = cond(inner, proposals) if cond is not None else inner
-        return (inner, np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+        return (_condition(self.prm, cache[0], proposals), _mean_pose(proposals))
     def score(self, cache, actions):
         inner, m = cache
         _, directions = self.prm.score(inner, actions)
         e = np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:6]
-        target = np.concatenate([np.clip(e[:3], -1, 1), m[3:6], [0.0]])
-        return -pose_distance(actions, target), directions
+        return -pose_distance(actions, np.concatenate([np.clip(e[T], -1, 1), m[R], [0.0]])), directions
+
+
+class Ensemble:
+    """Several PRMs as one: the mean of their rewards, the normalized mean of their directions."""
+    def __init__(self, prms):
+        self.prms = list(prms)
+    def pre_encode(self, obs):
+        return [p.pre_encode(obs) for p in self.prms]
+    def condition(self, cache, proposals):
+        return [_condition(p, c, proposals) for p, c in zip(self.prms, cache)]
+    def score(self, cache, actions):
+        out = [p.score(c, actions) for p, c in zip(self.prms, cache)]
+        r = np.mean([np.asarray(o[0], dtype=np.float64) for o in out], axis=0)
+        d = np.mean([np.asarray(o[1], dtype=np.float64) for o in out], axis=0)
+        return r, d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
 
 
 def carry_refinement():
     """Prototype (world-frame chunks): the chosen candidate's offset from its parent proposal's first action is
-    added to the later steps of the parent's chunk too, so a refinement acts on the whole chunk, not on one step."""
+    added to the later steps of the parent's chunk too, so a refinement acts on the whole chunk, not on one step.
+    Patches RoVerSelector in this process."""
     from rover_drake.systems import rover_selector as rs
     if getattr(rs.RoVerSelector, "_carry", False):
         return
@@ -80,86 +154,3 @@ def carry_refinement():
         return held
     rs.RoVerSelector._select = _select
     rs.RoVerSelector._carry = True
-
-
-class NoisyExpertTranslation(TowardExpert):
-    """reward = -|pose - (x_t + n_k, m_r)|: the expert's translation plus zero-mean noise n_k ~ N(0, s^2 I), the
-    proposals' mean rotation. rho = 0: fresh noise at each selection (errors independent from tick to tick); rho > 0:
-    AR(1) noise, n_k = rho n_(k-1) + sqrt(1 - rho^2) N(0, s^2 I), the same size but persisting. Seeded per episode."""
-    def __init__(self, task, s, seed, rho=0.0):
-        super().__init__(task, 1.0)
-        self.s, self.rho, self.rng = float(s), float(rho), np.random.default_rng([int(seed), 7])
-        self.n = self.rng.normal(0.0, self.s, 3)
-    def score(self, cache, actions):
-        ex, m = cache
-        t = np.concatenate([np.clip(ex[:3], -1, 1) + self.n, m[3:6], [0.0]])
-        self.n = self.rho * self.n + np.sqrt(1 - self.rho ** 2) * self.rng.normal(0.0, self.s, 3)
-        return -pose_distance(actions, t), np.zeros((len(actions), 6))
-
-
-class RotationTowardExpert:
-    """Yardstick hybrid: the PRM's reward less lam |rot(a) - (m_r + f (x_r - m_r))|^2, x the expert's action: the
-    PRM judges translation, a partly privileged rotation target the rest; the PRM's directions for expansion."""
-    def __init__(self, prm, task, lam, f=0.5):
-        from rover_drake.tasks import get_task
-        self.prm, self.task, self.lam, self.f = prm, get_task(task), float(lam), float(f)
-    def pre_encode(self, obs):
-        return (self.prm.pre_encode(obs), expert_action(self.task, obs), None)
-    def condition(self, cache, proposals):
-        inner, ex, _ = cache
-        cond = getattr(self.prm, "condition", None)
-        return (cond(inner, proposals) if cond is not None else inner, ex,
-                np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
-    def score(self, cache, actions):
-        inner, ex, m = cache
-        rewards, directions = self.prm.score(inner, actions)
-        target = m[3:6] + self.f * (np.clip(ex[3:6], -1, 1) - m[3:6])
-        a = np.asarray(actions, dtype=np.float64)[:, 3:6]
-        return np.asarray(rewards, dtype=np.float64) - self.lam * ((a - target) ** 2).sum(1), directions
-
-
-class Ensemble:
-    """Several PRMs as one: the mean of their rewards, the normalized mean of their directions."""
-    def __init__(self, prms):
-        self.prms = list(prms)
-    def pre_encode(self, obs):
-        return [p.pre_encode(obs) for p in self.prms]
-    def condition(self, cache, proposals):
-        return [getattr(p, "condition")(c, proposals) if hasattr(p, "condition") else c
-                for p, c in zip(self.prms, cache)]
-    def score(self, cache, actions):
-        out = [p.score(c, actions) for p, c in zip(self.prms, cache)]
-        r = np.mean([np.asarray(o[0], dtype=np.float64) for o in out], axis=0)
-        d = np.mean([np.asarray(o[1], dtype=np.float64) for o in out], axis=0)
-        return r, d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-
-
-class FieldNoiseTranslation(TowardExpert):
-    """reward = -|pose - (x_t + n(p), m_r)|, n(p) ~ N(0, s^2 I) a fixed function of the tool's position p: constant
-    on cubes of `cell` metres, drawn per episode seed. Zero-mean, as fresh noise, but the same wherever the arm
-    returns, as an error that depends on the state is."""
-    def __init__(self, task, s, seed, cell=0.02):
-        super().__init__(task, 1.0)
-        self.s, self.seed, self.cell = float(s), int(seed), float(cell)
-    def pre_encode(self, obs):
-        key = np.floor(np.asarray(obs["state"], dtype=np.float64)[:3] / self.cell).astype(np.int64)
-        n = np.random.default_rng([self.seed, 11, *(int(k) + 10_000 for k in key)]).normal(0.0, self.s, 3)
-        return (expert_action(self.task, obs), n)
-    def condition(self, cache, proposals):
-        return (cache[0], cache[1], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
-    def score(self, cache, actions):
-        ex, n, m = cache
-        t = np.concatenate([np.clip(ex[:3], -1, 1) + n, m[3:6], [0.0]])
-        return -pose_distance(actions, t), np.zeros((len(actions), 6))
-
-
-class ShrunkExpertTranslation(TowardExpert):
-    """reward = -|pose - (g x_t, m_r)|: the expert's translation scaled by g < 1, the same direction but slower; a
-    verifier biased toward moving less."""
-    def __init__(self, task, g):
-        super().__init__(task, 1.0)
-        self.g = float(g)
-    def score(self, cache, actions):
-        ex, m = cache
-        t = np.concatenate([self.g * np.clip(ex[:3], -1, 1), m[3:6], [0.0]])
-        return -pose_distance(actions, t), np.zeros((len(actions), 6))
