@@ -20,8 +20,12 @@ Two rules are compared on the same candidates: the PRM's argmax and `consensus`,
 of the N proposals, which needs no verifier. `--reference-noise S` adds a yardstick, `estimate@S`: the candidate
 nearest to the expert action plus N(0, S^2 I6) pose noise, i.e. a verifier that locates the expert to within S per
 dimension, without bias. How small S must be for it to beat consensus is how precise a verifier must be here.
-Also reported: how often each rule picks the oracle's candidate, and the mean per-tick Spearman correlation
-between the PRM's reward and closeness to the expert. Written: `ranking.json` and `ranking.png`.
+Also reported: how often each rule picks the oracle's candidate, the mean per-tick Spearman correlation between
+the PRM's reward and closeness to the expert, and per rule (and for the first proposal, `first`) how far its pick
+**follows the expert's translation**: per dim x, y, z the least-squares slope of the pick's command on the
+expert's over the ticks (1 = it follows, 0 = it ignores it). A verifier that ranks by distance to a shrunk
+estimate picks candidates that move too little; in closed loop an expert scaled by 0.25 in translation lost the
+whole of the expert's gain (`docs/results/closed_loop_17c_val/`). Written: `ranking.json` and `ranking.png`.
 """
 
 from __future__ import annotations
@@ -62,11 +66,15 @@ class ShareTally:
     gain: dict[str, float] = field(default_factory=dict)
     top1: dict[str, int] = field(default_factory=dict)
     rho: list[float] = field(default_factory=list)
+    # per rule (and "first"): sums over ticks of the pick's and the expert's translation, [4, 3]: x, p, x^2, x p
+    follow: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for r in self.rules:
             self.gain.setdefault(r, 0.0)
             self.top1.setdefault(r, 0)
+        for r in ("first", *self.rules):
+            self.follow.setdefault(r, np.zeros((4, 3)))
 
     def add(self, candidates: np.ndarray, rewards: np.ndarray, expert: np.ndarray, num_proposals: int,
             other_picks: dict[str, int] | None = None) -> None:
@@ -82,6 +90,10 @@ class ShareTally:
             self.gain[rule] += float(d[0]) - float(d[c])
             self.top1[rule] += int(d[c] <= best + 1e-12)
         self.rho.append(spearman(np.asarray(rewards, dtype=np.float64), -d))
+        x = np.clip(np.asarray(expert, dtype=np.float64)[:3], -1.0, 1.0)  # as executed
+        for rule, c in (("first", 0), *picks.items()):
+            p = np.asarray(candidates, dtype=np.float64)[c, :3]
+            self.follow[rule] += np.stack([x, p, x * x, x * p])
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"ticks": self.ticks, "oracle_gain_per_tick": self.oracle_gain / max(self.ticks, 1)}
@@ -90,6 +102,11 @@ class ShareTally:
             out[f"{rule}_top1"] = self.top1[rule] / max(self.ticks, 1)
         rho = np.asarray(self.rho, dtype=np.float64)
         out["prm_spearman"] = float(np.nanmean(rho)) if np.isfinite(rho).any() else float("nan")
+        for rule, (sx, sp, sxx, sxp) in self.follow.items():
+            n = max(self.ticks, 1)
+            var = sxx - sx * sx / n
+            slope = np.where(var > 1e-12, (sxp - sx * sp / n) / np.maximum(var, 1e-12), np.nan)
+            out[f"{rule}_follow"] = [float(v) for v in slope]  # x, y, z
         return out
 
 
@@ -236,9 +253,11 @@ def run(args: argparse.Namespace) -> int:
         for task, m in report[spec].items():
             refs = "".join(f", {reference_rule(s)} {m[reference_rule(s) + '_share']:+.0%}"
                            for s in args.reference_noise)
+            follow = ", ".join(f"{r} " + "/".join(f"{v:.2f}" for v in m[f"{r}_follow"])
+                               for r in ("prm", "consensus", "first"))
             print(f"{spec:>14} {task:>12}: PRM {m['prm_share']:+.0%} of the oracle's gain, consensus "
                   f"{m['consensus_share']:+.0%}{refs}; top-1 {m['prm_top1']:.0%} vs {m['consensus_top1']:.0%}; "
-                  f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks)")
+                  f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks); follows the expert's x/y/z: {follow}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"prm": str(prm_path), "consensus_prior": args.consensus_prior,

@@ -32,6 +32,25 @@ def test_shares_on_a_hand_made_tick():
     assert tally.summary()["prm_share"] == pytest.approx((0.2 - 0.3) / 0.35)
 
 
+def test_follow_is_the_slope_of_each_pick_on_the_expert():
+    """The PRM picks half the expert's translation, consensus a fixed point, the first proposal the expert itself
+    (in y: minus it); their slopes are 0.5, 0 and 1 (-1), per dim."""
+    rng = np.random.default_rng(0)
+    tally = ShareTally()
+    for _ in range(20):
+        x = rng.uniform(-0.8, 0.8, 3)
+        first = _pose(x[0], -x[1], x[2])
+        # candidates: the first proposal, a second one, then the PRM's pick and consensus's (the two proposals'
+        # mean is 0.5 (first + second), so consensus picks row 3 when it is that point)
+        second = _pose(0.2, 0.2, 0.2) * 2 - first
+        cands = np.stack([first, second, _pose(*(0.5 * x)), _pose(0.2, 0.2, 0.2)])
+        tally.add(cands, rewards=np.array([0.0, 0.0, 1.0, 0.0]), expert=_pose(*x), num_proposals=2)
+    s = tally.summary()
+    assert s["prm_follow"] == pytest.approx([0.5] * 3)
+    assert s["consensus_follow"] == pytest.approx([0.0] * 3, abs=1e-9)
+    assert s["first_follow"] == pytest.approx([1.0, -1.0, 1.0])
+
+
 class PerfectVerifier:
     """Knows the synthetic problem's expert from the state: rewards are minus the distance to it."""
 
