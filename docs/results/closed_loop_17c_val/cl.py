@@ -18,6 +18,9 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl11.jsonl $C fieldt_0.5_0.02 50700 20
     python cl.py cl12.jsonl $C dgcarry 50700 20
     python cl.py cl13.jsonl $C shrinkt_0.6 50700 20
+    python cl.py cl14.jsonl $C shrinkxy_0.25,shrinkt_0.25 50700 20      (a third session, 2026-12-21/22)
+    python cl.py cl15.jsonl $C towardxy_0.5,towardz_0.5,estz 50700 20
+    python cl.py cl16.jsonl $C pick:RUN ... 50700 20       (RUN: ../verifier_picker/ runs, out of git)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.
@@ -43,7 +46,11 @@ def one(key):
     common = dict(task=task, condition=cond, policy="dp", policy_checkpoint=CK, privileged=True)
     k32 = lambda mode="random", **kw: LoopSettings(**common, rover=True, N=8, M=24, mode=mode, **kw)  # K = 32
     prm_at = lambda f: {"prm": os.path.abspath(f)} if f and f != "shipped" else {}  # a PRM folder's settings
-    if ":" in method and not method.startswith(("estt", "ens:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+    if method.startswith("pick:"):  # pick:RUN: ../verifier_picker/'s listwise verifier RUN, random expansion, K = 32
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_picker"))
+        from picker import PickerScorer
+        s, scorer = k32(), PickerScorer(method[5:])
+    elif ":" in method and not method.startswith(("estt", "ens:", "estz")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
@@ -52,19 +59,19 @@ def one(key):
         s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
     elif method == "consensus":
         s, scorer = k32(), ConsensusScorer(8)
-    elif method.startswith("estt"):  # estt / estt:PRM: nearest to (the PRM's estimate in t, m in r), dg, K = 32
-        from half import EstimateTranslation
+    elif method.startswith(("estt", "estz")):  # estt / estt:PRM: nearest to (the PRM's estimate in t, m in r), dg,
+        from half import EstimateTranslation      # K = 32; estz: the estimate in z only, m elsewhere
         folder = method.split(":", 1)[1] if ":" in method else None
         s = k32("dg", prm_dtype="fp32", **prm_at(folder))
-        scorer = EstimateTranslation(make_prm(s)[0])
+        scorer = EstimateTranslation(make_prm(s)[0], "z" if method.startswith("estz") else "t")
     elif method.startswith("ens:"):  # ens:A+B+...: RoVer-DG with the ensemble of those PRM checkpoint folders
         from half import Ensemble
         s = k32("dg", prm_dtype="fp32")
         scorer = Ensemble([make_prm(k32("dg", prm_dtype="fp32", **prm_at(f)))[0] for f in method[4:].split("+")])
-    elif method.startswith("shrinkt_"):  # shrinkt_G: nearest (G x_t, m_r), random expansion, K = 32
-        from half import ShrunkExpertTranslation
+    elif method.startswith(("shrinkt_", "shrinkxy_")):  # shrinkt_G: nearest (G x_t, m_r); shrinkxy_G: only x, y
+        from half import ShrunkExpertTranslation        # scaled; random expansion, K = 32
         s = k32()
-        scorer = ShrunkExpertTranslation(task, float(method.split("_")[1]))
+        scorer = ShrunkExpertTranslation(task, float(method.split("_")[1]), "xy" if "xy" in method else "xyz")
     elif method.startswith("fieldt_"):  # fieldt_S_CELL: nearest (x_t + n(tool position), m_r), random expansion
         from half import FieldNoiseTranslation
         s = k32()
@@ -75,10 +82,11 @@ def one(key):
         s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
-    elif method.startswith(("towardt_", "towardr_")):  # towardt_F / towardr_F: toward the expert in t or r dims only
-        from half import TowardExpertIn
+    elif method.startswith(("towardt_", "towardr_", "towardxy_", "towardz_")):  # towardD_F: toward the expert in
+        from half import TowardExpertIn                                    # the dims D (half.DIMS) only
         s = k32()
-        scorer = TowardExpertIn(task, float(method.split("_")[1]), method[6])
+        dims, f = method[6:].split("_")
+        scorer = TowardExpertIn(task, float(f), dims)
     elif method.startswith("toward"):  # toward_F: nearest to (1-F) m + F expert, random expansion, K = 32
         from half import TowardExpert
         s = k32()

@@ -38,11 +38,15 @@ class TowardExpert:
         return -pose_distance(actions, np.concatenate([t, [0.0]])), np.zeros((len(actions), 6))
 
 
+DIMS = {"t": [0, 1, 2], "r": [3, 4, 5], "xy": [0, 1], "z": [2]}  # named groups of pose dims
+
+
 class TowardExpertIn(TowardExpert):
-    """TowardExpert in the translation ("t") or rotation ("r") dims only; m elsewhere."""
+    """TowardExpert in one group of DIMS only (translation "t", rotation "r", horizontal "xy", height "z"); m
+    elsewhere."""
     def __init__(self, task, f, dims):
         super().__init__(task, f)
-        self.mask = np.zeros(6); self.mask[{"t": T, "r": R}[dims]] = 1.0
+        self.mask = np.zeros(6); self.mask[DIMS[dims]] = 1.0
     def target(self, x, m, seen):
         return m + self.f * self.mask * (x - m)
 
@@ -77,10 +81,11 @@ class FieldNoiseTranslation(TowardExpert):
 
 class ShrunkExpertTranslation(TowardExpert):
     """target = (g x_t, m_r): the expert's translation scaled by g < 1, the same direction but slower; a verifier
-    biased toward moving less."""
-    def __init__(self, task, g):
+    biased toward moving less. dims="xy": only the horizontal dims scaled, z at the expert's (the shrinkage that
+    the PRM's estimate shows at RoVer's states)."""
+    def __init__(self, task, g, dims="xyz"):
         super().__init__(task, 1.0)
-        self.g = float(g)
+        self.g = np.array([float(g) if d in dims else 1.0 for d in "xyz"])
     def target(self, x, m, seen):
         return np.concatenate([self.g * x[T], m[R]])
 
@@ -107,9 +112,11 @@ class RotationTowardExpert:
 
 class EstimateTranslation:
     """reward = -|pose - (e_t, m_r)|, e the PRM's expert-pose estimate (it beats m in translation and trails it in
-    rotation at RoVer's states); the PRM's directions, for direction-guided expansion."""
-    def __init__(self, prm):
+    rotation at RoVer's states); the PRM's directions, for direction-guided expansion. dims="z": e in height
+    only, m in every other dim (at RoVer's states e is shrunk in x, y and beats m in z only)."""
+    def __init__(self, prm, dims="t"):
         self.prm = prm
+        self.mask = np.zeros(6); self.mask[DIMS[dims]] = 1.0
     def pre_encode(self, obs):
         return (self.prm.pre_encode(obs), None)
     def condition(self, cache, proposals):
@@ -117,8 +124,8 @@ class EstimateTranslation:
     def score(self, cache, actions):
         inner, m = cache
         _, directions = self.prm.score(inner, actions)
-        e = np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:6]
-        return -pose_distance(actions, np.concatenate([np.clip(e[T], -1, 1), m[R], [0.0]])), directions
+        e = np.clip(np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:6], -1, 1)
+        return -pose_distance(actions, np.concatenate([m + self.mask * (e - m), [0.0]])), directions
 
 
 class Ensemble:
