@@ -20,7 +20,8 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl13.jsonl $C shrinkt_0.6 50700 20
     python cl.py cl14.jsonl $C shrinkxy_0.25,shrinkt_0.25 50700 20      (a third session, 2026-12-21/22)
     python cl.py cl15.jsonl $C towardxy_0.5,towardz_0.5,estz 50700 20
-    python cl.py cl16.jsonl $C pick:RUN ... 50700 20       (RUN: ../verifier_picker/ runs, out of git)
+    python cl.py cl16.jsonl $C towardxy_0.25 50700 20
+    (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
 that PRM's best of the 8 proposals.

@@ -21,3 +21,5 @@ python $P train runs/feats_dagger.npz "runs/dag1.npz*4" --out runs/run_xy2 --epo
 C=pick_place/seen,pick_place/unseen_position,stack_bowls/unseen_position
 python docs/results/closed_loop_17c_val/cl.py screen1.jsonl $C pick:runs/run_xy,pick:runs/run_a 50700 20
 python docs/results/closed_loop_17c_val/cl.py screen2.jsonl $C pick:runs/run_xy2 50700 20
+python docs/results/closed_loop_17c_val/cl.py screen3.jsonl pick_place/seen,push_button/seen,stack_bowls/seen base,pick:runs/run_xy2 50900 20
+python docs/results/closed_loop_17c_val/cl.py screen3.jsonl pick_place/seen base,pick:runs/run_xy2 50920 40
