@@ -2,7 +2,8 @@
 fresh selection its features, the 8 proposals it saw and the scripted expert's action (the label). One .npz per
 episode in OUT (resumable), in picker.py's features layout; 2 worker processes.
 
-    python rec.py RUN OUT TASKS FIRST_SEED COUNT        (from the repository root; TASKS: pick_place,push_button,...)
+    python rec.py RUN OUT TASKS FIRST_SEED COUNT [CONDITION]   (from the repository root; TASKS: pick_place,...;
+                                                                CONDITION: seen unless given)
 """
 import json, os, sys
 from multiprocessing import Pool
@@ -13,6 +14,7 @@ sys.path.insert(0, HERE)
 RUN, OUT = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
 TASKS = sys.argv[3].split(",")
 SEEDS = range(int(sys.argv[4]), int(sys.argv[4]) + int(sys.argv[5]))
+CONDITION = sys.argv[6] if len(sys.argv) > 6 else "seen"
 TASK_ID = {"pick_place": 0, "push_button": 1, "stack_bowls": 2}
 
 
@@ -42,7 +44,7 @@ def one(key):
             return (g, p[None, :, :6])
 
     scorer = Recording(RUN)
-    s = LoopSettings(task=task, condition="seen", policy="dp", policy_checkpoint=os.path.abspath("models/checkpoints/dp"),
+    s = LoopSettings(task=task, condition=CONDITION, policy="dp", policy_checkpoint=os.path.abspath("models/checkpoints/dp"),
                      privileged=True, rover=True, N=8, M=24, mode="random")
     loop, _ = make_loop(s, scene_seed=seed, prm=scorer)
     r = run_episode(loop, seed=seed).as_dict()
@@ -51,7 +53,7 @@ def one(key):
     np.savez_compressed(tmp, g=g, proposals=p, expert=x.astype(np.float32), task=np.full(len(g), TASK_ID[task]),
                         episode=np.full(len(g), 1_000_000 + TASK_ID[task] * 100_000 + seed))
     os.replace(tmp, path)
-    return {"task": task, "seed": seed, "success": bool(r["success"]), "steps": r.get("steps"), "selections": len(g)}
+    return {"task": task, "condition": CONDITION, "seed": seed, "success": bool(r["success"]), "steps": r.get("steps"), "selections": len(g)}
 
 
 if __name__ == "__main__":

@@ -23,3 +23,6 @@ python docs/results/closed_loop_17c_val/cl.py screen1.jsonl $C pick:runs/run_xy,
 python docs/results/closed_loop_17c_val/cl.py screen2.jsonl $C pick:runs/run_xy2 50700 20
 python docs/results/closed_loop_17c_val/cl.py screen3.jsonl pick_place/seen,push_button/seen,stack_bowls/seen base,pick:runs/run_xy2 50900 20
 python docs/results/closed_loop_17c_val/cl.py screen3.jsonl pick_place/seen base,pick:runs/run_xy2 50920 40
+python docs/results/closed_loop_17c_val/cl.py screen3.jsonl pick_place/seen base,pick:runs/run_xy2 50960 60
+python docs/results/verifier_picker/rec.py runs/run_xy2 runs/unseen_val pick_place 51100 30 unseen_position
+python $P merge runs/unseen_val.npz runs/unseen_val     # then picker.shares on all its ticks (README table)
