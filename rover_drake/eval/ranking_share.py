@@ -91,8 +91,9 @@ class ShareTally:
             self.top1[rule] += int(d[c] <= best + 1e-12)
         self.rho.append(spearman(np.asarray(rewards, dtype=np.float64), -d))
         x = np.clip(np.asarray(expert, dtype=np.float64)[:3], -1.0, 1.0)  # as executed
+        translations = np.asarray(candidates, dtype=np.float64)[:, :3]
         for rule, c in (("first", 0), *picks.items()):
-            p = np.asarray(candidates, dtype=np.float64)[c, :3]
+            p = translations[c]
             self.follow[rule] += np.stack([x, p, x * x, x * p])
 
     def summary(self) -> dict[str, Any]:
@@ -102,8 +103,8 @@ class ShareTally:
             out[f"{rule}_top1"] = self.top1[rule] / max(self.ticks, 1)
         rho = np.asarray(self.rho, dtype=np.float64)
         out["prm_spearman"] = float(np.nanmean(rho)) if np.isfinite(rho).any() else float("nan")
+        n = max(self.ticks, 1)
         for rule, (sx, sp, sxx, sxp) in self.follow.items():
-            n = max(self.ticks, 1)
             var = sxx - sx * sx / n
             slope = np.where(var > 1e-12, (sxp - sx * sp / n) / np.maximum(var, 1e-12), np.nan)
             out[f"{rule}_follow"] = [float(v) for v in slope]  # x, y, z

@@ -129,28 +129,34 @@ def split(d, seed=0, frac=0.1):
 
 
 def shares(model, d, idx, seed=1):
-    """Share of the oracle's gain and follow slopes on ticks idx: the picker, consensus, the first proposal."""
+    """Share of the oracle's gain (6-D and x, y) and follow slopes on ticks idx: the picker, consensus, the first
+    proposal and two x, y yardsticks. The 6-D share, consensus and the slopes are `prm-ranking`'s (`ShareTally`)."""
+    from rover_drake.eval.ranking_share import ShareTally
     rng = np.random.default_rng(seed)
     c = candidates(d["proposals"][idx], rng)
     x = np.clip(d["expert"][idx][:, :6], -1, 1)
     with torch.no_grad():
         sc = model(torch.from_numpy(d["g"][idx]), torch.from_numpy(c), torch.from_numpy(d["proposals"][idx][..., :6])).numpy()
-    dist = np.linalg.norm(c - x[:, None], axis=-1)
     m = c[:, :N].mean(1, keepdims=True)
-    half = m.copy(); half[..., :2] += 0.5 * (x[:, None, :2] - m[..., :2])  # the yardstick towardxy_0.5's target
-    quarter = m.copy(); quarter[..., :2] += 0.25 * (x[:, None, :2] - m[..., :2])
-    picks = {"picker": sc.argmax(1), "consensus": np.linalg.norm(c - m, axis=-1).argmin(1), "first": np.zeros(len(c), int),
-             "yardstick xy 0.5": np.linalg.norm(c - half, axis=-1).argmin(1),
-             "yardstick xy 0.25": np.linalg.norm(c - quarter, axis=-1).argmin(1)}
+    yard = {}  # the yardsticks towardxy_F's targets: m moved F of the way to the expert in x, y
+    for f in (0.5, 0.25):
+        t = m.copy(); t[..., :2] += f * (x[:, None, :2] - m[..., :2])
+        yard[f"yardstick xy {f:g}"] = np.linalg.norm(c - t, axis=-1).argmin(1)
+    tally = ShareTally(("prm", "consensus", *yard))
+    for i in range(len(c)):
+        tally.add(c[i], sc[i], x[i], N, {k: int(v[i]) for k, v in yard.items()})
+    summary = tally.summary()
+    # the same picks again, for the share in x, y (consensus: nearest m in 6-D, as ShareTally picks it)
+    picks = {"picker": sc.argmax(1), "consensus": np.linalg.norm(c - m, axis=-1).argmin(1),
+             "first": np.zeros(len(c), int), **yard}
     r = np.arange(len(c))
-    og = (dist[:, 0] - dist.min(1)).sum()
+    dxy = np.linalg.norm(c[..., :2] - x[:, None, :2], axis=-1)
+    og_xy = (dxy[:, 0] - dxy.min(1)).sum()
     out = {}
     for name, p in picks.items():
-        chosen = c[r, p]
-        slope = [float(np.polyfit(x[:, i], chosen[:, i], 1)[0]) for i in range(3)]
-        dxy = np.linalg.norm(c[..., :2] - x[:, None, :2], axis=-1)
-        out[name] = {"share": float((dist[:, 0] - dist[r, p]).sum() / og), "follow": slope,
-                     "share_xy": float((dxy[:, 0] - dxy[r, p]).sum() / (dxy[:, 0] - dxy.min(1)).sum())}
+        key = "prm" if name == "picker" else name
+        out[name] = {"share": summary.get(f"{key}_share", 0.0), "follow": summary[f"{key}_follow"],
+                     "share_xy": float((dxy[:, 0] - dxy[r, p]).sum() / og_xy)}
     return out
 
 

@@ -33,7 +33,9 @@ def one(key):
     T = get_task(task)
 
     class Recording(PickerScorer):
-        rows = []
+        def __init__(self, run):
+            super().__init__(run)
+            self.rows = []  # (features, proposals, expert action) per fresh selection
         def pre_encode(self, obs):
             g, _ = super().pre_encode(obs)
             return (g, None, expert_action(T, obs))
