@@ -21,6 +21,8 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl14.jsonl $C shrinkxy_0.25,shrinkt_0.25 50700 20      (a third session, 2026-12-21/22)
     python cl.py cl15.jsonl $C towardxy_0.5,towardz_0.5,estz 50700 20
     python cl.py cl16.jsonl $C towardxy_0.25 50700 20
+    python cl.py cl17.jsonl $C progxy_expert_2,progxy_m_2,progxy_prm_2 50700 20    (2026-12-23)
+    python cl.py logdir.jsonl $C logdir 50700 10     (its dirs_*.jsonl merged, x, y, z kept, into dirs.jsonl)
     (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
@@ -83,6 +85,22 @@ def one(key):
         s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
+    elif method.startswith("loc:"):  # loc:RUN_F[_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
+        from locator import LocatorScorer  # estimate by F in x, y; random expansion, or direction-guided with _dg
+        parts = method[4:].split("_")
+        s = k32("dg" if parts[-1] == "dg" else "random")
+        scorer = LocatorScorer(os.path.abspath(parts[0]), task, float(parts[1]))
+    elif method.startswith("progxy_"):  # progxy_SRC_LAM: progress along SRC's x, y direction (expert, m or prm),
+        from half import ProgressXY     # less LAM |pose - m|^2; random expansion, K = 32
+        _, src, lam = method.split("_")
+        s = k32(prm_dtype="fp32")
+        scorer = ProgressXY(src, lam, task=task, prm=make_prm(s)[0] if src == "prm" else None)
+    elif method.startswith("logdir"):  # logdir: consensus's choice, logging m, e, x per selection (half.DirectionLog)
+        from half import DirectionLog   # to OUT's folder, dirs_CELL_SEED.jsonl
+        s = k32(prm_dtype="fp32")
+        path = os.path.join(os.path.dirname(os.path.abspath(OUT)), f"dirs_{task}_{cond}_{seed}.jsonl")
+        scorer = DirectionLog(path, task, make_prm(s)[0])
     elif method.startswith(("towardt_", "towardr_", "towardxy_", "towardz_")):  # towardD_F: toward the expert in
         from half import TowardExpertIn                                    # the dims D (half.DIMS) only
         s = k32()

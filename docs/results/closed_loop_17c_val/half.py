@@ -161,3 +161,54 @@ def carry_refinement():
         return held
     rs.RoVerSelector._select = _select
     rs.RoVerSelector._carry = True
+
+
+class ProgressXY:
+    """reward = a_xy . u - lam |pose - m|^2: progress along a unit horizontal direction u inside a soft trust region
+    around m (its continuous optimum is m + u / (2 lam)). Why: a distance reward to an uncertain target is best at
+    the target's conditional mean, which shrinks as the target gets less certain (the PRM's estimate follows the
+    expert's x, y with slope 0.2-0.3); a reward linear in the action does not shrink with its direction's
+    magnitude. u from source "expert" (a yardstick that reads the scene), "m" (the proposals' own mean: no
+    verifier) or "prm" (the PRM's expert-pose estimate e, clipped as the PRM scores it)."""
+    def __init__(self, source, lam, task=None, prm=None):
+        from rover_drake.tasks import get_task
+        self.source, self.lam, self.prm = source, float(lam), prm
+        self.task = get_task(task) if source == "expert" else None
+    def pre_encode(self, obs):
+        ex = expert_action(self.task, obs) if self.task is not None else None
+        return (self.prm.pre_encode(obs) if self.prm is not None else None, ex, None)
+    def condition(self, cache, proposals):
+        inner, ex, _ = cache
+        inner = _condition(self.prm, inner, proposals) if inner is not None else None
+        return (inner, ex, _mean_pose(proposals))
+    def direction(self, inner, ex, m):
+        if self.source == "expert":
+            v = np.clip(np.asarray(ex, dtype=np.float64)[:2], -1, 1)
+        elif self.source == "m":
+            v = m[:2]
+        else:
+            v = np.clip(np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:2], -1, 1)
+        return v / max(float(np.linalg.norm(v)), 1e-9)
+    def score(self, cache, actions):
+        inner, ex, m = cache
+        a = np.asarray(actions, dtype=np.float64)[:, :6]
+        r = a[:, :2] @ self.direction(inner, ex, m) - self.lam * ((a - m) ** 2).sum(1)
+        d = self.prm.score(inner, actions)[1] if self.prm is not None else np.zeros((len(a), 6))
+        return r, d
+
+
+class DirectionLog(ProgressXY):
+    """Chooses as consensus does (the candidate nearest m) and appends, at every selection, the tool's state, m,
+    the PRM's estimate e and the expert's action x (6-D each) as one JSON line to `path`: the per-tick record
+    behind the progress rules. Needs a PRM with an expert head."""
+    def __init__(self, path, task, prm):
+        super().__init__("expert", 0.0, task=task, prm=prm)
+        self.path = path
+    def score(self, cache, actions):
+        import json
+        inner, ex, m = cache
+        e = np.asarray(inner.expert, dtype=np.float64).reshape(-1)[:6]
+        with open(self.path, "a") as f:
+            f.write(json.dumps({"m": m.tolist(), "e": e.tolist(), "x": np.asarray(ex, dtype=np.float64)[:6].tolist()}) + "\n")
+        a = np.asarray(actions, dtype=np.float64)[:, :6]
+        return -((a - m) ** 2).sum(1), self.prm.score(inner, actions)[1]
