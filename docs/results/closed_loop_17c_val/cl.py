@@ -23,6 +23,7 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl16.jsonl $C towardxy_0.25 50700 20
     python cl.py cl17.jsonl $C progxy_expert_2,progxy_m_2,progxy_prm_2 50700 20    (2026-12-23)
     python cl.py logdir.jsonl $C logdir 50700 10     (its dirs_*.jsonl merged, x, y, z kept, into dirs.jsonl)
+    python cl.py cl18.jsonl $C misloc_0.02,misloc_0.05 50700 20
     (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
@@ -91,6 +92,10 @@ def one(key):
         parts = method[4:].split("_")
         s = k32("dg" if parts[-1] == "dg" else "random")
         scorer = LocatorScorer(os.path.abspath(parts[0]), task, float(parts[1]))
+    elif method.startswith("misloc_"):  # misloc_S: towardxy_0.5 with the expert's object positions off by
+        from half import MislocatedExpert  # N(0, S^2) metres per episode (half.MislocatedExpert)
+        s = k32()
+        scorer = MislocatedExpert(task, float(method.split("_")[1]), seed)
     elif method.startswith("progxy_"):  # progxy_SRC_LAM: progress along SRC's x, y direction (expert, m or prm),
         from half import ProgressXY     # less LAM |pose - m|^2; random expansion, K = 32
         _, src, lam = method.split("_")

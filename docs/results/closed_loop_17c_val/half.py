@@ -212,3 +212,31 @@ class DirectionLog(ProgressXY):
             f.write(json.dumps({"m": m.tolist(), "e": e.tolist(), "x": np.asarray(ex, dtype=np.float64)[:6].tolist()}) + "\n")
         a = np.asarray(actions, dtype=np.float64)[:, :6]
         return -((a - m) ** 2).sum(1), self.prm.score(inner, actions)[1]
+
+
+class MislocatedExpert(TowardExpertIn):
+    """Halfway from m to the expert in x, y (as towardxy_0.5), with the expert computing its action from object
+    positions seen through a perception error: the place, and the object while the gripper is open, offset by
+    n ~ N(0, s^2 I2) metres, drawn once per episode and per point (a persistent mislocation, as a locator that
+    misjudges a scene). How well must a verifier locate things to keep the halfway yardstick's gain?"""
+    def __init__(self, task, s, seed, f=0.5):
+        super().__init__(task, f, "xy")
+        rng = np.random.default_rng([int(seed), 13])
+        self.n = {"object": rng.normal(0.0, float(s), 2), "place": rng.normal(0.0, float(s), 2)}
+    def pre_encode(self, obs):
+        import dataclasses
+        priv = obs["privileged"]
+        scene = priv["scene"]
+        shift = {scene.target["place"]: self.n["place"]}
+        if float(np.asarray(obs["state"])[7]) < 0.5:
+            shift[scene.target["object"]] = self.n["object"]
+        moved = lambda p, n: tuple(float(v) for v in (p[0] + n[0], p[1] + n[1], *p[2:]))
+        objects = tuple(dataclasses.replace(o, position=moved(o.position, shift[o.name])) if o.name in shift else o
+                        for o in scene.objects)
+        seen = dict(priv["objects"])
+        for name, n in shift.items():
+            if name in seen:
+                seen[name] = {**seen[name], "position": np.asarray(moved(seen[name]["position"], n))}
+        scene2 = dataclasses.replace(scene, objects=objects)
+        obs2 = {**obs, "privileged": {**priv, "objects": seen, "scene": scene2}}
+        return (np.asarray(self.task.expert_action(scene2, obs2), dtype=np.float64).reshape(-1), None, None)

@@ -1,0 +1,260 @@
+"""A locator verifier (prototype, not library code): where is the named object and where does it go, from pixels.
+
+The shipped PRM's expert estimate and the DP's own proposals err together horizontally (../closed_loop_17c_val/):
+both see through the DP's encoders. This verifier sees the raw 128-px overhead frame instead, and is built to
+extrapolate in position: a small conv net, FiLM-conditioned on the instruction, puts out two spatial-softmax
+keypoints (the object to grasp, the place it goes), mapped to table x, y by one shared plane homography (a
+fixed camera). A separate MLP head maps the tool's state and the two points to the expert's action. Both are trained
+on seen scenes only; the keypoints on the scene's recorded object positions (privileged labels, training only),
+the head on the expert's labels with the true points (jittered by 1 cm). At run time it reads only the frame, the
+state and the words.
+
+    python locator.py train OUT DATA_FOLDER [...] [--frames FRAMES.npz ...]   (one torch thread; set OMP)
+    python locator.py eval OUT DATA_FOLDER [...]                  (per-tick errors on a folder's ticks)
+
+Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
+"""
+import argparse, glob, json, os, sys, time, zlib
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+TASKS = ("pick_place", "stack_bowls")
+BUCKETS, MAX_WORDS = 512, 16
+CM = 100.0  # keypoint losses in centimetres
+
+
+def word_ids(instruction):
+    """Words to hash buckets 1..BUCKETS-1 (0 pads), in order: the roles of two colours depend on it."""
+    w = instruction.lower().replace(",", " ").replace(".", " ").split()[:MAX_WORDS]
+    ids = [1 + zlib.crc32(x.encode()) % (BUCKETS - 1) for x in w]
+    return ids + [0] * (MAX_WORDS - len(ids))
+
+
+class Locator(nn.Module):
+    """[B, 3, 128, 128], [B, L] -> [B, 2, 2]: the grasp object's and the place's table x, y (metres)."""
+    def __init__(self, width=32, text=64):
+        super().__init__()
+        self.emb = nn.Embedding(BUCKETS, 32, padding_idx=0)
+        self.gru = nn.GRU(32, text, batch_first=True)
+        self.c1 = nn.Conv2d(5, 16, 5, 2, 2)        # + 2 coordinate channels; 64 x 64
+        self.c2 = nn.Conv2d(16, width, 3, 2, 1)    # 32 x 32
+        self.c3 = nn.Conv2d(width, width, 3, 1, 1)
+        self.film = nn.Linear(text, 2 * width)
+        self.c4 = nn.Conv2d(width, width, 3, 1, 1)
+        self.c5 = nn.Conv2d(width, width, 3, 1, 1)
+        self.kp = nn.Conv2d(width, 2, 1)
+        self.to_table = nn.Linear(2, 3)            # image (u, v) in [-1, 1] -> table x, y: a plane homography,
+        nn.init.zeros_(self.to_table.weight[2:]); nn.init.zeros_(self.to_table.bias[2:])  # one camera, shared
+
+    def text(self, words):
+        lengths = (words > 0).sum(1).clamp(min=1).cpu()
+        packed = nn.utils.rnn.pack_padded_sequence(self.emb(words), lengths, batch_first=True, enforce_sorted=False)
+        return self.gru(packed)[1][0]               # [B, text]
+
+    def forward(self, image, words):
+        b, _, h, w = image.shape
+        v, u = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
+        x = torch.cat([image, u.expand(b, 1, h, w), v.expand(b, 1, h, w)], 1)
+        x = F.relu(self.c1(x)); x = F.relu(self.c2(x)); x = F.relu(self.c3(x))
+        g, beta = self.film(self.text(words)).chunk(2, 1)
+        x = F.relu(x * (1 + g[:, :, None, None]) + beta[:, :, None, None])
+        x = F.relu(self.c4(x)); x = self.c5(x)
+        att = torch.softmax(self.kp(F.relu(x)).flatten(2), -1)          # [B, 2, hw]
+        hh, ww = x.shape[2:]
+        gv, gu = torch.meshgrid(torch.linspace(-1, 1, hh), torch.linspace(-1, 1, ww), indexing="ij")
+        uv = torch.stack([(att * gu.reshape(1, 1, -1)).sum(-1), (att * gv.reshape(1, 1, -1)).sum(-1)], -1)
+        h = self.to_table(uv)
+        return h[..., :2] / (1.0 + h[..., 2:])                           # [B, 2, 2]
+
+
+def head_inputs(state, points, task_idx):
+    """[B, 8], [B, 2, 2], [B] -> [B, 18]: the state, the task, each point and its offset from the tool."""
+    p = state[:, None, :2]
+    onehot = F.one_hot(task_idx, len(TASKS)).float()
+    return torch.cat([state, onehot, points.flatten(1), (points - p).flatten(1) * 10.0], 1)
+
+
+class Head(nn.Module):
+    """The expert's 6-D pose action from the state and the two points."""
+    def __init__(self, width=256):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(18, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
+                                 nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
+    def forward(self, state, points, task_idx):
+        return self.net(head_inputs(state, points, task_idx))
+
+
+def load_folders(folders, stride=2):
+    """Every `stride`-th tick of every episode: images, words, states, actions, points, task, episode id."""
+    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode")}
+    eid = 0
+    for folder in folders:
+        for ep in sorted(glob.glob(os.path.join(folder, "episode_*/"))):
+            meta = json.load(open(os.path.join(ep, "meta.json")))
+            z = np.load(os.path.join(ep, "steps.npz"))
+            sc = meta["scene"]
+            pos = {o["name"]: o["position"][:2] for o in sc["objects"]}
+            pts = np.array([pos[sc["target"]["object"]], pos[sc["target"]["place"]]], dtype=np.float32)
+            idx = np.arange(0, int(meta["steps"]), stride)
+            out["image"].append(z["overhead"][idx])
+            out["state"].append(z["state"][idx].astype(np.float32))
+            out["action"].append(np.clip(z["action"][idx, :6], -1, 1).astype(np.float32))
+            n = len(idx)
+            out["words"].append(np.tile(np.array(word_ids(meta["instruction"]), dtype=np.int64), (n, 1)))
+            out["points"].append(np.tile(pts, (n, 1, 1)))
+            out["task"].append(np.full(n, TASKS.index(meta["task"]), dtype=np.int64))
+            out["episode"].append(np.full(n, eid, dtype=np.int64)); eid += 1
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def to_image(batch_uint8):
+    return torch.from_numpy(np.ascontiguousarray(batch_uint8)).permute(0, 3, 1, 2).float() / 255.0
+
+
+def estimate(loc, head, image_uint8, words, state, task_idx):
+    """[B, H, W, 3] uint8, [B, L], [B, 8], [B] -> ([B, 2, 2] points, [B, 6] the expert-action estimate)."""
+    with torch.no_grad():
+        pts = loc(to_image(image_uint8), torch.as_tensor(words))
+        s = torch.as_tensor(state, dtype=torch.float32)
+        return pts.numpy(), head(s, pts, torch.as_tensor(task_idx)).numpy()
+
+
+def split(d, frac=0.1, seed=0):
+    eps = np.unique(d["episode"])
+    va = np.random.default_rng(seed).choice(eps, max(1, int(len(eps) * frac)), replace=False)
+    v = np.isin(d["episode"], va)
+    return ~v, v
+
+
+def load_frames(paths):
+    """frames.py's first observations, each twice: with its own words and points, and with the counterfactual's."""
+    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode")}
+    for path in paths:
+        z = np.load(path)
+        n = len(z["seed"])
+        for text, pts in (("instruction", "points"), ("counterfactual", "cf_points")):
+            out["image"].append(z["overhead"]); out["state"].append(z["state"].astype(np.float32))
+            out["words"].append(np.array([word_ids(str(t)) for t in z[text]], dtype=np.int64))
+            out["points"].append(z[pts].astype(np.float32))
+            out["action"].append(np.full((n, 6), np.nan, np.float32))  # no label: the head does not train here
+            out["task"].append(np.full(n, TASKS.index(str(z["task"])), dtype=np.int64))
+            out["episode"].append(np.full(n, -1, dtype=np.int64))
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def train(out, folders, frames, epochs, lr, batch=64):
+    """Locator and head together: the keypoints on every row (the object's only at open-gripper ticks), the head
+    on the rows with an expert label, fed the true points jittered by 1 cm."""
+    torch.manual_seed(0)
+    os.makedirs(out, exist_ok=True)
+    d = load_folders(folders)
+    tr, va = split(d)
+    rows = {k: v[tr] for k, v in d.items()}
+    if frames:
+        f = load_frames(frames)
+        rows = {k: np.concatenate([rows[k], f[k]]) for k in rows}
+    print(f"{tr.sum()} labelled ticks and {len(rows['state']) - tr.sum()} frame rows to train on, "
+          f"{va.sum()} held out", flush=True)
+    loc, head = Locator(), Head()
+    opt = torch.optim.AdamW(list(loc.parameters()) + list(head.parameters()), lr=lr, weight_decay=1e-4)
+    idx_tr = np.arange(len(rows["state"]))
+    steps = epochs * (len(idx_tr) // batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=steps, pct_start=0.05)
+    log, t0, step = open(os.path.join(out, "log.jsonl"), "a"), time.time(), 0
+    rng = np.random.default_rng(0)
+    for ep in range(epochs):
+        rng.shuffle(idx_tr)
+        for i in range(0, len(idx_tr) - batch + 1, batch):
+            b = np.sort(idx_tr[i:i + batch])
+            pts = loc(to_image(rows["image"][b]), torch.from_numpy(rows["words"][b]))
+            true = torch.from_numpy(rows["points"][b])
+            state = torch.from_numpy(rows["state"][b])
+            free = (state[:, 7] < 0.5).float()  # the object still lies where it started while the gripper is open
+            err = F.smooth_l1_loss(pts * CM, true * CM, reduction="none").sum(-1)  # [B, 2]
+            loss_loc = (err[:, 0] * free).sum() / free.sum().clamp(min=1) + err[:, 1].mean()
+            act = torch.from_numpy(rows["action"][b])
+            lab = ~torch.isnan(act[:, 0])
+            loss_head = torch.zeros(())
+            if lab.any():
+                jit = true[lab] + 0.01 * torch.randn_like(true[lab])
+                loss_head = F.mse_loss(head(state[lab], jit, torch.from_numpy(rows["task"][b])[lab]), act[lab])
+            loss = loss_loc + 10.0 * loss_head
+            opt.zero_grad(); loss.backward(); opt.step(); sched.step(); step += 1
+            if step % 50 == 0:
+                log.write(json.dumps({"step": step, "epoch": ep, "loc": loss_loc.item(), "head": loss_head.item(),
+                                      "s": round(time.time() - t0, 1)}) + "\n"); log.flush()
+        m = evaluate(loc, head, d, np.flatnonzero(va))
+        m.update(epoch=ep, s=round(time.time() - t0, 1))
+        print(json.dumps(m), flush=True)
+        log.write(json.dumps(m) + "\n"); log.flush()
+        torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
+
+
+def load(out):
+    sd = torch.load(os.path.join(out, "model.pt"), weights_only=True)
+    loc, head = Locator(), Head()
+    loc.load_state_dict(sd["loc"]); head.load_state_dict(sd["head"])
+    return loc.eval(), head.eval()
+
+
+def evaluate(loc, head, d, idx, batch=256):
+    """Median keypoint errors (cm; the object's at open-gripper ticks), and the estimate's x, y error against the
+    expert's label with the located points and with the true ones."""
+    loc.eval(); head.eval()
+    P, E, Et = [], [], []
+    for i in range(0, len(idx), batch):
+        b = idx[i:i + batch]
+        p, e = estimate(loc, head, d["image"][b], d["words"][b], d["state"][b], d["task"][b])
+        with torch.no_grad():
+            et = head(torch.from_numpy(d["state"][b]), torch.from_numpy(d["points"][b]),
+                      torch.from_numpy(d["task"][b])).numpy()
+        P.append(p); E.append(e); Et.append(et)
+    loc.train(); head.train()
+    P, E, Et = np.concatenate(P), np.concatenate(E), np.concatenate(Et)
+    true, act = d["points"][idx], d["action"][idx]
+    free = d["state"][idx, 7] < 0.5
+    ek = np.linalg.norm(P - true, axis=-1) * CM
+    xy = lambda a: np.linalg.norm(a[:, :2] - act[:, :2], axis=1)
+    return {"object_cm": float(np.median(ek[free, 0])), "place_cm": float(np.median(ek[:, 1])),
+            "xy_err": float(xy(E).mean()), "xy_err_true_points": float(xy(Et).mean()),
+            "xy_err_zero": float(np.linalg.norm(act[:, :2], axis=1).mean())}
+
+
+class LocatorScorer:
+    """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F): the candidate
+    nearest (m_xy + f (e_xy - m_xy), m_z, m_r), e this verifier's estimate, m the proposals' mean; directions
+    point from each candidate to that target (used with mode "dg")."""
+    def __init__(self, run, task, f):
+        torch.set_num_threads(1)
+        self.loc, self.head = load(run)
+        self.task, self.f = TASKS.index(task), float(f)
+    def pre_encode(self, obs):
+        _, e = estimate(self.loc, self.head, np.asarray(obs["overhead"])[None],
+                        np.array([word_ids(obs["instruction"])]), np.asarray(obs["state"], np.float32)[None],
+                        np.array([self.task]))
+        return (np.clip(e[0].astype(np.float64), -1, 1), None)
+    def condition(self, cache, proposals):
+        return (cache[0], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+    def score(self, cache, actions):
+        e, m = cache
+        t = m.copy(); t[:2] = m[:2] + self.f * (e[:2] - m[:2])
+        a = np.asarray(actions, dtype=np.float64)[:, :6]
+        d = t[None] - a  # refinement directions toward the target, for direction-guided expansion
+        return -np.linalg.norm(d, axis=1), d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("cmd", choices=["train", "eval"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
+    ap.add_argument("--epochs", type=int, default=8); ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--frames", nargs="*", default=[], help="frames.py files to train the locator on as well")
+    a = ap.parse_args()
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+    if a.cmd == "train":
+        train(a.out, a.folders, a.frames, a.epochs, a.lr)
+    else:
+        loc, head = load(a.out)
+        d = load_folders(a.folders)
+        print(json.dumps(evaluate(loc, head, d, np.arange(len(d["state"]))), indent=1))
