@@ -23,7 +23,11 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl16.jsonl $C towardxy_0.25 50700 20
     python cl.py cl17.jsonl $C progxy_expert_2,progxy_m_2,progxy_prm_2 50700 20    (2026-12-23)
     python cl.py logdir.jsonl $C logdir 50700 10     (its dirs_*.jsonl merged, x, y, z kept, into dirs.jsonl)
-    python cl.py cl18.jsonl $C misloc_0.02,misloc_0.05 50700 20
+    (misloc_S, half.MislocatedExpert, was written for a screen that was not run; LocatedExpert uses it)
+    L=../verifier_locator runs (out of git): see its README
+    python cl.py cl19.jsonl $C loc:$L/H0_0.5,loc:$L/H0_1.0 50700 20
+    python cl.py cl20.jsonl $C loctrue:$L/H0_0.5,locexp:$L/H0 50700 20
+    python cl.py cl21.jsonl $C loc:$L/H1_1.0,loctrue:$L/H1_1.0 50700 20
     (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
@@ -54,7 +58,7 @@ def one(key):
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_picker"))
         from picker import PickerScorer
         s, scorer = k32(), PickerScorer(method[5:])
-    elif ":" in method and not method.startswith(("estt", "ens:", "estz")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+    elif ":" in method and not method.startswith(("estt", "ens:", "estz", "loc:", "loctrue:", "locexp:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
@@ -86,12 +90,21 @@ def one(key):
         s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
-    elif method.startswith("loc:"):  # loc:RUN_F[_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
+    elif method.startswith(("loc:", "loctrue:")):  # loc:RUN_F[_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
-        from locator import LocatorScorer  # estimate by F in x, y; random expansion, or direction-guided with _dg
-        parts = method[4:].split("_")
-        s = k32("dg" if parts[-1] == "dg" else "random")
-        scorer = LocatorScorer(os.path.abspath(parts[0]), task, float(parts[1]))
+        from locator import LocatorScorer, TruePointsScorer  # estimate by F in x, y; random expansion, or
+        rest = method.split(":", 1)[1]                         # direction-guided with _dg; loctrue:...: its head
+        rest, dg = (rest[:-3], True) if rest.endswith("_dg") else (rest, False)  # on the true points
+        run, f = rest.rsplit("_", 1)
+        s = k32("dg" if dg else "random")
+        scorer = (TruePointsScorer if method.startswith("loctrue:") else LocatorScorer)(os.path.abspath(run), task, float(f))
+    elif method.startswith("locexp:"):  # locexp:RUN: misloc with the offsets of RUN's locator at each tick
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
+        from locator import locate_fn
+        from half import LocatedExpert
+        torch.set_num_threads(1)
+        s = k32()
+        scorer = LocatedExpert(task, locate_fn(os.path.abspath(method.split(":", 1)[1])))
     elif method.startswith("misloc_"):  # misloc_S: towardxy_0.5 with the expert's object positions off by
         from half import MislocatedExpert  # N(0, S^2) metres per episode (half.MislocatedExpert)
         s = k32()

@@ -214,7 +214,7 @@ class DirectionLog(ProgressXY):
         return -((a - m) ** 2).sum(1), self.prm.score(inner, actions)[1]
 
 
-class MislocatedExpert(TowardExpertIn):
+class MislocatedExpert(TowardExpertIn):  # (LocatedExpert below sets n from a locator at every tick)
     """Halfway from m to the expert in x, y (as towardxy_0.5), with the expert computing its action from object
     positions seen through a perception error: the place, and the object while the gripper is open, offset by
     n ~ N(0, s^2 I2) metres, drawn once per episode and per point (a persistent mislocation, as a locator that
@@ -240,3 +240,18 @@ class MislocatedExpert(TowardExpertIn):
         scene2 = dataclasses.replace(scene, objects=objects)
         obs2 = {**obs, "privileged": {**priv, "objects": seen, "scene": scene2}}
         return (np.asarray(self.task.expert_action(scene2, obs2), dtype=np.float64).reshape(-1), None, None)
+
+
+class LocatedExpert(MislocatedExpert):
+    """MislocatedExpert whose offsets are a locator's errors at this tick: the expert's control law fed the points
+    that `../verifier_locator/`'s locator sees (the gripper width and the rest still privileged): how good its
+    localization is, apart from its learned head."""
+    def __init__(self, task, locate):
+        super().__init__(task, 0.0, 0)
+        self.locate = locate  # obs -> [2, 2] located (object, place) x, y
+    def pre_encode(self, obs):
+        scene = obs["privileged"]["scene"]
+        pts = np.asarray(self.locate(obs), dtype=np.float64)
+        true = np.array([scene.object(scene.target[k]).position[:2] for k in ("object", "place")])
+        self.n = {"object": pts[0] - true[0], "place": pts[1] - true[1]}
+        return super().pre_encode(obs)

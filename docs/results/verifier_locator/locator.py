@@ -3,13 +3,14 @@
 The shipped PRM's expert estimate and the DP's own proposals err together horizontally (../closed_loop_17c_val/):
 both see through the DP's encoders. This verifier sees the raw 128-px overhead frame instead, and is built to
 extrapolate in position: a small conv net, FiLM-conditioned on the instruction, puts out two spatial-softmax
-keypoints (the object to grasp, the place it goes), mapped to table x, y by one shared plane homography (a
-fixed camera). A separate MLP head maps the tool's state and the two points to the expert's action. Both are trained
+keypoints (the object to grasp, the place it goes), whose pixels map to table x, y through the camera's known
+pose (a ray meets the table plane). A separate MLP head maps the tool's state and the two points to the expert's action. Both are trained
 on seen scenes only; the keypoints on the scene's recorded object positions (privileged labels, training only),
 the head on the expert's labels with the true points (jittered by 1 cm). At run time it reads only the frame, the
 state and the words.
 
     python locator.py train OUT DATA_FOLDER [...] [--frames FRAMES.npz ...]   (one torch thread; set OMP)
+    python locator.py head OUT DATA_FOLDER [...] --run RUN --epochs E        (a longer head, RUN's locator)
     python locator.py eval OUT DATA_FOLDER [...]                  (per-tick errors on a folder's ticks)
 
 Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
@@ -32,21 +33,58 @@ def word_ids(instruction):
     return ids + [0] * (MAX_WORDS - len(ids))
 
 
+# The overhead camera of the packaged scenario (station/default_scenario.yaml): pose, 55-degree field of view,
+# 128 px. Keypoints become table points by intersecting their pixel's ray with the plane z = PLANE_Z, so positions
+# outside the training region map as exactly as those inside it.
+CAM_RPY_DEG, CAM_XYZ, FOV_DEG, SIDE, PLANE_Z = (-147.8, 0.0, 75.5), (1.0, -0.3, 1.75), 55.0, 128, 0.76
+CROP = (40, 104, 16, 96)  # rows, cols of the frame that hold the table region and the unseen-position ring
+
+
+def _camera():
+    r, p, y = np.deg2rad(CAM_RPY_DEG)
+    cx, sx, cy, sy, cz, sz = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rot = np.array([[cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+                    [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+                    [-sy, cy * sx, cy * cx]])  # world from camera (Drake's RollPitchYaw)
+    return rot, np.asarray(CAM_XYZ, float), (SIDE / 2) / np.tan(np.deg2rad(FOV_DEG) / 2)
+
+
+ROT, POS, FOCAL = _camera()
+
+
+def pixel_of(xy, z=PLANE_Z):
+    """[..., 2] table x, y -> [..., 2] pixel (column, row) of the full frame."""
+    xy = np.asarray(xy, float)
+    pw = np.concatenate([xy, np.full(xy.shape[:-1] + (1,), z)], -1) - POS
+    pc = pw @ ROT  # camera coordinates: ROT^T (p - POS)
+    return FOCAL * pc[..., :2] / pc[..., 2:] + (SIDE - 1) / 2
+
+
+def table_of(uv):
+    """[..., 2] torch pixel (column, row) -> [..., 2] table x, y on the plane z = PLANE_Z."""
+    rot = torch.as_tensor(ROT, dtype=uv.dtype)
+    d = torch.cat([(uv - (SIDE - 1) / 2) / FOCAL, torch.ones_like(uv[..., :1])], -1) @ rot.T
+    s = (PLANE_Z - POS[2]) / d[..., 2:]
+    return torch.as_tensor(POS[:2], dtype=uv.dtype) + s * d[..., :2]
+
+
 class Locator(nn.Module):
-    """[B, 3, 128, 128], [B, L] -> [B, 2, 2]: the grasp object's and the place's table x, y (metres)."""
+    """[B, 3, 128, 128], [B, L] -> ([B, 2, 2] table x, y of the grasp object and the place, [B, 2, h*w] log-attention
+    over the feature grid). Sees the frame's CROP at full resolution; a conv net with GroupNorm, FiLM on the words,
+    one spatial-softmax map per point."""
     def __init__(self, width=32, text=64):
         super().__init__()
         self.emb = nn.Embedding(BUCKETS, 32, padding_idx=0)
         self.gru = nn.GRU(32, text, batch_first=True)
-        self.c1 = nn.Conv2d(5, 16, 5, 2, 2)        # + 2 coordinate channels; 64 x 64
-        self.c2 = nn.Conv2d(16, width, 3, 2, 1)    # 32 x 32
-        self.c3 = nn.Conv2d(width, width, 3, 1, 1)
+        conv = lambda i, o, k, s: nn.Sequential(nn.Conv2d(i, o, k, s, k // 2), nn.GroupNorm(8, o), nn.ReLU())
+        self.c1, self.c2, self.c3 = conv(5, 16, 3, 1), conv(16, width, 3, 2), conv(width, width, 3, 1)
         self.film = nn.Linear(text, 2 * width)
-        self.c4 = nn.Conv2d(width, width, 3, 1, 1)
-        self.c5 = nn.Conv2d(width, width, 3, 1, 1)
+        self.c4, self.c5 = conv(width, width, 3, 1), conv(width, width, 3, 1)
         self.kp = nn.Conv2d(width, 2, 1)
-        self.to_table = nn.Linear(2, 3)            # image (u, v) in [-1, 1] -> table x, y: a plane homography,
-        nn.init.zeros_(self.to_table.weight[2:]); nn.init.zeros_(self.to_table.bias[2:])  # one camera, shared
+        r0, r1, c0, c1 = CROP
+        rows, cols = torch.arange(r0, r1, 2, dtype=torch.float32) + 0.5, torch.arange(c0, c1, 2, dtype=torch.float32) + 0.5
+        gv, gu = torch.meshgrid(rows, cols, indexing="ij")  # each feature cell's centre in frame pixels
+        self.register_buffer("grid", torch.stack([gu.reshape(-1), gv.reshape(-1)], -1), persistent=False)
 
     def text(self, words):
         lengths = (words > 0).sum(1).clamp(min=1).cpu()
@@ -54,39 +92,52 @@ class Locator(nn.Module):
         return self.gru(packed)[1][0]               # [B, text]
 
     def forward(self, image, words):
-        b, _, h, w = image.shape
+        r0, r1, c0, c1 = CROP
+        x = image[:, :, r0:r1, c0:c1]
+        b, _, h, w = x.shape
         v, u = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
-        x = torch.cat([image, u.expand(b, 1, h, w), v.expand(b, 1, h, w)], 1)
-        x = F.relu(self.c1(x)); x = F.relu(self.c2(x)); x = F.relu(self.c3(x))
+        x = torch.cat([x, u.expand(b, 1, h, w), v.expand(b, 1, h, w)], 1)
+        x = self.c3(self.c2(self.c1(x)))
         g, beta = self.film(self.text(words)).chunk(2, 1)
-        x = F.relu(x * (1 + g[:, :, None, None]) + beta[:, :, None, None])
-        x = F.relu(self.c4(x)); x = self.c5(x)
-        att = torch.softmax(self.kp(F.relu(x)).flatten(2), -1)          # [B, 2, hw]
-        hh, ww = x.shape[2:]
-        gv, gu = torch.meshgrid(torch.linspace(-1, 1, hh), torch.linspace(-1, 1, ww), indexing="ij")
-        uv = torch.stack([(att * gu.reshape(1, 1, -1)).sum(-1), (att * gv.reshape(1, 1, -1)).sum(-1)], -1)
-        h = self.to_table(uv)
-        return h[..., :2] / (1.0 + h[..., 2:])                           # [B, 2, 2]
+        x = x * (1 + g[:, :, None, None]) + beta[:, :, None, None]
+        x = self.c5(self.c4(x))
+        logatt = torch.log_softmax(self.kp(x).flatten(2), -1)            # [B, 2, hw]
+        uv = logatt.exp() @ self.grid                                     # [B, 2, 2] frame pixels
+        return table_of(uv), logatt
+
+    def heatmap_loss(self, logatt, xy, sigma=1.5):
+        """Cross-entropy of the attention against a Gaussian (sigma in frame pixels x 2) at each point's pixel."""
+        uv = torch.as_tensor(pixel_of(xy.numpy()), dtype=torch.float32)   # [B, 2, 2]
+        d2 = ((self.grid[None, None] - uv[:, :, None]) ** 2).sum(-1) / (2 * sigma) ** 2
+        target = torch.softmax(-0.5 * d2, -1)
+        return -(target * logatt).sum(-1)                                 # [B, 2]
 
 
-def head_inputs(state, points, task_idx):
-    """[B, 8], [B, 2, 2], [B] -> [B, 18]: the state, the task, each point and its offset from the tool."""
+def head_inputs(state, points, task_idx, invariant=True):
+    """[B, 8], [B, 2, 2], [B] -> [B, F]: the state, the task, each point's offset from the tool (and the place's from
+    the object). invariant=True leaves out every absolute x, y: the expert's law depends on offsets only, and
+    absolute positions outside the training region are what a head trained on `seen` scenes cannot extrapolate
+    to. invariant=False (the first head, H0) also feeds the tool's and the points' absolute x, y."""
     p = state[:, None, :2]
     onehot = F.one_hot(task_idx, len(TASKS)).float()
-    return torch.cat([state, onehot, points.flatten(1), (points - p).flatten(1) * 10.0], 1)
+    rel = (points - p).flatten(1) * 10.0
+    if invariant:
+        return torch.cat([state[:, 2:], onehot, rel, (points[:, 1] - points[:, 0]) * 10.0], 1)  # [B, 14]
+    return torch.cat([state, onehot, points.flatten(1), rel], 1)                            # [B, 18]
 
 
 class Head(nn.Module):
     """The expert's 6-D pose action from the state and the two points."""
-    def __init__(self, width=256):
+    def __init__(self, width=256, invariant=True):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(18, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
-                                 nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
+        self.invariant = invariant
+        self.net = nn.Sequential(nn.Linear(14 if invariant else 18, width), nn.ReLU(), nn.Linear(width, width),
+                                 nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
     def forward(self, state, points, task_idx):
-        return self.net(head_inputs(state, points, task_idx))
+        return self.net(head_inputs(state, points, task_idx, self.invariant))
 
 
-def load_folders(folders, stride=2):
+def load_folders(folders, stride=2, images=True):
     """Every `stride`-th tick of every episode: images, words, states, actions, points, task, episode id."""
     out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode")}
     eid = 0
@@ -98,7 +149,7 @@ def load_folders(folders, stride=2):
             pos = {o["name"]: o["position"][:2] for o in sc["objects"]}
             pts = np.array([pos[sc["target"]["object"]], pos[sc["target"]["place"]]], dtype=np.float32)
             idx = np.arange(0, int(meta["steps"]), stride)
-            out["image"].append(z["overhead"][idx])
+            out["image"].append(z["overhead"][idx] if images else np.zeros((len(idx), 1), np.uint8))
             out["state"].append(z["state"][idx].astype(np.float32))
             out["action"].append(np.clip(z["action"][idx, :6], -1, 1).astype(np.float32))
             n = len(idx)
@@ -116,7 +167,7 @@ def to_image(batch_uint8):
 def estimate(loc, head, image_uint8, words, state, task_idx):
     """[B, H, W, 3] uint8, [B, L], [B, 8], [B] -> ([B, 2, 2] points, [B, 6] the expert-action estimate)."""
     with torch.no_grad():
-        pts = loc(to_image(image_uint8), torch.as_tensor(words))
+        pts = loc(to_image(image_uint8), torch.as_tensor(words))[0]
         s = torch.as_tensor(state, dtype=torch.float32)
         return pts.numpy(), head(s, pts, torch.as_tensor(task_idx)).numpy()
 
@@ -168,11 +219,11 @@ def train(out, folders, frames, epochs, lr, batch=64):
         rng.shuffle(idx_tr)
         for i in range(0, len(idx_tr) - batch + 1, batch):
             b = np.sort(idx_tr[i:i + batch])
-            pts = loc(to_image(rows["image"][b]), torch.from_numpy(rows["words"][b]))
+            pts, logatt = loc(to_image(rows["image"][b]), torch.from_numpy(rows["words"][b]))
             true = torch.from_numpy(rows["points"][b])
             state = torch.from_numpy(rows["state"][b])
             free = (state[:, 7] < 0.5).float()  # the object still lies where it started while the gripper is open
-            err = F.smooth_l1_loss(pts * CM, true * CM, reduction="none").sum(-1)  # [B, 2]
+            err = F.smooth_l1_loss(pts * CM, true * CM, reduction="none").sum(-1) + loc.heatmap_loss(logatt, true)
             loss_loc = (err[:, 0] * free).sum() / free.sum().clamp(min=1) + err[:, 1].mean()
             act = torch.from_numpy(rows["action"][b])
             lab = ~torch.isnan(act[:, 0])
@@ -192,9 +243,40 @@ def train(out, folders, frames, epochs, lr, batch=64):
         torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
 
 
+def train_head(out, run, folders, epochs, lr=1e-3, batch=128):
+    """The head alone, longer and on more labelled ticks (no images needed): the true points jittered by 1 cm;
+    the locator copied from RUN unchanged."""
+    torch.manual_seed(0)
+    os.makedirs(out, exist_ok=True)
+    loc, _ = load(run)
+    head = Head()
+    d = load_folders(folders, stride=1, images=False)
+    tr, va = split(d)
+    S, P, T, A = (torch.from_numpy(d[k]) for k in ("state", "points", "task", "action"))
+    opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-4)
+    itr = np.flatnonzero(tr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * (len(itr) // batch), pct_start=0.05)
+    rng = np.random.default_rng(0)
+    log = open(os.path.join(out, "log.jsonl"), "a")
+    for ep in range(epochs):
+        rng.shuffle(itr)
+        for i in range(0, len(itr) - batch + 1, batch):
+            b = itr[i:i + batch]
+            jit = P[b] + 0.01 * torch.randn_like(P[b])
+            loss = F.mse_loss(head(S[b], jit, T[b]), A[b])
+            opt.zero_grad(); loss.backward(); opt.step(); sched.step()
+        if ep % 10 == 9 or ep == epochs - 1:
+            with torch.no_grad():
+                e = head(S[va], P[va], T[va]).numpy()
+            m = {"epoch": ep, "xy_err_true_points": float(np.linalg.norm(e[:, :2] - d["action"][va, :2], axis=1).mean()),
+                 "xy_err_zero": float(np.linalg.norm(d["action"][va, :2], axis=1).mean())}
+            print(json.dumps(m), flush=True); log.write(json.dumps(m) + "\n"); log.flush()
+    torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
+
+
 def load(out):
     sd = torch.load(os.path.join(out, "model.pt"), weights_only=True)
-    loc, head = Locator(), Head()
+    loc, head = Locator(), Head(invariant=sd["head"]["net.0.weight"].shape[1] == 14)
     loc.load_state_dict(sd["loc"]); head.load_state_dict(sd["head"])
     return loc.eval(), head.eval()
 
@@ -217,9 +299,13 @@ def evaluate(loc, head, d, idx, batch=256):
     free = d["state"][idx, 7] < 0.5
     ek = np.linalg.norm(P - true, axis=-1) * CM
     xy = lambda a: np.linalg.norm(a[:, :2] - act[:, :2], axis=1)
+    big = np.linalg.norm(act[:, :2], axis=1) > 0.2
+    cos = lambda a: float(np.median((a[big, :2] * act[big, :2]).sum(1) / np.maximum(
+        np.linalg.norm(a[big, :2], axis=1) * np.linalg.norm(act[big, :2], axis=1), 1e-9)))
     return {"object_cm": float(np.median(ek[free, 0])), "place_cm": float(np.median(ek[:, 1])),
             "xy_err": float(xy(E).mean()), "xy_err_true_points": float(xy(Et).mean()),
-            "xy_err_zero": float(np.linalg.norm(act[:, :2], axis=1).mean())}
+            "xy_err_zero": float(np.linalg.norm(act[:, :2], axis=1).mean()),
+            "cos_xy": cos(E), "cos_xy_true_points": cos(Et), "len_xy": float(np.linalg.norm(E[:, :2], axis=1).mean())}
 
 
 class LocatorScorer:
@@ -237,6 +323,8 @@ class LocatorScorer:
         return (np.clip(e[0].astype(np.float64), -1, 1), None)
     def condition(self, cache, proposals):
         return (cache[0], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+
+
     def score(self, cache, actions):
         e, m = cache
         t = m.copy(); t[:2] = m[:2] + self.f * (e[:2] - m[:2])
@@ -245,15 +333,39 @@ class LocatorScorer:
         return -np.linalg.norm(d, axis=1), d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
 
 
+def locate_fn(run):
+    """obs -> [2, 2] the located object and place x, y, with RUN's locator."""
+    loc, _ = load(run)
+    def locate(obs):
+        with torch.no_grad():
+            return loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0][0].numpy()
+    return locate
+
+
+class TruePointsScorer(LocatorScorer):
+    """A yardstick: LocatorScorer with the head fed the scene's true points (privileged) instead of the located
+    ones. What the head alone costs."""
+    def pre_encode(self, obs):
+        scene = obs["privileged"]["scene"]
+        pts = np.array([[scene.object(scene.target[k]).position[:2] for k in ("object", "place")]], np.float32)
+        with torch.no_grad():
+            e = self.head(torch.as_tensor(np.asarray(obs["state"], np.float32)[None]), torch.from_numpy(pts),
+                          torch.tensor([self.task])).numpy()
+        return (np.clip(e[0].astype(np.float64), -1, 1), None)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("cmd", choices=["train", "eval"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
+    ap.add_argument("cmd", choices=["train", "head", "eval"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
+    ap.add_argument("--run", help="head: the run whose locator to keep")
     ap.add_argument("--epochs", type=int, default=8); ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--frames", nargs="*", default=[], help="frames.py files to train the locator on as well")
     a = ap.parse_args()
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     if a.cmd == "train":
         train(a.out, a.folders, a.frames, a.epochs, a.lr)
+    elif a.cmd == "head":
+        train_head(a.out, a.run, a.folders, a.epochs)
     else:
         loc, head = load(a.out)
         d = load_folders(a.folders)
