@@ -12,6 +12,7 @@ state and the words.
     python locator.py train OUT DATA_FOLDER [...] [--frames FRAMES.npz ...]   (one torch thread; set OMP)
     python locator.py head OUT DATA_FOLDER [...] --run RUN --epochs E        (a longer head, RUN's locator)
     python locator.py eval OUT DATA_FOLDER [...]                  (per-tick errors on a folder's ticks)
+    python locator.py export RUN FOLDER                           (config.json + model.safetensors; H0/ is one)
 
 Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
 """
@@ -243,13 +244,13 @@ def train(out, folders, frames, epochs, lr, batch=64):
         torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
 
 
-def train_head(out, run, folders, epochs, lr=1e-3, batch=128):
+def train_head(out, run, folders, epochs, lr=1e-3, batch=128, invariant=True):
     """The head alone, longer and on more labelled ticks (no images needed): the true points jittered by 1 cm;
     the locator copied from RUN unchanged."""
     torch.manual_seed(0)
     os.makedirs(out, exist_ok=True)
     loc, _ = load(run)
-    head = Head()
+    head = Head(invariant=invariant)
     d = load_folders(folders, stride=1, images=False)
     tr, va = split(d)
     S, P, T, A = (torch.from_numpy(d[k]) for k in ("state", "points", "task", "action"))
@@ -274,8 +275,24 @@ def train_head(out, run, folders, epochs, lr=1e-3, batch=128):
     torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
 
 
+def save_folder(out, loc, head):
+    """A run as a checkpoint folder: config.json and model.safetensors (the locator's and the head's tensors)."""
+    from safetensors.torch import save_file
+    os.makedirs(out, exist_ok=True)
+    tensors = {f"loc.{k}": v.contiguous() for k, v in loc.state_dict().items()}
+    tensors.update({f"head.{k}": v.contiguous() for k, v in head.state_dict().items()})
+    save_file(tensors, os.path.join(out, "model.safetensors"))
+    json.dump({"kind": "verifier_locator", "head_invariant": bool(head.invariant), "crop": list(CROP)},
+              open(os.path.join(out, "config.json"), "w"), indent=1)
+
+
 def load(out):
-    sd = torch.load(os.path.join(out, "model.pt"), weights_only=True)
+    if os.path.exists(os.path.join(out, "model.safetensors")):
+        from safetensors.torch import load_file
+        flat = load_file(os.path.join(out, "model.safetensors"))
+        sd = {p: {k[len(p) + 1:]: v for k, v in flat.items() if k.startswith(p + ".")} for p in ("loc", "head")}
+    else:  # a run folder as training leaves it
+        sd = torch.load(os.path.join(out, "model.pt"), weights_only=True)
     loc, head = Locator(), Head(invariant=sd["head"]["net.0.weight"].shape[1] == 14)
     loc.load_state_dict(sd["loc"]); head.load_state_dict(sd["head"])
     return loc.eval(), head.eval()
@@ -356,8 +373,9 @@ class TruePointsScorer(LocatorScorer):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("cmd", choices=["train", "head", "eval"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
+    ap.add_argument("cmd", choices=["train", "head", "eval", "export"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
     ap.add_argument("--run", help="head: the run whose locator to keep")
+    ap.add_argument("--absolute-head", action="store_true", help="head: also feed absolute x, y (as H0)")
     ap.add_argument("--epochs", type=int, default=8); ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--frames", nargs="*", default=[], help="frames.py files to train the locator on as well")
     a = ap.parse_args()
@@ -365,7 +383,9 @@ if __name__ == "__main__":
     if a.cmd == "train":
         train(a.out, a.folders, a.frames, a.epochs, a.lr)
     elif a.cmd == "head":
-        train_head(a.out, a.run, a.folders, a.epochs)
+        train_head(a.out, a.run, a.folders, a.epochs, invariant=not a.absolute_head)
+    elif a.cmd == "export":  # export RUN FOLDER: a run's model.pt as a checkpoint folder
+        save_folder(a.folders[0], *load(a.out))
     else:
         loc, head = load(a.out)
         d = load_folders(a.folders)
