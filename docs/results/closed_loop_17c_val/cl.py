@@ -100,11 +100,10 @@ def one(key):
         scorer = (TruePointsScorer if method.startswith("loctrue:") else LocatorScorer)(os.path.abspath(run), task, float(f))
     elif method.startswith("locexp:"):  # locexp:RUN: misloc with the offsets of RUN's locator at each tick
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
-        from locator import locate_fn
+        from locator import mislocation_fn
         from half import LocatedExpert
-        torch.set_num_threads(1)
         s = k32()
-        scorer = LocatedExpert(task, locate_fn(os.path.abspath(method.split(":", 1)[1])))
+        scorer = LocatedExpert(task, mislocation_fn(os.path.abspath(method.split(":", 1)[1])))
     elif method.startswith("misloc_"):  # misloc_S: towardxy_0.5 with the expert's object positions off by
         from half import MislocatedExpert  # N(0, S^2) metres per episode (half.MislocatedExpert)
         s = k32()

@@ -198,9 +198,9 @@ class ProgressXY:
 
 
 class DirectionLog(ProgressXY):
-    """Chooses as consensus does (the candidate nearest m) and appends, at every selection, the tool's state, m,
-    the PRM's estimate e and the expert's action x (6-D each) as one JSON line to `path`: the per-tick record
-    behind the progress rules. Needs a PRM with an expert head."""
+    """Chooses as consensus does (the candidate nearest m) and appends, at every selection, m, the PRM's estimate e
+    and the expert's action x (6-D each) as one JSON line to `path`: the per-tick record behind the progress
+    rules. Needs a PRM with an expert head."""
     def __init__(self, path, task, prm):
         super().__init__("expert", 0.0, task=task, prm=prm)
         self.path = path
@@ -214,7 +214,7 @@ class DirectionLog(ProgressXY):
         return -((a - m) ** 2).sum(1), self.prm.score(inner, actions)[1]
 
 
-class MislocatedExpert(TowardExpertIn):  # (LocatedExpert below sets n from a locator at every tick)
+class MislocatedExpert(TowardExpertIn):
     """Halfway from m to the expert in x, y (as towardxy_0.5), with the expert computing its action from object
     positions seen through a perception error: the place, and the object while the gripper is open, offset by
     n ~ N(0, s^2 I2) metres, drawn once per episode and per point (a persistent mislocation, as a locator that
@@ -223,20 +223,23 @@ class MislocatedExpert(TowardExpertIn):  # (LocatedExpert below sets n from a lo
         super().__init__(task, f, "xy")
         rng = np.random.default_rng([int(seed), 13])
         self.n = {"object": rng.normal(0.0, float(s), 2), "place": rng.normal(0.0, float(s), 2)}
+    def offsets(self, obs):
+        return self.n
     def pre_encode(self, obs):
         import dataclasses
+        n = self.offsets(obs)
         priv = obs["privileged"]
         scene = priv["scene"]
-        shift = {scene.target["place"]: self.n["place"]}
+        shift = {scene.target["place"]: n["place"]}
         if float(np.asarray(obs["state"])[7]) < 0.5:
-            shift[scene.target["object"]] = self.n["object"]
-        moved = lambda p, n: tuple(float(v) for v in (p[0] + n[0], p[1] + n[1], *p[2:]))
+            shift[scene.target["object"]] = n["object"]
+        moved = lambda p, d: tuple(float(v) for v in (p[0] + d[0], p[1] + d[1], *p[2:]))
         objects = tuple(dataclasses.replace(o, position=moved(o.position, shift[o.name])) if o.name in shift else o
                         for o in scene.objects)
         seen = dict(priv["objects"])
-        for name, n in shift.items():
+        for name, d in shift.items():
             if name in seen:
-                seen[name] = {**seen[name], "position": np.asarray(moved(seen[name]["position"], n))}
+                seen[name] = {**seen[name], "position": np.asarray(moved(seen[name]["position"], d))}
         scene2 = dataclasses.replace(scene, objects=objects)
         obs2 = {**obs, "privileged": {**priv, "objects": seen, "scene": scene2}}
         return (np.asarray(self.task.expert_action(scene2, obs2), dtype=np.float64).reshape(-1), None, None)
@@ -245,13 +248,7 @@ class MislocatedExpert(TowardExpertIn):  # (LocatedExpert below sets n from a lo
 class LocatedExpert(MislocatedExpert):
     """MislocatedExpert whose offsets are a locator's errors at this tick: the expert's control law fed the points
     that `../verifier_locator/`'s locator sees (the gripper width and the rest still privileged): how good its
-    localization is, apart from its learned head."""
-    def __init__(self, task, locate):
+    localization is, apart from its learned head. `mislocation`: obs -> {"object": dxy, "place": dxy}."""
+    def __init__(self, task, mislocation):
         super().__init__(task, 0.0, 0)
-        self.locate = locate  # obs -> [2, 2] located (object, place) x, y
-    def pre_encode(self, obs):
-        scene = obs["privileged"]["scene"]
-        pts = np.asarray(self.locate(obs), dtype=np.float64)
-        true = np.array([scene.object(scene.target[k]).position[:2] for k in ("object", "place")])
-        self.n = {"object": pts[0] - true[0], "place": pts[1] - true[1]}
-        return super().pre_encode(obs)
+        self.offsets = mislocation

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from rover_drake.tasks.base import Scene
 
 TASKS = ("pick_place", "stack_bowls")
 BUCKETS, MAX_WORDS = 512, 16
@@ -34,23 +35,22 @@ def word_ids(instruction):
     return ids + [0] * (MAX_WORDS - len(ids))
 
 
-# The overhead camera of the packaged scenario (station/default_scenario.yaml): pose, 55-degree field of view,
-# 128 px. Keypoints become table points by intersecting their pixel's ray with the plane z = PLANE_Z, so positions
-# outside the training region map as exactly as those inside it.
-CAM_RPY_DEG, CAM_XYZ, FOV_DEG, SIDE, PLANE_Z = (-147.8, 0.0, 75.5), (1.0, -0.3, 1.75), 55.0, 128, 0.76
+# Keypoints become table points by intersecting their pixel's ray with the plane z = PLANE_Z, through the overhead
+# camera of the packaged scenario (station/default_scenario.yaml), so positions outside the training region map as
+# exactly as those inside it.
+PLANE_Z = 0.76
 CROP = (40, 104, 16, 96)  # rows, cols of the frame that hold the table region and the unseen-position ring
 
 
 def _camera():
-    r, p, y = np.deg2rad(CAM_RPY_DEG)
-    cx, sx, cy, sy, cz, sz = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rot = np.array([[cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
-                    [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
-                    [-sy, cy * sx, cy * cx]])  # world from camera (Drake's RollPitchYaw)
-    return rot, np.asarray(CAM_XYZ, float), (SIDE / 2) / np.tan(np.deg2rad(FOV_DEG) / 2)
+    """World-from-camera rotation, camera position, focal length and principal point (pixels) of the camera."""
+    from rover_drake.station.scenario import load_scenario
+    cam = load_scenario().cameras["overhead"]
+    X = cam.X_PB.GetDeterministicValue()  # base frame: world
+    return np.array(X.rotation().matrix()), np.array(X.translation()), cam.focal_x(), np.array(cam.principal_point())
 
 
-ROT, POS, FOCAL = _camera()
+ROT, POS, FOCAL, CENTRE = _camera()
 
 
 def pixel_of(xy, z=PLANE_Z):
@@ -58,13 +58,13 @@ def pixel_of(xy, z=PLANE_Z):
     xy = np.asarray(xy, float)
     pw = np.concatenate([xy, np.full(xy.shape[:-1] + (1,), z)], -1) - POS
     pc = pw @ ROT  # camera coordinates: ROT^T (p - POS)
-    return FOCAL * pc[..., :2] / pc[..., 2:] + (SIDE - 1) / 2
+    return FOCAL * pc[..., :2] / pc[..., 2:] + CENTRE
 
 
 def table_of(uv):
     """[..., 2] torch pixel (column, row) -> [..., 2] table x, y on the plane z = PLANE_Z."""
     rot = torch.as_tensor(ROT, dtype=uv.dtype)
-    d = torch.cat([(uv - (SIDE - 1) / 2) / FOCAL, torch.ones_like(uv[..., :1])], -1) @ rot.T
+    d = torch.cat([(uv - torch.as_tensor(CENTRE, dtype=uv.dtype)) / FOCAL, torch.ones_like(uv[..., :1])], -1) @ rot.T
     s = (PLANE_Z - POS[2]) / d[..., 2:]
     return torch.as_tensor(POS[:2], dtype=uv.dtype) + s * d[..., :2]
 
@@ -146,9 +146,7 @@ def load_folders(folders, stride=2, images=True):
         for ep in sorted(glob.glob(os.path.join(folder, "episode_*/"))):
             meta = json.load(open(os.path.join(ep, "meta.json")))
             z = np.load(os.path.join(ep, "steps.npz"))
-            sc = meta["scene"]
-            pos = {o["name"]: o["position"][:2] for o in sc["objects"]}
-            pts = np.array([pos[sc["target"]["object"]], pos[sc["target"]["place"]]], dtype=np.float32)
+            pts = true_points(Scene.from_dict(meta["scene"]))
             idx = np.arange(0, int(meta["steps"]), stride)
             out["image"].append(z["overhead"][idx] if images else np.zeros((len(idx), 1), np.uint8))
             out["state"].append(z["state"][idx].astype(np.float32))
@@ -325,6 +323,11 @@ def evaluate(loc, head, d, idx, batch=256):
             "cos_xy": cos(E), "cos_xy_true_points": cos(Et), "len_xy": float(np.linalg.norm(E[:, :2], axis=1).mean())}
 
 
+def true_points(scene):
+    """[2, 2] the scene's named object's and place's initial x, y (the locator's labels; privileged)."""
+    return np.array([scene.object(scene.target[k]).position[:2] for k in ("object", "place")], dtype=np.float32)
+
+
 class LocatorScorer:
     """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F): the candidate
     nearest (m_xy + f (e_xy - m_xy), m_z, m_r), e this verifier's estimate, m the proposals' mean; directions
@@ -333,15 +336,16 @@ class LocatorScorer:
         torch.set_num_threads(1)
         self.loc, self.head = load(run)
         self.task, self.f = TASKS.index(task), float(f)
+    def points(self, obs):
+        """[1, 2, 2] the points the head is fed: the located ones."""
+        return self.loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0]
+    @torch.no_grad()
     def pre_encode(self, obs):
-        _, e = estimate(self.loc, self.head, np.asarray(obs["overhead"])[None],
-                        np.array([word_ids(obs["instruction"])]), np.asarray(obs["state"], np.float32)[None],
-                        np.array([self.task]))
+        state = torch.as_tensor(np.asarray(obs["state"], np.float32)[None])
+        e = self.head(state, self.points(obs), torch.tensor([self.task])).numpy()
         return (np.clip(e[0].astype(np.float64), -1, 1), None)
     def condition(self, cache, proposals):
         return (cache[0], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
-
-
     def score(self, cache, actions):
         e, m = cache
         t = m.copy(); t[:2] = m[:2] + self.f * (e[:2] - m[:2])
@@ -350,25 +354,22 @@ class LocatorScorer:
         return -np.linalg.norm(d, axis=1), d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
 
 
-def locate_fn(run):
-    """obs -> [2, 2] the located object and place x, y, with RUN's locator."""
-    loc, _ = load(run)
-    def locate(obs):
-        with torch.no_grad():
-            return loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0][0].numpy()
-    return locate
-
-
 class TruePointsScorer(LocatorScorer):
     """A yardstick: LocatorScorer with the head fed the scene's true points (privileged) instead of the located
     ones. What the head alone costs."""
-    def pre_encode(self, obs):
-        scene = obs["privileged"]["scene"]
-        pts = np.array([[scene.object(scene.target[k]).position[:2] for k in ("object", "place")]], np.float32)
-        with torch.no_grad():
-            e = self.head(torch.as_tensor(np.asarray(obs["state"], np.float32)[None]), torch.from_numpy(pts),
-                          torch.tensor([self.task])).numpy()
-        return (np.clip(e[0].astype(np.float64), -1, 1), None)
+    def points(self, obs):
+        return torch.from_numpy(true_points(obs["privileged"]["scene"])[None])
+
+
+def mislocation_fn(run):
+    """obs -> {"object": dxy, "place": dxy}: RUN's locator's error at this tick (located minus true; privileged)."""
+    loc, _ = load(run)
+    @torch.no_grad()
+    def mislocation(obs):
+        located = loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0]
+        d = located[0].numpy().astype(np.float64) - true_points(obs["privileged"]["scene"])
+        return {"object": d[0], "place": d[1]}
+    return mislocation
 
 
 if __name__ == "__main__":
