@@ -28,6 +28,7 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl19.jsonl $C loc:$L/H0_0.5,loc:$L/H0_1.0 50700 20
     python cl.py cl20.jsonl $C loctrue:$L/H0_0.5,locexp:$L/H0 50700 20
     python cl.py cl21.jsonl $C loc:$L/H1_1.0,loctrue:$L/H1_1.0 50700 20
+    (cl22-cl27.jsonl are in ../verifier_locator/: its README gives their commands; 2026-12-23)
     (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER
@@ -58,7 +59,7 @@ def one(key):
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_picker"))
         from picker import PickerScorer
         s, scorer = k32(), PickerScorer(method[5:])
-    elif ":" in method and not method.startswith(("estt", "ens:", "estz", "loc:", "loctrue:", "locexp:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
+    elif ":" in method and not method.startswith(("estt", "ens:", "estz", "loc:", "loctrue:", "locnow:", "locexp:")):  # dg:PRM / random:PRM: RoVer with the PRM checkpoint folder PRM; bon:PRM: its best of 8
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
@@ -90,14 +91,18 @@ def one(key):
         s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
-    elif method.startswith(("loc:", "loctrue:")):  # loc:RUN_F[_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
+    elif method.startswith(("loc:", "loctrue:", "locnow:")):  # loc:RUN_F[_gG][_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
-        from locator import LocatorScorer, TruePointsScorer  # estimate by F in x, y; random expansion, or
+        from locator import LocatorScorer, TruePointsScorer, TrueNowScorer  # estimate by F in x, y; random expansion, or
         rest = method.split(":", 1)[1]                         # direction-guided with _dg; loctrue:...: its head
-        rest, dg = (rest[:-3], True) if rest.endswith("_dg") else (rest, False)  # on the true points
+        rest, dg = (rest[:-3], True) if rest.endswith("_dg") else (rest, False)  # on the true points;
+        gate = 0.0                                              # _gG: gated within G cm (LocatorScorer)
+        if rest.rsplit("_", 1)[1].startswith("g"):
+            rest, g = rest.rsplit("_", 1); gate = float(g[1:])
         run, f = rest.rsplit("_", 1)
         s = k32("dg" if dg else "random")
-        scorer = (TruePointsScorer if method.startswith("loctrue:") else LocatorScorer)(os.path.abspath(run), task, float(f))
+        kind = {"loc": LocatorScorer, "loctrue": TruePointsScorer, "locnow": TrueNowScorer}[method.split(":")[0]]
+        scorer = kind(os.path.abspath(run), task, float(f), gate)  # locnow: the head on where things are now
     elif method.startswith("locexp:"):  # locexp:RUN: misloc with the offsets of RUN's locator at each tick
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
         from locator import mislocation_fn

@@ -13,6 +13,7 @@ state and the words.
     python locator.py head OUT DATA_FOLDER [...] --run RUN --epochs E        (a longer head, RUN's locator)
     python locator.py eval OUT DATA_FOLDER [...]                  (per-tick errors on a folder's ticks)
     python locator.py export RUN FOLDER                           (config.json + model.safetensors; H0/ is one)
+    python locator.py combine OUT LOC_RUN HEAD_RUN                (LOC_RUN's locator, HEAD_RUN's head)
 
 Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
 """
@@ -23,7 +24,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from rover_drake.tasks.base import Scene
 
-TASKS = ("pick_place", "stack_bowls")
+TASKS = ("pick_place", "stack_bowls", "push_button")  # push_button has one point: the button is its own place
 BUCKETS, MAX_WORDS = 512, 16
 CM = 100.0  # keypoint losses in centimetres
 
@@ -114,46 +115,55 @@ class Locator(nn.Module):
         return -(target * logatt).sum(-1)                                 # [B, 2]
 
 
-def head_inputs(state, points, task_idx, invariant=True):
-    """[B, 8], [B, 2, 2], [B] -> [B, F]: the state, the task, each point's offset from the tool (and the place's from
-    the object). invariant=True leaves out every absolute x, y: the expert's law depends on offsets only, and
-    absolute positions outside the training region are what a head trained on `seen` scenes cannot extrapolate
-    to. invariant=False (the first head, H0) also feeds the tool's and the points' absolute x, y."""
+def head_inputs(state, points, task_idx, invariant=True, n_tasks=len(TASKS)):
+    """[B, 8], [B, 2, 2], [B] -> [B, F]: the state, the task (one-hot over the first n_tasks of TASKS; the heads of
+    H0, H1 and V1 knew two), each point's offset from the tool (and the place's from the object). invariant=True
+    leaves out every absolute x, y: the expert's law depends on offsets only, and absolute positions outside the
+    training region are what a head trained on `seen` scenes cannot extrapolate to. invariant=False (the first
+    head, H0) also feeds the tool's and the points' absolute x, y."""
     p = state[:, None, :2]
-    onehot = F.one_hot(task_idx, len(TASKS)).float()
+    onehot = F.one_hot(task_idx, n_tasks).float()
     rel = (points - p).flatten(1) * 10.0
     if invariant:
-        return torch.cat([state[:, 2:], onehot, rel, (points[:, 1] - points[:, 0]) * 10.0], 1)  # [B, 14]
-    return torch.cat([state, onehot, points.flatten(1), rel], 1)                            # [B, 18]
+        return torch.cat([state[:, 2:], onehot, rel, (points[:, 1] - points[:, 0]) * 10.0], 1)  # [B, 12 + n_tasks]
+    return torch.cat([state, onehot, points.flatten(1), rel], 1)                            # [B, 16 + n_tasks]
 
 
 class Head(nn.Module):
     """The expert's 6-D pose action from the state and the two points."""
-    def __init__(self, width=256, invariant=True):
+    def __init__(self, width=256, invariant=True, n_tasks=len(TASKS)):
         super().__init__()
-        self.invariant = invariant
-        self.net = nn.Sequential(nn.Linear(14 if invariant else 18, width), nn.ReLU(), nn.Linear(width, width),
-                                 nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
+        self.invariant, self.n_tasks = invariant, n_tasks
+        self.net = nn.Sequential(nn.Linear((12 if invariant else 16) + n_tasks, width), nn.ReLU(),
+                                 nn.Linear(width, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
     def forward(self, state, points, task_idx):
-        return self.net(head_inputs(state, points, task_idx, self.invariant))
+        return self.net(head_inputs(state, points, task_idx, self.invariant, self.n_tasks))
 
 
-def load_folders(folders, stride=2, images=True):
-    """Every `stride`-th tick of every episode: images, words, states, actions, points, task, episode id."""
-    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode")}
+def load_folders(folders, stride=2, images=True, current=True):
+    """Every `stride`-th tick of every episode: images, words, states, actions, points, task, episode id, and whether
+    the points are where the two things are now (`current`, from collect_priv.py's files) or where they started."""
+    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode", "current")}
     eid = 0
     for folder in folders:
         for ep in sorted(glob.glob(os.path.join(folder, "episode_*/"))):
             meta = json.load(open(os.path.join(ep, "meta.json")))
             z = np.load(os.path.join(ep, "steps.npz"))
-            pts = true_points(Scene.from_dict(meta["scene"]))
             idx = np.arange(0, int(meta["steps"]), stride)
+            priv = ep.rstrip("/") + ".priv.npz"  # collect_priv.py: where the two things are at each tick
+            if current and os.path.exists(priv):
+                q = np.load(priv)
+                pts = np.stack([q["object_xyz"][idx, :2], q["place_xyz"][idx, :2]], 1).astype(np.float32)
+                out["current"].append(np.ones(len(idx), bool))
+            else:  # where they started (stale once the robot has moved the object)
+                pts = np.tile(true_points(Scene.from_dict(meta["scene"])), (len(idx), 1, 1))
+                out["current"].append(np.zeros(len(idx), bool))
             out["image"].append(z["overhead"][idx] if images else np.zeros((len(idx), 1), np.uint8))
             out["state"].append(z["state"][idx].astype(np.float32))
             out["action"].append(np.clip(z["action"][idx, :6], -1, 1).astype(np.float32))
             n = len(idx)
             out["words"].append(np.tile(np.array(word_ids(meta["instruction"]), dtype=np.int64), (n, 1)))
-            out["points"].append(np.tile(pts, (n, 1, 1)))
+            out["points"].append(pts)
             out["task"].append(np.full(n, TASKS.index(meta["task"]), dtype=np.int64))
             out["episode"].append(np.full(n, eid, dtype=np.int64)); eid += 1
     return {k: np.concatenate(v) for k, v in out.items()}
@@ -180,7 +190,7 @@ def split(d, frac=0.1, seed=0):
 
 def load_frames(paths):
     """frames.py's first observations, each twice: with its own words and points, and with the counterfactual's."""
-    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode")}
+    out = {k: [] for k in ("image", "words", "state", "action", "points", "task", "episode", "current")}
     for path in paths:
         z = np.load(path)
         n = len(z["seed"])
@@ -191,6 +201,7 @@ def load_frames(paths):
             out["action"].append(np.full((n, 6), np.nan, np.float32))  # no label: the head does not train here
             out["task"].append(np.full(n, TASKS.index(str(z["task"])), dtype=np.int64))
             out["episode"].append(np.full(n, -1, dtype=np.int64))
+            out["current"].append(np.ones(n, bool))  # first frames: nothing has moved yet
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -221,7 +232,9 @@ def train(out, folders, frames, epochs, lr, batch=64):
             pts, logatt = loc(to_image(rows["image"][b]), torch.from_numpy(rows["words"][b]))
             true = torch.from_numpy(rows["points"][b])
             state = torch.from_numpy(rows["state"][b])
-            free = (state[:, 7] < 0.5).float()  # the object still lies where it started while the gripper is open
+            # the label holds where it is the object's current position, or (with only its start recorded) while the
+            # gripper is open, so the robot has not lifted it
+            free = ((state[:, 7] < 0.5) | torch.from_numpy(rows["current"][b])).float()
             err = F.smooth_l1_loss(pts * CM, true * CM, reduction="none").sum(-1) + loc.heatmap_loss(logatt, true)
             loss_loc = (err[:, 0] * free).sum() / free.sum().clamp(min=1) + err[:, 1].mean()
             act = torch.from_numpy(rows["action"][b])
@@ -240,6 +253,7 @@ def train(out, folders, frames, epochs, lr, batch=64):
         print(json.dumps(m), flush=True)
         log.write(json.dumps(m) + "\n"); log.flush()
         torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
+        torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, f"model_e{ep}.pt"))
 
 
 def train_head(out, run, folders, epochs, lr=1e-3, batch=128, invariant=True):
@@ -280,18 +294,23 @@ def save_folder(out, loc, head):
     tensors = {f"loc.{k}": v.contiguous() for k, v in loc.state_dict().items()}
     tensors.update({f"head.{k}": v.contiguous() for k, v in head.state_dict().items()})
     save_file(tensors, os.path.join(out, "model.safetensors"))
-    json.dump({"kind": "verifier_locator", "head_invariant": bool(head.invariant), "crop": list(CROP)},
+    json.dump({"kind": "verifier_locator", "head_invariant": bool(head.invariant), "crop": list(CROP),
+               "tasks": list(TASKS[:head.n_tasks])},
               open(os.path.join(out, "config.json"), "w"), indent=1)
 
 
 def load(out):
-    if os.path.exists(os.path.join(out, "model.safetensors")):
+    """A checkpoint folder, a run folder (its latest model.pt), or one of a run's per-epoch model_eE.pt files."""
+    if out.endswith(".pt"):
+        sd = torch.load(out, weights_only=True)
+    elif os.path.exists(os.path.join(out, "model.safetensors")):
         from safetensors.torch import load_file
         flat = load_file(os.path.join(out, "model.safetensors"))
         sd = {p: {k[len(p) + 1:]: v for k, v in flat.items() if k.startswith(p + ".")} for p in ("loc", "head")}
     else:  # a run folder as training leaves it
         sd = torch.load(os.path.join(out, "model.pt"), weights_only=True)
-    loc, head = Locator(), Head(invariant=sd["head"]["net.0.weight"].shape[1] == 14)
+    k = sd["head"]["net.0.weight"].shape[1]  # 12 + n (offsets only) or 16 + n (absolute too), n = 2 or 3 tasks
+    loc, head = Locator(), Head(invariant=k in (14, 15), n_tasks=k - (12 if k in (14, 15) else 16))
     loc.load_state_dict(sd["loc"]); head.load_state_dict(sd["head"])
     return loc.eval(), head.eval()
 
@@ -311,7 +330,7 @@ def evaluate(loc, head, d, idx, batch=256):
     loc.train(); head.train()
     P, E, Et = np.concatenate(P), np.concatenate(E), np.concatenate(Et)
     true, act = d["points"][idx], d["action"][idx]
-    free = d["state"][idx, 7] < 0.5
+    free = (d["state"][idx, 7] < 0.5) | d["current"][idx]
     ek = np.linalg.norm(P - true, axis=-1) * CM
     xy = lambda a: np.linalg.norm(a[:, :2] - act[:, :2], axis=1)
     big = np.linalg.norm(act[:, :2], axis=1) > 0.2
@@ -325,30 +344,40 @@ def evaluate(loc, head, d, idx, batch=256):
 
 def true_points(scene):
     """[2, 2] the scene's named object's and place's initial x, y (the locator's labels; privileged)."""
-    return np.array([scene.object(scene.target[k]).position[:2] for k in ("object", "place")], dtype=np.float32)
+    return np.array([scene.object(scene.target.get(k, scene.target["object"])).position[:2]
+                     for k in ("object", "place")], dtype=np.float32)
 
 
 class LocatorScorer:
-    """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F): the candidate
-    nearest (m_xy + f (e_xy - m_xy), m_z, m_r), e this verifier's estimate, m the proposals' mean; directions
-    point from each candidate to that target (used with mode "dg")."""
-    def __init__(self, run, task, f):
+    """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F[_gG]): the
+    candidate nearest (m_xy + f w (e_xy - m_xy), m_z, m_r), e this verifier's estimate, m the proposals' mean;
+    directions point from each candidate to that target (used with mode "dg"). w = 1 without a gate; with a gate of
+    G cm, w ramps from 0 to 1 as the tool's x, y distance to the point that matters now (the object while the
+    gripper is open, its place once closed) grows from G to 2 G: within a few cm the located points are no better
+    than the DP's own fine alignment (its wrist camera), and 1 cm is half an action unit."""
+    def __init__(self, run, task, f, gate_cm=0.0):
         torch.set_num_threads(1)
         self.loc, self.head = load(run)
-        self.task, self.f = TASKS.index(task), float(f)
+        self.task, self.f, self.gate = TASKS.index(task), float(f), float(gate_cm) / CM
     def points(self, obs):
         """[1, 2, 2] the points the head is fed: the located ones."""
         return self.loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0]
     @torch.no_grad()
     def pre_encode(self, obs):
         state = torch.as_tensor(np.asarray(obs["state"], np.float32)[None])
-        e = self.head(state, self.points(obs), torch.tensor([self.task])).numpy()
-        return (np.clip(e[0].astype(np.float64), -1, 1), None)
+        pts = self.points(obs)
+        e = self.head(state, pts, torch.tensor([self.task])).numpy()
+        w = 1.0
+        if self.gate > 0:
+            which = 0 if float(state[0, 7]) < 0.5 else 1
+            dist = float(torch.linalg.norm(pts[0, which] - state[0, :2]))
+            w = float(np.clip(dist / self.gate - 1.0, 0.0, 1.0))
+        return (np.clip(e[0].astype(np.float64), -1, 1), w)
     def condition(self, cache, proposals):
-        return (cache[0], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+        return (cache[0], cache[1], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
     def score(self, cache, actions):
-        e, m = cache
-        t = m.copy(); t[:2] = m[:2] + self.f * (e[:2] - m[:2])
+        e, w, m = cache
+        t = m.copy(); t[:2] = m[:2] + self.f * w * (e[:2] - m[:2])
         a = np.asarray(actions, dtype=np.float64)[:, :6]
         d = t[None] - a  # refinement directions toward the target, for direction-guided expansion
         return -np.linalg.norm(d, axis=1), d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
@@ -359,6 +388,15 @@ class TruePointsScorer(LocatorScorer):
     ones. What the head alone costs."""
     def points(self, obs):
         return torch.from_numpy(true_points(obs["privileged"]["scene"])[None])
+
+
+class TrueNowScorer(LocatorScorer):
+    """A yardstick for heads trained on where things are now (collect_priv.py): the head fed the named object's and
+    place's current x, y (privileged) instead of the located ones."""
+    def points(self, obs):
+        objs, scene = obs["privileged"]["objects"], obs["privileged"]["scene"]
+        return torch.tensor([[objs[scene.target.get(k, scene.target["object"])]["position"][:2]
+                              for k in ("object", "place")]], dtype=torch.float32)
 
 
 def mislocation_fn(run):
@@ -374,7 +412,7 @@ def mislocation_fn(run):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("cmd", choices=["train", "head", "eval", "export"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
+    ap.add_argument("cmd", choices=["train", "head", "eval", "export", "combine"]); ap.add_argument("out"); ap.add_argument("folders", nargs="+")
     ap.add_argument("--run", help="head: the run whose locator to keep")
     ap.add_argument("--absolute-head", action="store_true", help="head: also feed absolute x, y (as H0)")
     ap.add_argument("--epochs", type=int, default=8); ap.add_argument("--lr", type=float, default=2e-3)
@@ -385,6 +423,10 @@ if __name__ == "__main__":
         train(a.out, a.folders, a.frames, a.epochs, a.lr)
     elif a.cmd == "head":
         train_head(a.out, a.run, a.folders, a.epochs, invariant=not a.absolute_head)
+    elif a.cmd == "combine":  # combine OUT LOC_RUN HEAD_RUN: one run's locator with another's head, as a run folder
+        os.makedirs(a.out, exist_ok=True)
+        torch.save({"loc": load(a.folders[0])[0].state_dict(), "head": load(a.folders[1])[1].state_dict()},
+                   os.path.join(a.out, "model.pt"))
     elif a.cmd == "export":  # export RUN FOLDER: a run's model.pt as a checkpoint folder
         save_folder(a.folders[0], *load(a.out))
     else:
