@@ -91,18 +91,20 @@ def one(key):
         s = k32()
         parts = method.split("_")
         scorer = NoisyExpertTranslation(task, float(parts[1]), seed, float(parts[2]) if len(parts) > 2 else 0.0)
-    elif method.startswith(("loc:", "loctrue:", "locnow:")):  # loc:RUN_F[_gG][_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
+    elif method.startswith(("loc:", "loctrue:", "locnow:")):  # loc:RUN_F[_gG][_aA][_dg]: ../verifier_locator/'s verifier RUN (a folder), toward its
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
         from locator import LocatorScorer, TruePointsScorer, TrueNowScorer  # estimate by F in x, y; random expansion, or
         rest = method.split(":", 1)[1]                         # direction-guided with _dg; loctrue:...: its head
         rest, dg = (rest[:-3], True) if rest.endswith("_dg") else (rest, False)  # on the true points;
-        gate = 0.0                                              # _gG: gated within G cm (LocatorScorer)
+        gate, agree = 0.0, None                                 # _gG: gated within G cm; _aA: not where m and
+        if rest.rsplit("_", 1)[1].startswith("a"):              # e agree to cosine A (LocatorScorer)
+            rest, g = rest.rsplit("_", 1); agree = float(g[1:])
         if rest.rsplit("_", 1)[1].startswith("g"):
             rest, g = rest.rsplit("_", 1); gate = float(g[1:])
         run, f = rest.rsplit("_", 1)
         s = k32("dg" if dg else "random")
         kind = {"loc": LocatorScorer, "loctrue": TruePointsScorer, "locnow": TrueNowScorer}[method.split(":")[0]]
-        scorer = kind(os.path.abspath(run), task, float(f), gate)  # locnow: the head on where things are now
+        scorer = kind(os.path.abspath(run), task, float(f), gate, agree)  # locnow: the head on where things are now
     elif method.startswith("locexp:"):  # locexp:RUN: misloc with the offsets of RUN's locator at each tick
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "verifier_locator"))
         from locator import mislocation_fn

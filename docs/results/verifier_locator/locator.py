@@ -349,16 +349,17 @@ def true_points(scene):
 
 
 class LocatorScorer:
-    """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F[_gG]): the
+    """The scorer interface of `rover_select` for ../closed_loop_17c_val/cl.py (method loc:RUN_F[_gG][_aA]): the
     candidate nearest (m_xy + f w (e_xy - m_xy), m_z, m_r), e this verifier's estimate, m the proposals' mean;
     directions point from each candidate to that target (used with mode "dg"). w = 1 without a gate; with a gate of
     G cm, w ramps from 0 to 1 as the tool's x, y distance to the point that matters now (the object while the
     gripper is open, its place once closed) grows from G to 2 G: within a few cm the located points are no better
     than the DP's own fine alignment (its wrist camera), and 1 cm is half an action unit."""
-    def __init__(self, run, task, f, gate_cm=0.0):
+    def __init__(self, run, task, f, gate_cm=0.0, agree=None):
         torch.set_num_threads(1)
         self.loc, self.head = load(run)
         self.task, self.f, self.gate = TASKS.index(task), float(f), float(gate_cm) / CM
+        self.agree = agree  # with a cosine A: no correction where m and e both move in x, y and agree to within A
     def points(self, obs):
         """[1, 2, 2] the points the head is fed: the located ones."""
         return self.loc(to_image(np.asarray(obs["overhead"])[None]), torch.tensor([word_ids(obs["instruction"])]))[0]
@@ -374,7 +375,13 @@ class LocatorScorer:
             w = float(np.clip(dist / self.gate - 1.0, 0.0, 1.0))
         return (np.clip(e[0].astype(np.float64), -1, 1), w)
     def condition(self, cache, proposals):
-        return (cache[0], cache[1], np.asarray(proposals, dtype=np.float64)[:, :6].mean(0))
+        e, w = cache
+        m = np.asarray(proposals, dtype=np.float64)[:, :6].mean(0)
+        if self.agree is not None:
+            ne, nm = np.linalg.norm(e[:2]), np.linalg.norm(m[:2])
+            if min(ne, nm) >= 0.2 and e[:2] @ m[:2] >= self.agree * ne * nm:
+                w = 0.0  # the DP already heads where the verifier says: leave its consensus alone
+        return (e, w, m)
     def score(self, cache, actions):
         e, w, m = cache
         t = m.copy(); t[:2] = m[:2] + self.f * w * (e[:2] - m[:2])
