@@ -28,7 +28,7 @@ As run (2026-12-21; paths made relative and the prototype prior replaced by the 
     python cl.py cl19.jsonl $C loc:$L/H0_0.5,loc:$L/H0_1.0 50700 20
     python cl.py cl20.jsonl $C loctrue:$L/H0_0.5,locexp:$L/H0 50700 20
     python cl.py cl21.jsonl $C loc:$L/H1_1.0,loctrue:$L/H1_1.0 50700 20
-    (cl22-cl27.jsonl are in ../verifier_locator/: its README gives their commands; 2026-12-23)
+    (cl22-cl32.jsonl are in ../verifier_locator/: its README gives their commands; 2026-12-23)
     (../verifier_picker/ ran method pick:RUN, RUN one of its runs, out of git, with this file: its screen*.jsonl)
 A method whose name holds "carry" patches RoVerSelector in its worker process: run it alone in its own call.
 A method MODE:FOLDER (dg or random) runs RoVer with the PRM checkpoint FOLDER (../prm_rover_dagger/); bon:FOLDER

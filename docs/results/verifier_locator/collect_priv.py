@@ -9,6 +9,7 @@ OUT/episode_i/ is the library's episode format (rover_drake/data/README.md); OUT
 object_xyz, object_yaw, place_xyz, place_yaw [T, 3 | T] and gripper_width [T], T the episode's ticks.
 """
 import os, sys
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np
 from tqdm import tqdm
 
@@ -19,6 +20,7 @@ from rover_drake.rollout.episode import run_episode
 from rover_drake.station import load_scenario
 from rover_drake.systems.loop import build_loop
 from rover_drake.tasks import get_task
+from locator import target_name
 
 DP = "models/checkpoints/dp"
 
@@ -39,7 +41,7 @@ def main(task_name, seed, episodes, out):
         def on_tick(k, loop, context):
             priv = port.Eval(context)["privileged"]
             for role in ("object", "place"):
-                st = priv["objects"][scene.target.get(role, scene.target["object"])]  # push_button: one point
+                st = priv["objects"][target_name(scene, role)]
                 rows[f"{role}_xyz"].append(np.asarray(st["position"], np.float32))
                 rows[f"{role}_yaw"].append(np.float32(st["rpy"][2]))
             rows["gripper_width"].append(np.float32(priv["gripper_width"]))

@@ -12,7 +12,8 @@ from rover_drake.tasks.base import Scene
 from rover_drake.tasks import catalog
 from rover_drake.tasks.expert_math import grasp_yaw, wrap_angle
 torch.set_num_threads(1)
-folders = sorted(glob.glob(os.path.join(sys.argv[1], "*_seen_*")))
+folders = sorted(glob.glob(os.path.join(sys.argv[1], "pick_place_seen_*")) +
+                 glob.glob(os.path.join(sys.argv[1], "stack_bowls_seen_*")))  # the two tasks with a grasp
 def extras(folders):
     rows = []
     for folder in folders:

@@ -232,9 +232,7 @@ def train(out, folders, frames, epochs, lr, batch=64):
             pts, logatt = loc(to_image(rows["image"][b]), torch.from_numpy(rows["words"][b]))
             true = torch.from_numpy(rows["points"][b])
             state = torch.from_numpy(rows["state"][b])
-            # the label holds where it is the object's current position, or (with only its start recorded) while the
-            # gripper is open, so the robot has not lifted it
-            free = ((state[:, 7] < 0.5) | torch.from_numpy(rows["current"][b])).float()
+            free = torch.from_numpy(object_label_holds(rows["state"][b], rows["current"][b])).float()
             err = F.smooth_l1_loss(pts * CM, true * CM, reduction="none").sum(-1) + loc.heatmap_loss(logatt, true)
             loss_loc = (err[:, 0] * free).sum() / free.sum().clamp(min=1) + err[:, 1].mean()
             act = torch.from_numpy(rows["action"][b])
@@ -252,8 +250,8 @@ def train(out, folders, frames, epochs, lr, batch=64):
         m.update(epoch=ep, s=round(time.time() - t0, 1))
         print(json.dumps(m), flush=True)
         log.write(json.dumps(m) + "\n"); log.flush()
-        torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, "model.pt"))
-        torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, f"model_e{ep}.pt"))
+        for name in ("model.pt", f"model_e{ep}.pt"):  # the latest, and each epoch's snapshot to choose from
+            torch.save({"loc": loc.state_dict(), "head": head.state_dict()}, os.path.join(out, name))
 
 
 def train_head(out, run, folders, epochs, lr=1e-3, batch=128, invariant=True):
@@ -330,7 +328,7 @@ def evaluate(loc, head, d, idx, batch=256):
     loc.train(); head.train()
     P, E, Et = np.concatenate(P), np.concatenate(E), np.concatenate(Et)
     true, act = d["points"][idx], d["action"][idx]
-    free = (d["state"][idx, 7] < 0.5) | d["current"][idx]
+    free = object_label_holds(d["state"][idx], d["current"][idx])
     ek = np.linalg.norm(P - true, axis=-1) * CM
     xy = lambda a: np.linalg.norm(a[:, :2] - act[:, :2], axis=1)
     big = np.linalg.norm(act[:, :2], axis=1) > 0.2
@@ -342,10 +340,21 @@ def evaluate(loc, head, d, idx, batch=256):
             "cos_xy": cos(E), "cos_xy_true_points": cos(Et), "len_xy": float(np.linalg.norm(E[:, :2], axis=1).mean())}
 
 
+def target_name(scene, role):
+    """The scene object playing `role` ("object" or "place"); push_button has no place: its button is its own."""
+    return scene.target.get(role, scene.target["object"])
+
+
+def object_label_holds(state, current):
+    """[B, 8], [B] bool -> [B] bool: where the object's label is where it is: recorded now (`current`), or only its
+    start recorded and the gripper open, so the robot has not lifted it."""
+    return (np.asarray(state)[:, 7] < 0.5) | np.asarray(current)
+
+
 def true_points(scene):
     """[2, 2] the scene's named object's and place's initial x, y (the locator's labels; privileged)."""
-    return np.array([scene.object(scene.target.get(k, scene.target["object"])).position[:2]
-                     for k in ("object", "place")], dtype=np.float32)
+    return np.array([scene.object(target_name(scene, k)).position[:2] for k in ("object", "place")],
+                    dtype=np.float32)
 
 
 class LocatorScorer:
@@ -402,8 +411,8 @@ class TrueNowScorer(LocatorScorer):
     place's current x, y (privileged) instead of the located ones."""
     def points(self, obs):
         objs, scene = obs["privileged"]["objects"], obs["privileged"]["scene"]
-        return torch.tensor([[objs[scene.target.get(k, scene.target["object"])]["position"][:2]
-                              for k in ("object", "place")]], dtype=torch.float32)
+        return torch.tensor([[objs[target_name(scene, k)]["position"][:2] for k in ("object", "place")]],
+                            dtype=torch.float32)
 
 
 def mislocation_fn(run):
