@@ -76,7 +76,7 @@ class EvalConfig:
     tasks: "task/condition" cells (see `parse_cells`; () = all seven). seeds, seed_offset, episodes: episode i
     of every cell and method uses scene seed `rover_drake.tasks.seeds.seeds(seeds, episodes, seed_offset)[i]`.
     K: candidate budgets (see `k_to_nm`); () uses (N, M). policy: "dp" | "scripted" (None: dp where its
-    checkpoint exists). prm: a PRM checkpoint folder (None: the shipped default).
+    checkpoint exists). prm: a verifier checkpoint folder, a PRM's or a locator's (None: the shipped PRM).
     """
 
     tasks: tuple = ()
@@ -190,13 +190,15 @@ def load_results(path: Path) -> list[dict]:
     return rows
 
 
-@functools.lru_cache(maxsize=2)
-def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None, consensus_prior: float = 0.0):
-    """One loaded PRM per checkpoint, dtype, score form, prior and process (it keeps no episode state)."""
+@functools.lru_cache(maxsize=4)
+def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None, consensus_prior: float = 0.0,
+             task: str | None = None):
+    """One loaded verifier per checkpoint, dtype, score form, prior and process (it keeps no episode state);
+    `task` binds a locator verifier (None for a PRM, which reads the task from the words alone)."""
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
     return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score,
-                                 consensus_prior=consensus_prior))
+                                 consensus_prior=consensus_prior, **({"task": task} if task else {})))
 
 
 def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
@@ -254,7 +256,10 @@ def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
 
     if method in PRM_METHODS:
-        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score, cfg.consensus_prior)
+        from rover_drake.prm.checkpoint import checkpoint_kind
+
+        bound = task if cfg.prm and checkpoint_kind(cfg.prm) == "locator" else None
+        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score, cfg.consensus_prior, bound)
     if method == "oracle":
         return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
     if method == "consensus":
@@ -487,7 +492,8 @@ def add_arguments(p) -> None:
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
-    p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
+    p.add_argument("--prm", default=None, help="verifier checkpoint folder: a PRM's, or a locator verifier's "
+                   "such as models/checkpoints/locator (default: the shipped PRM)")
     p.add_argument("--prm-score", choices=REWARD_FORMS, default=None,
                    help="what the PRM ranks by (default: as trained); head: its reward head alone")
     p.add_argument("--consensus-prior", type=float, default=0.0,

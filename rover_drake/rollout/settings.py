@@ -34,7 +34,9 @@ class LoopSettings:
             (degrees) and refinement rounds.
         expansion_sigma: the test-time expansion scale; None takes the PRM checkpoint's training `sigma_base` (the
             paper uses the same number for both).
-        prm: a PRM checkpoint folder; None: the shipped default (or an untrained PRM, said so in the notes).
+        prm: a verifier checkpoint folder: a PRM's, or a locator verifier's (config.json kind "locator",
+            `prm/modeling_locator.py`, bound to `task`); None: the shipped PRM (or an untrained one, said so in
+            the notes).
         reselect_every_step: re-select inside a chosen chunk at every tick.
         chunk_score_steps: judge a chunked proposal's candidates by the mean PRM reward over this many of its
             steps (`TtsConfig.chunk_score_steps`; 1 = first action only).
@@ -161,9 +163,18 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
 
 def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
     """The PRM the settings name (a checkpoint folder, else the shipped default), and a sentence saying which."""
-    from rover_drake.prm.checkpoint import default_prm
+    from rover_drake.prm.checkpoint import checkpoint_kind, default_prm
     from rover_drake.prm.modeling_prm import RoVerPrm
 
+    if settings.prm and checkpoint_kind(settings.prm) == "locator":
+        from rover_drake.prm.modeling_locator import LocatorVerifier
+
+        if settings.prm_score is not None or settings.consensus_prior > 0:
+            raise ValueError("a locator verifier has its own rule (config.json: gain, agree_cos); prm_score and "
+                             "consensus_prior are for PRM checkpoints")
+        scorer = LocatorVerifier.from_pretrained(settings.prm, device=device).for_task(settings.task)
+        scorer.set_dtype(settings.prm_dtype)
+        return scorer, f"locator verifier {settings.prm} ({settings.task})"
     if settings.prm:
         prm, what = RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
     else:

@@ -233,3 +233,18 @@ def test_the_consensus_prior_reaches_the_prm_methods_only(tiny_prm_dir, tmp_path
         _config(tiny_prm_dir, consensus_prior=-1.0)
     rows = evaluate(_config(tiny_prm_dir, methods=("rover_dg",), consensus_prior=1.0), tmp_path, progress=False)
     assert rows[0]["steps"] == 3 and rows[0]["ranking"]["ticks"] == 3 and "consensus prior" in rows[0]["prm"]
+
+
+def test_a_locator_verifier_scores_each_task_bound_to_it(tmp_path):
+    """`--prm` naming a locator verifier folder: the rover methods load it once per task (its head is conditioned
+    on the task), and every selection tick is scored."""
+    from rover_drake.paths import checkpoints_dir
+
+    folder = str(checkpoints_dir() / "locator")
+    cfg = _config(folder, tasks=("stack_bowls/seen", "push_button/seen"), methods=("rover_random", "rover_dg"))
+    rows = evaluate(cfg, tmp_path, workers=1, progress=False)
+    assert len(rows) == 4
+    for r in rows:
+        assert r["prm"] == f"locator verifier {folder} ({r['task']})", r["prm"]
+        assert r["ranking"]["ticks"] == 3 and r["counters"]["prm_refused"] == 0
+    assert json.loads((tmp_path / "config.json").read_text())["resolved"]["expansion_sigma"] == 0.1

@@ -17,125 +17,55 @@ state and the words.
 
 Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
 """
-import argparse, glob, json, os, sys, time, zlib
+import argparse, glob, json, os, sys, time
 import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from rover_drake.prm import modeling_locator as lib
+from rover_drake.prm.configuration_locator import LocatorConfig
 from rover_drake.tasks.base import Scene
+from rover_drake.tts.steering import steered_target, target_scores
 
 TASKS = ("pick_place", "stack_bowls", "push_button")  # push_button has one point: the button is its own place
-BUCKETS, MAX_WORDS = 512, 16
 CM = 100.0  # keypoint losses in centimetres
 
 
+# The model is the library's (rover_drake/prm/modeling_locator.py); this file trains it and keeps the variants
+# the screens ran (the absolute head of H0, the distance gate, the yardsticks).
+CFG = LocatorConfig.from_scenario(tasks=list(TASKS))
+PLANE = lib.TablePlane(CFG)
+pixel_of, table_of = PLANE.pixel_of, PLANE.table_of
+CROP = tuple(CFG.crop)
+
+
 def word_ids(instruction):
-    """Words to hash buckets 1..BUCKETS-1 (0 pads), in order: the roles of two colours depend on it."""
-    w = instruction.lower().replace(",", " ").replace(".", " ").split()[:MAX_WORDS]
-    ids = [1 + zlib.crc32(x.encode()) % (BUCKETS - 1) for x in w]
-    return ids + [0] * (MAX_WORDS - len(ids))
+    return lib.word_ids(instruction, CFG)
 
 
-# Keypoints become table points by intersecting their pixel's ray with the plane z = PLANE_Z, through the overhead
-# camera of the packaged scenario (station/default_scenario.yaml), so positions outside the training region map as
-# exactly as those inside it.
-PLANE_Z = 0.76
-CROP = (40, 104, 16, 96)  # rows, cols of the frame that hold the table region and the unseen-position ring
-
-
-def _camera():
-    """World-from-camera rotation, camera position, focal length and principal point (pixels) of the camera."""
-    from rover_drake.station.scenario import load_scenario
-    cam = load_scenario().cameras["overhead"]
-    X = cam.X_PB.GetDeterministicValue()  # base frame: world
-    return np.array(X.rotation().matrix()), np.array(X.translation()), cam.focal_x(), np.array(cam.principal_point())
-
-
-ROT, POS, FOCAL, CENTRE = _camera()
-
-
-def pixel_of(xy, z=PLANE_Z):
-    """[..., 2] table x, y -> [..., 2] pixel (column, row) of the full frame."""
-    xy = np.asarray(xy, float)
-    pw = np.concatenate([xy, np.full(xy.shape[:-1] + (1,), z)], -1) - POS
-    pc = pw @ ROT  # camera coordinates: ROT^T (p - POS)
-    return FOCAL * pc[..., :2] / pc[..., 2:] + CENTRE
-
-
-def table_of(uv):
-    """[..., 2] torch pixel (column, row) -> [..., 2] table x, y on the plane z = PLANE_Z."""
-    rot = torch.as_tensor(ROT, dtype=uv.dtype)
-    d = torch.cat([(uv - torch.as_tensor(CENTRE, dtype=uv.dtype)) / FOCAL, torch.ones_like(uv[..., :1])], -1) @ rot.T
-    s = (PLANE_Z - POS[2]) / d[..., 2:]
-    return torch.as_tensor(POS[:2], dtype=uv.dtype) + s * d[..., :2]
-
-
-class Locator(nn.Module):
-    """[B, 3, 128, 128], [B, L] -> ([B, 2, 2] table x, y of the grasp object and the place, [B, 2, h*w] log-attention
-    over the feature grid). Sees the frame's CROP at full resolution; a conv net with GroupNorm, FiLM on the words,
-    one spatial-softmax map per point."""
-    def __init__(self, width=32, text=64):
-        super().__init__()
-        self.emb = nn.Embedding(BUCKETS, 32, padding_idx=0)
-        self.gru = nn.GRU(32, text, batch_first=True)
-        conv = lambda i, o, k, s: nn.Sequential(nn.Conv2d(i, o, k, s, k // 2), nn.GroupNorm(8, o), nn.ReLU())
-        self.c1, self.c2, self.c3 = conv(5, 16, 3, 1), conv(16, width, 3, 2), conv(width, width, 3, 1)
-        self.film = nn.Linear(text, 2 * width)
-        self.c4, self.c5 = conv(width, width, 3, 1), conv(width, width, 3, 1)
-        self.kp = nn.Conv2d(width, 2, 1)
-        r0, r1, c0, c1 = CROP
-        rows, cols = torch.arange(r0, r1, 2, dtype=torch.float32) + 0.5, torch.arange(c0, c1, 2, dtype=torch.float32) + 0.5
-        gv, gu = torch.meshgrid(rows, cols, indexing="ij")  # each feature cell's centre in frame pixels
-        self.register_buffer("grid", torch.stack([gu.reshape(-1), gv.reshape(-1)], -1), persistent=False)
-
-    def text(self, words):
-        lengths = (words > 0).sum(1).clamp(min=1).cpu()
-        packed = nn.utils.rnn.pack_padded_sequence(self.emb(words), lengths, batch_first=True, enforce_sorted=False)
-        return self.gru(packed)[1][0]               # [B, text]
-
-    def forward(self, image, words):
-        r0, r1, c0, c1 = CROP
-        x = image[:, :, r0:r1, c0:c1]
-        b, _, h, w = x.shape
-        v, u = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-1, 1, w), indexing="ij")
-        x = torch.cat([x, u.expand(b, 1, h, w), v.expand(b, 1, h, w)], 1)
-        x = self.c3(self.c2(self.c1(x)))
-        g, beta = self.film(self.text(words)).chunk(2, 1)
-        x = x * (1 + g[:, :, None, None]) + beta[:, :, None, None]
-        x = self.c5(self.c4(x))
-        logatt = torch.log_softmax(self.kp(x).flatten(2), -1)            # [B, 2, hw]
-        uv = logatt.exp() @ self.grid                                     # [B, 2, 2] frame pixels
-        return table_of(uv), logatt
-
-    def heatmap_loss(self, logatt, xy, sigma=1.5):
-        """Cross-entropy of the attention against a Gaussian (sigma in frame pixels x 2) at each point's pixel."""
-        uv = torch.as_tensor(pixel_of(xy.numpy()), dtype=torch.float32)   # [B, 2, 2]
-        d2 = ((self.grid[None, None] - uv[:, :, None]) ** 2).sum(-1) / (2 * sigma) ** 2
-        target = torch.softmax(-0.5 * d2, -1)
-        return -(target * logatt).sum(-1)                                 # [B, 2]
+class Locator(lib.Locator):
+    def __init__(self):
+        super().__init__(CFG)
 
 
 def head_inputs(state, points, task_idx, invariant=True, n_tasks=len(TASKS)):
-    """[B, 8], [B, 2, 2], [B] -> [B, F]: the state, the task (one-hot over the first n_tasks of TASKS; the heads of
-    H0, H1 and V1 knew two), each point's offset from the tool (and the place's from the object). invariant=True
-    leaves out every absolute x, y: the expert's law depends on offsets only, and absolute positions outside the
-    training region are what a head trained on `seen` scenes cannot extrapolate to. invariant=False (the first
-    head, H0) also feeds the tool's and the points' absolute x, y."""
-    p = state[:, None, :2]
-    onehot = F.one_hot(task_idx, n_tasks).float()
-    rel = (points - p).flatten(1) * 10.0
+    """[B, 8], [B, 2, 2], [B] -> [B, F]: the library's offsets-only inputs (invariant=True); invariant=False (the
+    first head, H0) feeds the tool's and the points' absolute x, y as well."""
     if invariant:
-        return torch.cat([state[:, 2:], onehot, rel, (points[:, 1] - points[:, 0]) * 10.0], 1)  # [B, 12 + n_tasks]
-    return torch.cat([state, onehot, points.flatten(1), rel], 1)                            # [B, 16 + n_tasks]
+        return lib.head_inputs(state, points, task_idx, n_tasks)                    # [B, 12 + n_tasks]
+    onehot = F.one_hot(task_idx, n_tasks).float()
+    rel = (points - state[:, None, :2]).flatten(1) * 10.0
+    return torch.cat([state, onehot, points.flatten(1), rel], 1)                      # [B, 16 + n_tasks]
 
 
-class Head(nn.Module):
-    """The expert's 6-D pose action from the state and the two points."""
+class Head(lib.LocatorHead):
+    """The library's head over the first n_tasks of TASKS (the heads of H0, H1 and V1 knew two); invariant=False
+    widens its first layer for H0's absolute inputs."""
     def __init__(self, width=256, invariant=True, n_tasks=len(TASKS)):
-        super().__init__()
-        self.invariant, self.n_tasks = invariant, n_tasks
-        self.net = nn.Sequential(nn.Linear((12 if invariant else 16) + n_tasks, width), nn.ReLU(),
-                                 nn.Linear(width, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, 6))
+        super().__init__(LocatorConfig.from_scenario(tasks=list(TASKS[:n_tasks]), head_width=width))
+        self.invariant = invariant
+        if not invariant:
+            self.net[0] = nn.Linear(16 + n_tasks, width)
     def forward(self, state, points, task_idx):
         return self.net(head_inputs(state, points, task_idx, self.invariant, self.n_tasks))
 
@@ -286,15 +216,19 @@ def train_head(out, run, folders, epochs, lr=1e-3, batch=128, invariant=True):
 
 
 def save_folder(out, loc, head):
-    """A run as a checkpoint folder: config.json and model.safetensors (the locator's and the head's tensors)."""
+    """A run as a checkpoint folder (config.json + model.safetensors): the library's `LocatorVerifier` format for
+    an offsets-only head, which `rover-drake eval --prm` loads; H0's absolute head in this file's own format."""
+    if head.invariant:
+        v = lib.LocatorVerifier(LocatorConfig.from_scenario(tasks=list(TASKS[:head.n_tasks])))
+        v.loc.load_state_dict(loc.state_dict()); v.head.load_state_dict(head.state_dict())
+        return v.save_pretrained(out)
     from safetensors.torch import save_file
     os.makedirs(out, exist_ok=True)
     tensors = {f"loc.{k}": v.contiguous() for k, v in loc.state_dict().items()}
     tensors.update({f"head.{k}": v.contiguous() for k, v in head.state_dict().items()})
     save_file(tensors, os.path.join(out, "model.safetensors"))
-    json.dump({"kind": "verifier_locator", "head_invariant": bool(head.invariant), "crop": list(CROP),
-               "tasks": list(TASKS[:head.n_tasks])},
-              open(os.path.join(out, "config.json"), "w"), indent=1)
+    json.dump({"kind": "verifier_locator", "head_invariant": False, "crop": list(CROP),
+               "tasks": list(TASKS[:head.n_tasks])}, open(os.path.join(out, "config.json"), "w"), indent=1)
 
 
 def load(out):
@@ -386,17 +320,9 @@ class LocatorScorer:
     def condition(self, cache, proposals):
         e, w = cache
         m = np.asarray(proposals, dtype=np.float64)[:, :6].mean(0)
-        if self.agree is not None:
-            ne, nm = np.linalg.norm(e[:2]), np.linalg.norm(m[:2])
-            if min(ne, nm) >= 0.2 and e[:2] @ m[:2] >= self.agree * ne * nm:
-                w = 0.0  # the DP already heads where the verifier says: leave its consensus alone
-        return (e, w, m)
+        return steered_target(m, e, self.f * w, self.agree)[0]  # the library's rule (min_move 0.2)
     def score(self, cache, actions):
-        e, w, m = cache
-        t = m.copy(); t[:2] = m[:2] + self.f * w * (e[:2] - m[:2])
-        a = np.asarray(actions, dtype=np.float64)[:, :6]
-        d = t[None] - a  # refinement directions toward the target, for direction-guided expansion
-        return -np.linalg.norm(d, axis=1), d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        return target_scores(cache, actions)
 
 
 class TruePointsScorer(LocatorScorer):
