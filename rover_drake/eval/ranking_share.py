@@ -34,7 +34,7 @@ import argparse
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -117,8 +117,9 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
     """Per task (and "all"): the rules' shares of the oracle's gain on `source`'s proposals (the PRM's argmax,
     consensus, and an `estimate@S` yardstick per `reference_noise` S).
 
-    `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`); `source`
-    the base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
+    `prm` has the PRM interface (`pre_encode(obs)`, `score(cache, actions) -> (rewards, directions)`), or is a
+    mapping from each episode's task to such a scorer (a locator verifier is bound to a task); `source` the
+    base-policy protocol (`predict_action(obs, n, rng)`, `n_obs_steps`)."""
     from rover_drake.systems.values import HandleScorer, PrmHandle
     from rover_drake.tts import TtsConfig, rover_select
 
@@ -140,12 +141,14 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
     for ep in episodes:
         arrays = ep.arrays()
         task = str(ep.meta.get("task", "?"))
+        verifier = prm_for_task(prm, task)
         for t in range(0, len(ep), stride):
             expert = np.asarray(arrays["action"][t], dtype=np.float64)
             obs = policy_observation(arrays, t, ep.instruction, steps)
             obs["expert_action"] = expert  # read only by RecordedExpertNoise
             props = first_actions(source, obs, n, rng)
-            scorer = HandleScorer(PrmHandle(prm, prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))))
+            cache = verifier.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
+            scorer = HandleScorer(PrmHandle(verifier, cache))
             res = rover_select(props, scorer, config, rng, condition=scorer.condition)
             target = np.clip(expert[:POSE_DIM], -1.0, 1.0)
             others = {reference_rule(s): int(np.argmin(np.linalg.norm(
@@ -160,6 +163,15 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
     if not tallies:
         raise ValueError("no ticks to measure: the episode folders hold no episodes")
     return {k: tallies[k].summary() for k in sorted(tallies, key=lambda k: (k == "all", k))}
+
+
+def prm_for_task(prm: Any, task: str) -> Any:
+    """The scorer of `task`: `prm` itself, or its entry where it maps tasks to scorers."""
+    if not isinstance(prm, Mapping):
+        return prm
+    if task not in prm:
+        raise ValueError(f"no verifier for task {task!r} (the episodes' meta.json); have {sorted(prm)}")
+    return prm[task]
 
 
 def parse_source(spec: str) -> tuple[str, float | None]:
@@ -207,7 +219,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", nargs="+", required=True, help="held-out expert episode folders (validation seeds)")
     p.add_argument("--proposals", nargs="+", default=["scripted:0.1", "scripted:0.45"],
                    help="proposal sources: scripted:S (expert + N(0, S^2) pose noise) and/or dp")
-    p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped one)")
+    p.add_argument("--prm", default=None, help="verifier checkpoint folder, a PRM's or a locator verifier's "
+                   "(default: the shipped PRM)")
     p.add_argument("--policy-checkpoint", default=None, help="Diffusion Policy folder for `dp` (default: shipped)")
     p.add_argument("--N", type=int, default=8, help="proposals per tick")
     p.add_argument("--expansions", type=int, default=3, help="Gaussian candidates per proposal")
@@ -226,7 +239,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from rover_drake.data import EpisodeDataset
-    from rover_drake.prm.checkpoint import find_prm_checkpoint
+    from rover_drake.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
     torch.set_num_threads(1)
@@ -237,9 +250,16 @@ def run(args: argparse.Namespace) -> int:
     prm_path = Path(args.prm) if args.prm else find_prm_checkpoint()
     if prm_path is None:
         raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
-    prm, _ = make_prm(LoopSettings(policy="scripted", prm=str(prm_path), prm_dtype=args.dtype,
-                                   consensus_prior=args.consensus_prior))
     episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
+
+    def load(task: str = "pick_place"):
+        return make_prm(LoopSettings(task=task, policy="scripted", prm=str(prm_path), prm_dtype=args.dtype,
+                                     consensus_prior=args.consensus_prior))[0]
+
+    if checkpoint_kind(prm_path) == "locator":  # bound to a task: one scorer per task of the episodes
+        prm = {t: load(t) for t in sorted({str(ep.meta.get("task", "?")) for ep in episodes})}
+    else:
+        prm = load()
     report: dict[str, Any] = {}
     for spec, kind, noise in sources:
         if kind == "dp":

@@ -95,6 +95,16 @@ def test_a_perfect_verifier_captures_the_whole_gain_and_an_inverted_one_loses(tm
     assert 0 < good["all"]["consensus_share"] == bad["all"]["consensus_share"] < 1
 
 
+def test_a_verifier_per_task_scores_each_task_with_its_own(tmp_path):
+    """A locator verifier is bound to a task: `measure` takes a mapping from the episodes' task to a scorer."""
+    episodes = _episodes(tmp_path)
+    noisy = RecordedExpertNoise(0.3)
+    routed = measure({"pick_place": PerfectVerifier(), "stack_bowls": AntiVerifier()}, noisy, episodes, stride=3)
+    assert routed == measure(PerfectVerifier(), noisy, episodes, stride=3)
+    with pytest.raises(ValueError, match="no verifier for task 'pick_place'"):
+        measure({"stack_bowls": PerfectVerifier()}, noisy, episodes, stride=3)
+
+
 def test_the_estimate_yardstick_is_exact_without_noise_and_leaves_the_other_rules_alone(tmp_path):
     """estimate@0 is the oracle; a coarse estimate captures less; adding yardsticks changes no other rule."""
     episodes = _episodes(tmp_path)
