@@ -218,13 +218,16 @@ class LocatorScorer:
             raise ValueError(f"the locator verifier scores in fp32 only (it is small); got dtype {dtype!r}")
 
     def pre_encode(self, obs: dict) -> LocatorCache:
-        """The tick's expert-action estimate, clipped to the action range."""
+        """The tick's expert-action estimate, clipped to the action range; FloatingPointError where it is not
+        finite."""
         cam = self.config.camera
         for key in (cam, OBS_STATE, OBS_INSTRUCTION):
             if key not in obs:
                 raise ValueError(f"the locator verifier needs obs[{key!r}]; got keys {sorted(obs)}")
         _, e = self.verifier.estimate(np.asarray(obs[cam])[None], [obs[OBS_INSTRUCTION]],
                                       np.asarray(obs[OBS_STATE], dtype=np.float32)[None], np.array([self.task_idx]))
+        if not np.all(np.isfinite(e)):  # a refusal: the selector falls back and counts it (prm_refused)
+            raise FloatingPointError(f"the locator verifier's estimate is not finite: {e[0]}")
         return LocatorCache(np.clip(e[0], -1.0, 1.0))
 
     def condition(self, cache: LocatorCache, proposals: np.ndarray) -> LocatorCache:

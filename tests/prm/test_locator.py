@@ -102,6 +102,15 @@ def test_the_scorer_steers_the_mean_and_refuses_to_score_unconditioned(shipped):
         scorer.set_dtype("bf16")
 
 
+def test_a_non_finite_estimate_is_a_refusal_not_an_action(shipped, monkeypatch):
+    """A NaN estimate raises FloatingPointError, which the selector counts as a refusal and falls back from."""
+    obs, _ = _first_observation("push_button", "seen", 50052)
+    scorer = shipped.for_task("push_button")
+    monkeypatch.setattr(shipped, "estimate", lambda *a: (np.zeros((1, 2, 2)), np.full((1, 6), np.nan)))
+    with pytest.raises(FloatingPointError, match="not finite"):
+        scorer.pre_encode(obs)
+
+
 def test_make_prm_loads_a_locator_folder_bound_to_the_task():
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
