@@ -31,6 +31,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--refine", type=int, default=0, help="extra refinement rounds around the current best")
+    p.add_argument("--prm", default=None, help="verifier checkpoint folder: a PRM's, or the locator verifier's "
+                   "models/checkpoints/locator (default: the shipped PRM)")
     p.add_argument("--policy", choices=("dp", "scripted"), default=None,
                    help="base policy: the shipped Diffusion Policy (default where it exists) or the scripted expert "
                         "plus pose noise")
@@ -60,7 +62,7 @@ def main(argv=None) -> int:
                             policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                             pose_noise=args.pose_noise,
                             rover=not args.no_rover, N=args.N, M=args.M, mode=args.mode, alpha_deg=args.alpha,
-                            expansion_sigma=args.expansion_sigma, refine_rounds=args.refine)
+                            expansion_sigma=args.expansion_sigma, refine_rounds=args.refine, prm=args.prm)
     meshcat = None
     if args.meshcat or args.html:
         from pydrake.geometry import StartMeshcat

@@ -34,6 +34,15 @@ def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_modu
     assert video.stat().st_size > 1000
 
 
+def test_pick_place_example_takes_the_locator_verifier(example_module, capsys):
+    from rover_drake.paths import checkpoints_dir
+
+    folder = str(checkpoints_dir() / "locator")
+    assert example_module.main(["--max-steps", "2", "--N", "2", "--M", "2", "--task", "stack_bowls",
+                                "--prm", folder]) == 0
+    assert f"PRM: locator verifier {folder} (stack_bowls)" in capsys.readouterr().err
+
+
 def test_custom_diagram_example_runs(capsys):
     runpy.run_path(str(EXAMPLES / "custom_diagram.py"), run_name="__main__")
     assert "chose candidate" in capsys.readouterr().out
