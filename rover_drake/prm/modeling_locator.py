@@ -162,6 +162,8 @@ class LocatorVerifier(nn.Module):
         if img.ndim != 4 or img.shape[1:] != (s, s, 3) or img.dtype != np.uint8:
             raise ValueError(f"the locator needs {self.config.camera} frames as uint8 [B, {s}, {s}, 3], got "
                              f"{img.dtype} {img.shape}")
+        if len(instructions) != len(img):
+            raise ValueError(f"one instruction per frame: got {len(instructions)} for {len(img)} frames")
         state = np.asarray(state, dtype=np.float32)
         if state.shape != (len(img), STATE_DIM):
             raise ValueError(f"state must be [B, {STATE_DIM}] with B = {len(img)}, got {state.shape}")

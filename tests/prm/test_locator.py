@@ -53,6 +53,8 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
     np.testing.assert_array_equal(a[1], b[1])
     with pytest.raises(ValueError, match=r"uint8 \[B, 128, 128, 3\]"):
         model.estimate(img[:, :64], ["x"] * 2, state, np.zeros(2, int))
+    with pytest.raises(ValueError, match="one instruction per frame"):
+        model.estimate(img, ["x"], state, np.zeros(2, int))
     with pytest.raises(ValueError, match="knows the tasks"):
         model.for_task("pick_place")
     cfg = json.loads((tmp_path / "loc" / "config.json").read_text())
