@@ -94,6 +94,8 @@ class Locator(nn.Module):
         cols = torch.arange(c0, c1, 2, dtype=torch.float32) + 0.5
         gv, gu = torch.meshgrid(rows, cols, indexing="ij")  # each feature cell's centre in frame pixels
         self.register_buffer("grid", torch.stack([gu.reshape(-1), gv.reshape(-1)], -1), persistent=False)
+        v, u = torch.meshgrid(torch.linspace(-1, 1, r1 - r0), torch.linspace(-1, 1, c1 - c0), indexing="ij")
+        self.register_buffer("coords", torch.stack([u, v])[None], persistent=False)  # [1, 2, h, w], built once
 
     def text(self, words: torch.Tensor) -> torch.Tensor:
         lengths = (words > 0).sum(1).clamp(min=1).cpu()
@@ -103,10 +105,7 @@ class Locator(nn.Module):
     def forward(self, image: torch.Tensor, words: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         r0, r1, c0, c1 = self.crop
         x = image[:, :, r0:r1, c0:c1]
-        b, _, h, w = x.shape
-        v, u = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device), torch.linspace(-1, 1, w, device=x.device),
-                              indexing="ij")
-        x = torch.cat([x, u.expand(b, 1, h, w), v.expand(b, 1, h, w)], 1)
+        x = torch.cat([x, self.coords.expand(x.shape[0], -1, -1, -1)], 1)
         x = self.c3(self.c2(self.c1(x)))
         g, beta = self.film(self.text(words)).chunk(2, 1)
         x = self.c5(self.c4(x * (1 + g[:, :, None, None]) + beta[:, :, None, None]))
@@ -167,16 +166,12 @@ class LocatorVerifier(nn.Module):
         state = np.asarray(state, dtype=np.float32)
         if state.shape != (len(img), STATE_DIM):
             raise ValueError(f"state must be [B, {STATE_DIM}] with B = {len(img)}, got {state.shape}")
-        device = self.grid_device
+        device = self.loc.grid.device
         image = torch.from_numpy(np.ascontiguousarray(img)).to(device).permute(0, 3, 1, 2).float() / 255.0
         words = torch.tensor([word_ids(t, self.config) for t in instructions], device=device)
         pts = self.loc(image, words)[0]
         e = self.head(torch.from_numpy(state).to(device), pts, torch.as_tensor(task_idx, device=device))
         return pts.cpu().numpy().astype(np.float64), e.cpu().numpy().astype(np.float64)
-
-    @property
-    def grid_device(self) -> torch.device:
-        return self.loc.grid.device
 
     def task_index(self, task: str) -> int:
         if task not in self.config.tasks:

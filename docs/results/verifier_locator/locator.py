@@ -17,7 +17,7 @@ state and the words.
 
 Shapes: B frames; image [B, 3, 128, 128] float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8].
 """
-import argparse, glob, json, os, sys, time
+import argparse, dataclasses, glob, json, os, sys, time
 import numpy as np
 import torch
 import torch.nn as nn
@@ -62,7 +62,7 @@ class Head(lib.LocatorHead):
     """The library's head over the first n_tasks of TASKS (the heads of H0, H1 and V1 knew two); invariant=False
     widens its first layer for H0's absolute inputs."""
     def __init__(self, width=256, invariant=True, n_tasks=len(TASKS)):
-        super().__init__(LocatorConfig.from_scenario(tasks=list(TASKS[:n_tasks]), head_width=width))
+        super().__init__(dataclasses.replace(CFG, tasks=list(TASKS[:n_tasks]), head_width=width))
         self.invariant = invariant
         if not invariant:
             self.net[0] = nn.Linear(16 + n_tasks, width)
@@ -219,7 +219,7 @@ def save_folder(out, loc, head):
     """A run as a checkpoint folder (config.json + model.safetensors): the library's `LocatorVerifier` format for
     an offsets-only head, which `rover-drake eval --prm` loads; H0's absolute head in this file's own format."""
     if head.invariant:
-        v = lib.LocatorVerifier(LocatorConfig.from_scenario(tasks=list(TASKS[:head.n_tasks])))
+        v = lib.LocatorVerifier(dataclasses.replace(CFG, tasks=list(TASKS[:head.n_tasks])))
         v.loc.load_state_dict(loc.state_dict()); v.head.load_state_dict(head.state_dict())
         return v.save_pretrained(out)
     from safetensors.torch import save_file
