@@ -5,6 +5,7 @@
       episode_000000/           one folder per kept episode i (seed = base seed + i)
         meta.json               task, condition, seed, instruction, steps, success, image size, scene
         steps.npz               overhead, wrist [T,H,W,3] u8; state [T,8] f32; action [T,7] f32; time [T] f64
+                                (+ object_xyz [T,n,3], object_yaw [T,n] f32: every scene object, where it is now)
       episode_000001.rejected.json   meta of an attempted episode that was not kept (expert failed)
 
 An episode is written to a hidden temporary folder and renamed into place, so a reader never sees half of one.
@@ -33,6 +34,12 @@ ARRAY_SPECS = {
     "state": (np.float32, lambda hw: (STATE_DIM,)),
     "action": (np.float32, lambda hw: (ACTION_DIM,)),
     "time": (np.float64, lambda hw: ()),
+}
+# Optional: where each of the scene's n objects (meta["scene"]["objects"], in that order) is at the tick. Privileged,
+# for learners' labels only (the locator verifier's); folders written before they existed lack them.
+OBJECT_POSE_SPECS = {
+    "object_xyz": (np.float32, lambda n: (n, 3)),
+    "object_yaw": (np.float32, lambda n: (n,)),
 }
 
 
@@ -64,14 +71,28 @@ def check_meta(meta: dict, where: str) -> None:
         raise ValueError(f"{where}: instruction must be a non-empty string")
 
 
-def check_arrays(arrays: dict, steps: int, image_size, where: str) -> None:
-    """Raise ValueError naming `where` unless `arrays` hold every field with T = steps and the right dtype/shape."""
+def scene_object_count(meta: dict) -> int | None:
+    """How many objects meta["scene"] lists (the object poses' second dimension); None without a scene."""
+    scene = meta.get("scene")
+    return len(scene["objects"]) if isinstance(scene, dict) and "objects" in scene else None
+
+
+def check_arrays(arrays: dict, steps: int, image_size, where: str, n_objects: int | None = None) -> None:
+    """Raise ValueError naming `where` unless `arrays` hold every field with T = steps and the right dtype/shape.
+    The object poses are optional: both or neither, checked against `n_objects` (the scene's) where given."""
     hw = tuple(image_size)
-    for name, (dtype, trailing) in ARRAY_SPECS.items():
-        if name not in arrays:
+    specs = {name: (dtype, trailing(hw)) for name, (dtype, trailing) in ARRAY_SPECS.items()}
+    poses = [k for k in OBJECT_POSE_SPECS if arrays.get(k) is not None]
+    if poses:
+        if len(poses) != len(OBJECT_POSE_SPECS):
+            raise ValueError(f"{where}: object poses need both {' and '.join(OBJECT_POSE_SPECS)}, got only {poses[0]}")
+        n = int(np.shape(arrays["object_yaw"])[-1]) if n_objects is None else int(n_objects)
+        specs.update({name: (dtype, trailing(n)) for name, (dtype, trailing) in OBJECT_POSE_SPECS.items()})
+    for name, (dtype, trailing) in specs.items():
+        if arrays.get(name) is None:
             raise ValueError(f"{where}: missing array {name!r} (expected {', '.join(ARRAY_SPECS)})")
         a = np.asarray(arrays[name])
-        expected = (steps,) + trailing(hw)
+        expected = (steps,) + trailing
         if a.shape != expected:
             raise ValueError(f"{where}: {name} has shape {a.shape}, expected {expected}")
         if a.dtype != dtype:

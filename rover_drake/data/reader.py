@@ -24,10 +24,12 @@ import numpy as np
 
 from rover_drake.data.format import (
     ARRAY_SPECS,
+    OBJECT_POSE_SPECS,
     EPISODE_RE,
     FORMAT_NAME,
     REJECTED_RE,
     check_arrays,
+    scene_object_count,
     check_meta,
 )
 
@@ -62,10 +64,11 @@ class Episode:
             raise ValueError(f"{npz} is missing (every episode folder holds meta.json and steps.npz)")
         try:
             with np.load(npz, allow_pickle=False) as f:
-                out = {k: f[k] for k in f.files if k in ARRAY_SPECS}
+                out = {k: f[k] for k in f.files if k in ARRAY_SPECS or k in OBJECT_POSE_SPECS}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
             raise ValueError(f"{npz} is corrupt: cannot read it as a numpy .npz archive ({exc})") from exc
-        check_arrays(out, self.meta["steps"], self.meta["image_size"], str(npz))
+        check_arrays(out, self.meta["steps"], self.meta["image_size"], str(npz),
+                     n_objects=scene_object_count(self.meta))
         return out
 
     def iter_steps(self) -> Iterator[dict]:

@@ -11,6 +11,7 @@ import numpy as np
 
 from rover_drake.data.format import (
     ARRAY_SPECS,
+    OBJECT_POSE_SPECS,
     EPISODE_RE,
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -19,6 +20,7 @@ from rover_drake.data.format import (
     check_arrays,
     check_meta,
     episode_dirname,
+    scene_object_count,
     rejected_filename,
 )
 
@@ -74,14 +76,14 @@ def done_indices(root: str | Path) -> set[int]:
 def write_episode(root: str | Path, index: int, meta: dict, arrays: dict) -> Path:
     """Write episode `index` (meta.json + steps.npz) into root atomically; returns its folder.
 
-    `arrays` holds the fields of `format.ARRAY_SPECS`, each with leading dimension meta["steps"].
+    `arrays` holds the fields of `format.ARRAY_SPECS`, each with leading dimension meta["steps"], and optionally
+    the object poses of `format.OBJECT_POSE_SPECS` (one row per object of meta["scene"]).
     """
     root = Path(root)
     where = f"episode {index}"
     check_meta(meta, where)
-    arrays = {k: np.ascontiguousarray(arrays[k]) if k in arrays else None for k in ARRAY_SPECS}
-    arrays = {k: v for k, v in arrays.items() if v is not None}
-    check_arrays(arrays, meta["steps"], meta["image_size"], where)
+    arrays = {k: np.ascontiguousarray(arrays[k]) for k in (*ARRAY_SPECS, *OBJECT_POSE_SPECS) if k in arrays}
+    check_arrays(arrays, meta["steps"], meta["image_size"], where, n_objects=scene_object_count(meta))
     final = root / episode_dirname(index)
     if final.exists():
         raise FileExistsError(f"{final} already exists; episodes are never overwritten")

@@ -16,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from rover_drake.data.format import OBJECT_POSE_SPECS
 from rover_drake.interfaces import CAMERAS, OBS_STATE, OBS_TIME
 
 TIMING_KEYS = ("render", "policy", "pre_encode", "expand", "score", "total")
@@ -82,8 +83,9 @@ def run_episode(
     """Runs one episode of `loop` (a RoVerLoop) with `seed` and returns what it did.
 
     `max_steps` caps the ticks (default: the task's time limit). `record=True` keeps every tick's observation
-    (both images, state, time) and executed action in `result.record`, in the episode format of rover_drake/data.
-    `expert_labels=True` records, instead of the executed action, the scripted expert's action at the state the
+    (both images, state, time) and executed action in `result.record`, in the episode format of rover_drake/data,
+    and, where the observation carries `privileged`, every scene object's position and yaw (`object_xyz`,
+    `object_yaw`, in `scene.objects` order). `expert_labels=True` records, instead of the executed action, the scripted expert's action at the state the
     tick starts from (the observation must carry `privileged`, as it does for scripted policies): with a noisy
     executor these are DART-style demonstrations, expert corrections at states off the expert's own path.
     `rise_first_labels=False` labels with the expert's `rise_first=False` action (it moves across while rising).
@@ -104,7 +106,7 @@ def run_episode(
     plant_context = loop.plant.GetMyContextFromRoot(context)
     diag_port = loop.diagram.GetOutputPort("diagnostics")
     obs_port = loop.diagram.GetOutputPort("observation")
-    rec: dict[str, list] = {k: [] for k in (*CAMERAS, OBS_STATE, "action", OBS_TIME)}
+    rec: dict[str, list] = {k: [] for k in (*CAMERAS, OBS_STATE, "action", OBS_TIME, *OBJECT_POSE_SPECS)}
     sums = {k: 0.0 for k in TIMING_KEYS}
     n_select = 0
     success = failed = False
@@ -139,6 +141,10 @@ def run_episode(
             label = (loop.task.expert_action(obs["privileged"]["scene"], obs, rise_first=rise_first_labels)
                      if expert_labels else diag.action)
             rec["action"].append(np.asarray(label, dtype=np.float32))
+            if "privileged" in obs:  # where every scene object is now: labels for learners, never a policy input
+                states = obs["privileged"]["objects"]
+                rec["object_xyz"].append([states[o.name]["position"] for o in loop.scene.objects])
+                rec["object_yaw"].append([states[o.name]["rpy"][2] for o in loop.scene.objects])
         if on_tick is not None:
             on_tick(k, loop, context)
         steps = k + 1
@@ -164,6 +170,8 @@ def run_episode(
             OBS_STATE: np.stack(rec[OBS_STATE]).astype(np.float32), "action": np.stack(rec["action"]),
             OBS_TIME: np.asarray(rec[OBS_TIME], dtype=np.float64),
         }
+        if rec["object_xyz"]:
+            result.record.update({k: np.asarray(rec[k], dtype=np.float32) for k in OBJECT_POSE_SPECS})
     return result
 
 

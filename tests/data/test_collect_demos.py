@@ -54,6 +54,11 @@ def test_collect_interrupt_resume_and_read(tmp_path, monkeypatch):
         assert a["overhead"].std() > 5 and a["wrist"].std() > 5  # real pictures, not blanks
         assert np.all(np.abs(a["action"]) <= 1) and np.all(a["action"][:, 6] == 1.0)  # the expert presses closed
         np.testing.assert_allclose(a["time"], np.arange(T) * 0.1, atol=1e-9)
+        # where every object is at each tick, in the scene's order: the panels are welded, so where they started
+        start = np.array([o["position"] for o in m["scene"]["objects"]], np.float32)
+        assert a["object_xyz"].shape == (T, len(start), 3) and a["object_yaw"].shape == (T, len(start))
+        np.testing.assert_allclose(a["object_xyz"], np.broadcast_to(start, a["object_xyz"].shape), atol=1e-5)
+        np.testing.assert_allclose(a["object_yaw"][0], [o["yaw"] for o in m["scene"]["objects"]], atol=1e-5)
     samples = list(ds.iter_steps())
     assert len(samples) == ds.num_steps
     assert {"overhead", "wrist", "state", "instruction", "time", "action", "episode", "step"} <= set(samples[0])

@@ -78,6 +78,26 @@ def test_writer_rejects_mismatched_arrays(tmp_path):
     assert list(root.iterdir()) == [root / "dataset.json"]  # nothing half-written was left behind
 
 
+def test_object_poses_are_optional_but_checked(tmp_path):
+    root = open_dataset(tmp_path, HEADER)
+    meta, arrays = fake_episode(3, 0)
+    meta["scene"] = {"objects": [{"name": "a"}, {"name": "b"}]}
+    poses = {"object_xyz": np.zeros((3, 2, 3), np.float32), "object_yaw": np.zeros((3, 2), np.float32)}
+    with pytest.raises(ValueError, match="object poses need both object_xyz and object_yaw"):
+        write_episode(root, 0, meta, {**arrays, "object_xyz": poses["object_xyz"]})
+    with pytest.raises(ValueError, match=r"object_xyz has shape \(3, 3, 3\), expected \(3, 2, 3\)"):
+        write_episode(root, 0, meta, {**arrays, **poses, "object_xyz": np.zeros((3, 3, 3), np.float32)})
+    bad = {**poses, "object_yaw": np.full((3, 2), np.nan, np.float32)}
+    with pytest.raises(ValueError, match="object_yaw holds NaN"):
+        write_episode(root, 0, meta, {**arrays, **bad})
+    poses["object_xyz"][:, 1] = [0.4, -0.2, 0.75]
+    write_episode(root, 0, meta, {**arrays, **poses})
+    write_episode(root, 1, meta, arrays)  # without: as written before poses were recorded
+    ds = EpisodeDataset(root)
+    np.testing.assert_array_equal(ds[0].arrays()["object_xyz"], poses["object_xyz"])
+    assert "object_xyz" not in ds[1].arrays()
+
+
 def test_a_rerun_into_another_dataset_is_refused(tmp_path):
     open_dataset(tmp_path, HEADER)
     with pytest.raises(ValueError, match="condition: folder has 'seen', this run 'unseen_object'"):
