@@ -138,6 +138,12 @@ class Task:
         first frame under other words, for grounding losses. None where the task has no such rewrite."""
         return None
 
+    def swapped_roles(self, scene: Scene) -> tuple[str, dict] | None:
+        """The instruction with every named object's words exchanged for its rival's (the other object it could
+        be confused with), and the target those words then name: the same pixels under words that point
+        elsewhere, for a locator's grounding. None where the task has no such rewrite."""
+        return None
+
     # -- Drake glue -----------------------------------------------------------------------------------------
     def add_to_scenario(self, scenario, scene: Scene):
         """Appends the scene's objects to `scenario.directives` (in place) and returns the scenario."""

@@ -90,6 +90,24 @@ class PickPlace(Task):
             return None
         return scene.instruction.replace(words, self.block_words(others[0]), 1), others[0].name
 
+    def swapped_roles(self, scene: Scene) -> tuple[str, dict] | None:
+        """The other block and the other square, e.g. "put the red cube in the blue square" -> "put the green
+        block in the yellow square"."""
+        named, place = scene.object(scene.target["object"]), scene.object(scene.target["place"])
+        rivals = [next((o for o in scene.objects if o.kind == x.kind and o.name != x.name), None) for x in (named, place)]
+        if None in rivals:
+            return None
+        pairs = [(self.block_words(named), self.block_words(rivals[0])),
+                 (f"{place.color} square", f"{rivals[1].color} square")]
+        if any(a not in scene.instruction for a, _ in pairs):
+            return None
+        text = scene.instruction
+        for i, (a, _) in enumerate(pairs):  # through placeholders, so that a swap is never swapped back
+            text = text.replace(a, f"\0{i}\0", 1)
+        for i, (_, b) in enumerate(pairs):
+            text = text.replace(f"\0{i}\0", b)
+        return text, {"object": rivals[0].name, "place": rivals[1].name}
+
     @staticmethod
     def block_words(obj: SceneObject) -> str:
         """How instructions name a block: its colour and shape word ("red cube", "blue hexagonal block")."""

@@ -54,6 +54,15 @@ class PushButton(Task):
         instruction = str(rng.choice(TEMPLATES)).format(color=objects[k].color)
         return Scene(self.name, condition, seed, objects, {"object": objects[k].name}, instruction)
 
+    def swapped_roles(self, scene: Scene) -> tuple[str, dict] | None:
+        """The other button: "press the red button" -> "press the green button"."""
+        named = scene.object(scene.target["object"])
+        rival = next((o for o in scene.objects if o.name != named.name), None)
+        words = f"{named.color} button"
+        if rival is None or words not in scene.instruction:
+            return None
+        return scene.instruction.replace(words, f"{rival.color} button", 1), {"object": rival.name}
+
     def button_positions(self, plant, plant_context, scene: Scene) -> dict:
         return {o.name: float(plant.GetJointByName(BUTTON_JOINT, plant.GetModelInstanceByName(o.name))
                               .GetOnePosition(plant_context)) for o in scene.objects}

@@ -62,6 +62,16 @@ class StackBowls(Task):
         return Scene(self.name, condition, seed, (large, small), {"object": small.name, "place": large.name},
                      instruction)
 
+    def swapped_roles(self, scene: Scene) -> tuple[str, dict] | None:
+        """The two bowls trade roles: "put the red bowl into the blue bowl" -> "put the blue bowl into the red
+        bowl" (the words then name the large bowl to lift; a grounding label, not a task the expert can do)."""
+        top, base = scene.object(scene.target["object"]), scene.object(scene.target["place"])
+        a, b = f"{top.color} bowl", f"{base.color} bowl"
+        if a not in scene.instruction or b not in scene.instruction:
+            return None
+        text = scene.instruction.replace(a, "\0", 1).replace(b, a, 1).replace("\0", b)
+        return text, {"object": base.name, "place": top.name}
+
     @staticmethod
     def nested(small_xyz, small_rpy, large_xyz, large_rpy) -> bool:
         """The geometric part of success: centred, resting on the large bowl's floor, both upright."""

@@ -1,5 +1,6 @@
 """Scene sampling, conditions, catalog and expert geometry: pure numpy, no station."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -104,6 +105,30 @@ def test_pick_place_counterfactual_names_the_other_block_and_keeps_the_square(co
         assert text.replace(task.block_words(other), task.block_words(named), 1) == scene.instruction
     for name in ("push_button", "stack_bowls"):
         assert get_task(name).counterfactual(get_task(name).sample_scene(0)) is None
+
+
+@pytest.mark.parametrize("name", ["pick_place", "stack_bowls", "push_button"])
+def test_swapped_roles_name_the_rivals_and_only_them(name):
+    task = get_task(name)
+    for condition in task.conditions:
+        for seed in SEEDS:
+            scene = task.sample_scene(seed, condition)
+            text, target = task.swapped_roles(scene)
+            assert set(target) == set(scene.target) and text != scene.instruction
+            for role, new in target.items():
+                old, now = scene.object(scene.target[role]), scene.object(new)
+                assert now.name != old.name and (now.kind == old.kind)
+                assert f"{now.color} " in text
+            # swapping back restores the scene's own words and target: only the naming words changed
+            back = task.swapped_roles(dataclasses.replace(scene, instruction=text, target=target))
+            assert back == (scene.instruction, scene.target)
+            if name == "stack_bowls":  # the bowls trade roles
+                assert target == {"object": scene.target["place"], "place": scene.target["object"]}
+            if name == "pick_place":
+                blocks = [o for o in scene.objects if o.kind == "block"]
+                assert task.block_words(scene.object(target["object"])) in text
+                assert f"{scene.object(target['place']).color} square" in text
+                assert {target["object"], scene.target["object"]} == {b.name for b in blocks}
 
 
 def test_objects_do_not_overlap():
