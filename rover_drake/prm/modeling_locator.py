@@ -10,8 +10,9 @@ exactly as one inside. An MLP head maps the tool's state and the points' offsets
 expert's 6-D action `e`. At run time it reads the frame, the state and the words; it ranks candidates by their
 distance to the proposals' mean steered toward e in x, y (`tts/steering.py`).
 
-Trained by docs/results/verifier_locator/locator.py (the locator on privileged object positions, the head on the
-expert's labels; training seeds only). Shapes: B frames; image [B, 3, S, S] float in [0, 1]; words [B, L] int64
+Trained by `rover-drake train-locator` (`train_locator.py`: the locator on where the named things are at each tick,
+privileged, the head on the expert's labels; training seeds only); the shipped one by the prototype
+docs/results/verifier_locator/locator.py, whose recipe that command follows. Shapes: B frames; image [B, 3, S, S] float in [0, 1]; words [B, L] int64
 (0 pads); state [B, 8]; points [B, 2, 2] table x, y.
 """
 
