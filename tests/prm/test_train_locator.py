@@ -129,3 +129,19 @@ def test_cli_names_what_is_wrong(folders, tmp_path, capsys):
     assert cli_main(["train-locator", "--data", str(folders[0]), "--out", str(tmp_path / "r"), "--resume",
                      "--epochs-head", "5"]) == 2
     assert "--resume continues the run as it was configured" in capsys.readouterr().err
+
+
+def test_held_out_metrics_measure_the_located_points_against_the_labels(folders, config):
+    rows = load_locator_rows(folders, config, stride=3, swap_stride=4)
+    model = LocatorVerifier(config).eval()
+    exact = tl.held_out_metrics(model, rows, located=rows.points.astype(np.float64))
+    assert {"pick_place", "push_button", "all"} <= set(exact)
+    for m in exact.values():
+        assert m["object_cm"] == 0 and m["place_cm"] == 0 and m["xy_err"] == pytest.approx(m["xy_err_true_points"])
+    lab = rows.labelled
+    assert exact["all"]["xy_err_zero"] == pytest.approx(np.linalg.norm(rows.action[lab, :2], axis=1).mean())
+    assert exact["all"]["swapped_object_cm"] == 0 and exact["all"]["rows"] == len(rows)
+    off = rows.points.astype(np.float64)
+    off[~lab, 0, 0] += 0.05  # the swapped rows' object 5 cm off, the own rows exact
+    shifted = tl.held_out_metrics(model, rows, located=off)["all"]
+    assert shifted["swapped_object_cm"] == pytest.approx(5.0, abs=1e-3) and shifted["object_cm"] == 0
