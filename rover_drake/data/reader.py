@@ -24,13 +24,13 @@ import numpy as np
 
 from rover_drake.data.format import (
     ARRAY_SPECS,
-    OBJECT_POSE_SPECS,
     EPISODE_RE,
     FORMAT_NAME,
+    OBJECT_POSE_SPECS,
     REJECTED_RE,
     check_arrays,
-    scene_object_count,
     check_meta,
+    scene_object_count,
 )
 
 

@@ -11,17 +11,17 @@ import numpy as np
 
 from rover_drake.data.format import (
     ARRAY_SPECS,
-    OBJECT_POSE_SPECS,
     EPISODE_RE,
     FORMAT_NAME,
     FORMAT_VERSION,
+    OBJECT_POSE_SPECS,
     REJECTED_RE,
     TMP_PREFIX,
     check_arrays,
     check_meta,
     episode_dirname,
-    scene_object_count,
     rejected_filename,
+    scene_object_count,
 )
 
 

@@ -70,15 +70,23 @@ def load_locator_rows(folders: Sequence[str | Path], config: LocatorConfig, stri
                       images: bool = True) -> LocatorRows:
     """The rows of every labelled episode in `folders` (see the module docstring); ValueError for a folder whose
     episodes do not record object poses, or of a task the config does not know."""
+    return load_row_sets(folders, config, [(stride, swap_stride, images)])[0]
+
+
+def load_row_sets(folders: Sequence[str | Path], config: LocatorConfig,
+                  specs: Sequence[tuple[int, int, bool]]) -> list[LocatorRows]:
+    """One `LocatorRows` per (stride, swap_stride, images) in `specs`, each episode read once for all of them
+    (train-locator's locator rows and its head's every-tick rows). Episode ids agree across the sets."""
     from rover_drake.data import EpisodeDataset
 
     if not folders:
         raise ValueError("no episode folders given")
-    for name, v in (("stride", stride), ("swap_stride", swap_stride)):
-        if not isinstance(v, int) or v < 0 or (name == "stride" and v < 1):
-            raise ValueError(f"{name} must be an integer >= {1 if name == 'stride' else 0} (0: no swapped rows), "
-                             f"got {v!r}")
-    out: dict[str, list] = {k: [] for k in LocatorRows.FIELDS}
+    for stride, swap_stride, _ in specs:
+        for name, v in (("stride", stride), ("swap_stride", swap_stride)):
+            if not isinstance(v, int) or v < 0 or (name == "stride" and v < 1):
+                raise ValueError(f"{name} must be an integer >= {1 if name == 'stride' else 0} (0: no swapped "
+                                 f"rows), got {v!r}")
+    outs: list[dict[str, list]] = [{k: [] for k in LocatorRows.FIELDS} for _ in specs]
     eid = 0
     for folder in folders:
         for ep in EpisodeDataset(folder).labelled():
@@ -91,23 +99,24 @@ def load_locator_rows(folders: Sequence[str | Path], config: LocatorConfig, stri
                                  "things are at each tick; collect its episodes with this version of `rover-drake "
                                  "collect`, which records them")
             scene, task = Scene.from_dict(meta["scene"]), get_task(meta["task"])
-            idx = np.arange(0, int(meta["steps"]), stride)
-            swapped = task.swapped_roles(scene) if swap_stride else None
-            kinds = [(scene.instruction, scene.target, idx, True)]
-            if swapped is not None:
-                kinds.append((swapped[0], swapped[1], np.arange(0, int(meta["steps"]), swap_stride), False))
-            for text, target, ticks, own in kinds:
-                n = len(ticks)
-                out["words"].append(np.tile(np.asarray(word_ids(text, config), np.int64), (n, 1)))
-                out["state"].append(arrays["state"][ticks].astype(np.float32))
-                out["action"].append(np.clip(arrays["action"][ticks, :POSE_DIM], -1, 1).astype(np.float32) if own
-                                     else np.full((n, POSE_DIM), np.nan, np.float32))
-                out["points"].append(target_points(scene, target, arrays["object_xyz"][ticks]))
-                out["task"].append(np.full(n, config.tasks.index(meta["task"]), np.int64))
-                out["episode"].append(np.full(n, eid, np.int64))
-                if images:
-                    out["image"].append(arrays[config.camera][ticks])
+            swapped = task.swapped_roles(scene)
+            steps = int(meta["steps"])
+            for out, (stride, swap_stride, images) in zip(outs, specs):
+                kinds = [(scene.instruction, scene.target, np.arange(0, steps, stride), True)]
+                if swapped is not None and swap_stride:
+                    kinds.append((swapped[0], swapped[1], np.arange(0, steps, swap_stride), False))
+                for text, target, ticks, own in kinds:
+                    n = len(ticks)
+                    out["words"].append(np.tile(np.asarray(word_ids(text, config), np.int64), (n, 1)))
+                    out["state"].append(arrays["state"][ticks].astype(np.float32))
+                    out["action"].append(np.clip(arrays["action"][ticks, :POSE_DIM], -1, 1).astype(np.float32)
+                                         if own else np.full((n, POSE_DIM), np.nan, np.float32))
+                    out["points"].append(target_points(scene, target, arrays["object_xyz"][ticks]))
+                    out["task"].append(np.full(n, config.tasks.index(meta["task"]), np.int64))
+                    out["episode"].append(np.full(n, eid, np.int64))
+                    if images:
+                        out["image"].append(arrays[config.camera][ticks])
             eid += 1
     if eid == 0:
         raise ValueError(f"no labelled episodes in {list(map(str, folders))}")
-    return LocatorRows(**{k: np.concatenate(v) if v else None for k, v in out.items()})
+    return [LocatorRows(**{k: np.concatenate(v) if v else None for k, v in out.items()}) for out in outs]

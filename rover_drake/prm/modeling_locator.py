@@ -12,8 +12,8 @@ distance to the proposals' mean steered toward e in x, y (`tts/steering.py`).
 
 Trained by `rover-drake train-locator` (`train_locator.py`: the locator on where the named things are at each tick,
 privileged, the head on the expert's labels; training seeds only); the shipped one by the prototype
-docs/results/verifier_locator/locator.py, whose recipe that command follows. Shapes: B frames; image [B, 3, S, S] float in [0, 1]; words [B, L] int64
-(0 pads); state [B, 8]; points [B, 2, 2] table x, y.
+docs/results/verifier_locator/locator.py, whose recipe that command follows. Shapes: B frames; image [B, 3, S, S]
+float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8]; points [B, 2, 2] table x, y.
 """
 
 from __future__ import annotations

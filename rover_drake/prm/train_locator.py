@@ -1,6 +1,7 @@
 """Training the locator verifier (`rover-drake train-locator`), in two stages.
 
-    rover-drake collect --task pick_place --episodes 330 --seed 6000 --policy-checkpoint models/checkpoints/dp --out D/pp
+    rover-drake collect --task pick_place --episodes 330 --seed 6000 --policy-checkpoint DP --out D/pp
+                                              (DP: models/checkpoints/dp; stack_bowls and push_button likewise)
     rover-drake train-locator --data D/pp D/sb D/pb --out runs/locator          (--resume after an interruption)
 
 1. The locator, on every row of `locator_data.py` (own and swapped words): a cross-entropy of each keypoint's
@@ -35,7 +36,7 @@ from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NA
                                      save_tensors)
 
 from .configuration_locator import LocatorConfig
-from .locator_data import LocatorRows, load_locator_rows
+from .locator_data import LocatorRows, load_row_sets
 from .modeling_locator import LocatorVerifier
 
 LAST, FINAL, LOG_NAME, VAL_BY_TASK_NAME, TRAIN_CONFIG_NAME = (
@@ -91,7 +92,8 @@ def _images(batch: np.ndarray, device: torch.device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(batch)).to(device).permute(0, 3, 1, 2).float() / 255.0
 
 
-def locator_loss(model: LocatorVerifier, image: torch.Tensor, words: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+def locator_loss(model: LocatorVerifier, image: torch.Tensor, words: torch.Tensor,
+                 points: torch.Tensor) -> torch.Tensor:
     """The mean over rows and both points of the heatmap cross-entropy plus the smooth-L1 of the table point (cm)."""
     pts, logatt = model.loc(image, words)
     err = F.smooth_l1_loss(pts * CM, points * CM, reduction="none").sum(-1) + model.loc.heatmap_loss(logatt, points)
@@ -195,8 +197,8 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
         stage, epoch, step = STAGES[0], 0, 0
     cfg = model.config
 
-    def run_stage(name: str, rows: LocatorRows, val: LocatorRows, epochs: int, batch: int, lr: float, loss_fn,
-                  start: int, step0: int, optimizer) -> None:
+    def run_stage(name: str, rows: LocatorRows, epochs: int, batch: int, lr: float, loss_fn, start: int,
+                  step0: int, optimizer) -> None:
         n = len(rows)
         bs = min(batch, n)
         per_epoch = n // bs
@@ -225,7 +227,8 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
             row = {"stage": name, "epoch": ep + 1, "step": s, "train_loss": total_loss / max(per_epoch, 1),
                    "epoch_s": round(time.time() - t0, 1)}
             if name == "locator" or ep + 1 == epochs or (ep + 1) % 10 == 0:
-                m = held_out_metrics(model, val)["all"]
+                # stage 2 trains the head alone: the held-out rows' located points are those stage 1 left
+                m = held_out_metrics(model, val_loc, None if name == "locator" else located)["all"]
                 keys = ("object_cm", "place_cm", "swapped_object_cm") if name == "locator" else \
                     ("xy_err", "xy_err_true_points", "xy_err_zero", "cos_xy")  # the head is untrained in stage 1
                 row.update({f"val_{k}": m[k] for k in keys})
@@ -233,9 +236,10 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
             _save_last(out / LAST, model, optimizer, {"stage": name, "epoch": ep + 1, "step": s})
             log_epoch(row, out / LOG_NAME, progress)
 
-    # Stage 1: the locator.
-    rows_loc = load_locator_rows(folders, cfg, stride=tc.stride, swap_stride=tc.swap_stride)
+    # One read of the episodes: the locator's rows (with images) and the head's (every labelled tick, none).
+    rows_loc, rows_head = load_row_sets(folders, cfg, [(tc.stride, tc.swap_stride, True), (1, 0, False)])
     train_loc, val_loc = rows_loc.split(tc.val_fraction, tc.seed)
+    train_head, _ = rows_head.split(tc.val_fraction, tc.seed)  # the same episodes held out as for the locator
     if progress:
         print(f"train-locator: {len(train_loc)} locator rows ({int(train_loc.labelled.sum())} with labels), "
               f"{len(val_loc)} held out")
@@ -249,12 +253,12 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
             opt = _optimizer(model.loc.parameters(), tc.lr_locator, tc.weight_decay)
             if epoch > 0:
                 load_optimizer(opt, out / LAST)
-            run_stage("locator", train_loc, val_loc, tc.epochs_locator, tc.batch_locator, tc.lr_locator, loc_loss,
-                      epoch, step, opt)
+            run_stage("locator", train_loc, tc.epochs_locator, tc.batch_locator, tc.lr_locator, loc_loss, epoch,
+                      step, opt)
         epoch, step = 0, 0
     # Stage 2: the head, on every labelled tick, without images.
-    rows_head = load_locator_rows(folders, cfg, stride=1, swap_stride=0, images=False)
-    train_head, _ = rows_head.split(tc.val_fraction, tc.seed)  # the same episodes held out as for the locator
+    model.eval()
+    located = locate(model, val_loc)
 
     def head_loss(rows, b, gen):
         pts = torch.from_numpy(rows.points[b]).to(device)
@@ -266,10 +270,9 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
         opt = _optimizer(model.head.parameters(), tc.lr_head, tc.weight_decay)
         if epoch > 0:
             load_optimizer(opt, out / LAST)
-        run_stage("head", train_head, val_loc, tc.epochs_head, tc.batch_head, tc.lr_head, head_loss, epoch, step,
-                  opt)
+        run_stage("head", train_head, tc.epochs_head, tc.batch_head, tc.lr_head, head_loss, epoch, step, opt)
     model.eval()
-    (out / VAL_BY_TASK_NAME).write_text(json.dumps(held_out_metrics(model, val_loc), indent=1) + "\n")
+    (out / VAL_BY_TASK_NAME).write_text(json.dumps(held_out_metrics(model, val_loc, located), indent=1) + "\n")
     model.save_pretrained(out / FINAL)
     return model
 

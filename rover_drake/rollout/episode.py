@@ -85,9 +85,10 @@ def run_episode(
     `max_steps` caps the ticks (default: the task's time limit). `record=True` keeps every tick's observation
     (both images, state, time) and executed action in `result.record`, in the episode format of rover_drake/data,
     and, where the observation carries `privileged`, every scene object's position and yaw (`object_xyz`,
-    `object_yaw`, in `scene.objects` order). `expert_labels=True` records, instead of the executed action, the scripted expert's action at the state the
-    tick starts from (the observation must carry `privileged`, as it does for scripted policies): with a noisy
-    executor these are DART-style demonstrations, expert corrections at states off the expert's own path.
+    `object_yaw`, in `scene.objects` order). `expert_labels=True` records, instead of the executed action, the
+    scripted expert's action at the state the tick starts from (the observation must carry `privileged`, as it does
+    for scripted policies): with a noisy executor these are DART-style demonstrations, expert corrections at states
+    off the expert's own path.
     `rise_first_labels=False` labels with the expert's `rise_first=False` action (it moves across while rising).
     `on_tick(k, loop, context)` is called at each tick time before the tick's action runs (e.g. to record the
     cameras from `loop.diagram` outputs). `progress` shows a tqdm bar over the ticks on stderr.

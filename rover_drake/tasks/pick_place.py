@@ -94,7 +94,8 @@ class PickPlace(Task):
         """The other block and the other square, e.g. "put the red cube in the blue square" -> "put the green
         block in the yellow square"."""
         named, place = scene.object(scene.target["object"]), scene.object(scene.target["place"])
-        rivals = [next((o for o in scene.objects if o.kind == x.kind and o.name != x.name), None) for x in (named, place)]
+        rivals = [next((o for o in scene.objects if o.kind == x.kind and o.name != x.name), None)
+                  for x in (named, place)]
         if None in rivals:
             return None
         pairs = [(self.block_words(named), self.block_words(rivals[0])),
