@@ -20,6 +20,8 @@ COMMANDS = {
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
     "analyze-actions": ("rover_drake.eval.action_analysis", "the policy-expert action gap (paper Appendix A.2)"),
     "prm-ranking": ("rover_drake.eval.ranking_share", "the PRM's share of the oracle's gain on policy-like candidates"),
+    "fit-consensus-prior": ("rover_drake.eval.fit_prior",
+                            "fit the PRM's consensus prior per task and pose dimension on training demonstrations"),
     "prm-proposals": ("rover_drake.eval.policy_proposals",
                       "record a base policy's proposals on demonstrations, for the PRM's policy-proposal tuples"),
     "soak": ("rover_drake.rollout.soak", "RoVer episodes back to back: resident-memory growth per episode"),

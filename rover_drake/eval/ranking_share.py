@@ -39,6 +39,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
+from rover_drake.prm.consensus_prior import prior_arg
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation
 from .selectors import pose_distance, spearman
@@ -228,8 +229,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stride", type=int, default=2, help="measure every stride-th tick")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dtype", default="auto", help="PRM scoring dtype: auto, fp32, bf16")
-    p.add_argument("--consensus-prior", type=float, default=0.0,
-                   help="rank by the PRM under a consensus prior of this weight (rover_drake/prm/consensus_prior.py)")
+    p.add_argument("--consensus-prior", type=prior_arg, default=0.0, metavar="W|FILE",
+                   help="rank by the PRM under a consensus prior of this weight, or of a prior file's weights per "
+                        "task and pose dimension (rover_drake/prm/consensus_prior.py)")
     p.add_argument("--reference-noise", type=float, nargs="*", default=[],
                    help="yardsticks estimate@S: the candidate nearest the expert plus N(0, S^2) pose noise")
     p.add_argument("--out", required=True)
@@ -256,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
         return make_prm(LoopSettings(task=task, policy="scripted", prm=str(prm_path), prm_dtype=args.dtype,
                                      consensus_prior=args.consensus_prior))[0]
 
-    if checkpoint_kind(prm_path) == "locator":  # bound to a task: one scorer per task of the episodes
+    if checkpoint_kind(prm_path) == "locator" or isinstance(args.consensus_prior, str):  # bound to a task
         prm = {t: load(t) for t in sorted({str(ep.meta.get("task", "?")) for ep in episodes})}
     else:
         prm = load()

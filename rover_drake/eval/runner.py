@@ -32,6 +32,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rover_drake.prm.consensus_prior import prior_arg
+
 METHODS = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (and get ranking statistics)
 # config fields that only add or drop cells (rows are keyed by them), so a rerun may change them
@@ -98,7 +100,8 @@ class EvalConfig:
     prm: str | None = None
     max_steps: int | None = None
     prm_score: str | None = None  # what the PRM ranks by: None as trained, "head" the reward head alone
-    consensus_prior: float = 0.0  # rover_* rank by the PRM under a consensus prior of this weight (LoopSettings)
+    consensus_prior: float | str = 0.0  # rover_* rank by the PRM under this consensus prior: a weight or a
+    # prior file (LoopSettings)
     dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
 
     def __post_init__(self) -> None:
@@ -133,9 +136,9 @@ class EvalConfig:
         from rover_drake.tts import TtsConfig
 
         check_score_form(self.prm_score)
-        from rover_drake.prm.consensus_prior import check_prior_weight
+        from rover_drake.prm.consensus_prior import check_prior_spec
 
-        check_prior_weight(self.consensus_prior)
+        object.__setattr__(self, "consensus_prior", check_prior_spec(self.consensus_prior))
         TtsConfig(chunk_score_steps=self.chunk_score_steps)  # its checks, before any worker starts
         if self.action_steps is not None and (self.policy != "dp" or int(self.action_steps) < 1):
             raise ValueError(f"action_steps (Ta) needs policy 'dp' and an integer >= 1, got "
@@ -191,10 +194,11 @@ def load_results(path: Path) -> list[dict]:
 
 
 @functools.lru_cache(maxsize=4)
-def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None, consensus_prior: float = 0.0,
-             task: str | None = None):
+def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None,
+             consensus_prior: float | str = 0.0, task: str | None = None):
     """One loaded verifier per checkpoint, dtype, score form, prior and process (it keeps no episode state);
-    `task` binds a locator verifier (None for a PRM, which reads the task from the words alone)."""
+    `task` binds a locator verifier or a prior file's weights (None for a PRM alone, which reads the task from
+    the words)."""
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
     return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score,
@@ -258,7 +262,8 @@ def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     if method in PRM_METHODS:
         from rover_drake.prm.checkpoint import checkpoint_kind
 
-        bound = task if cfg.prm and checkpoint_kind(cfg.prm) == "locator" else None
+        bound = task if (cfg.prm and checkpoint_kind(cfg.prm) == "locator") \
+            or isinstance(cfg.consensus_prior, str) else None
         return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score, cfg.consensus_prior, bound)
     if method == "oracle":
         return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
@@ -496,9 +501,10 @@ def add_arguments(p) -> None:
                    "such as models/checkpoints/locator (default: the shipped PRM)")
     p.add_argument("--prm-score", choices=REWARD_FORMS, default=None,
                    help="what the PRM ranks by (default: as trained); head: its reward head alone")
-    p.add_argument("--consensus-prior", type=float, default=0.0,
+    p.add_argument("--consensus-prior", type=prior_arg, default=0.0, metavar="W|FILE",
                    help="rank rover_* candidates by the PRM's reward minus W x |pose - the proposals' mean|^2 / "
-                        "(2 tau^2), tau the PRM's own scale (default 0: the PRM alone)")
+                        "(2 tau^2), tau the PRM's own scale (default 0: the PRM alone); FILE: a prior file of "
+                        "`rover-drake fit-consensus-prior`, one W per task and pose dimension")
     p.add_argument("--max-steps", type=int, default=None, help="cap on control ticks (default: the time limit)")
     p.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto",
                    help="PRM scoring dtype (auto: bf16 only where the CPU has it natively or on CUDA, else fp32); "

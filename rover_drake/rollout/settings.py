@@ -48,7 +48,8 @@ class LoopSettings:
             alone (drops an "estimate" model's distance to its expert-pose regression).
         consensus_prior: rank by the PRM's reward under a consensus prior of this weight
             (`rover_drake.prm.consensus_prior.ConsensusPrior`: minus weight x |pose - mean of the proposals|^2 /
-            (2 tau^2)); 0 ranks by the PRM alone.
+            (2 tau^2)); 0 ranks by the PRM alone; the path of a prior file (`rover-drake fit-consensus-prior`)
+            gives this task's weight per pose dimension.
         prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
             elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
     """
@@ -74,7 +75,7 @@ class LoopSettings:
     privileged: bool = False
     prm_dtype: str = "auto"
     prm_score: str | None = None
-    consensus_prior: float = 0.0
+    consensus_prior: float | str = 0.0
 
     def __post_init__(self) -> None:
         from rover_drake.prm.precision import check_dtype_name
@@ -96,9 +97,9 @@ class LoopSettings:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
-        from rover_drake.prm.consensus_prior import check_prior_weight
+        from rover_drake.prm.consensus_prior import check_prior_spec
 
-        check_prior_weight(self.consensus_prior)
+        object.__setattr__(self, "consensus_prior", check_prior_spec(self.consensus_prior))
 
 
 def dp_checkpoint(settings: "LoopSettings | None" = None):
@@ -164,12 +165,13 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
 def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
     """The PRM the settings name (a checkpoint folder, else the shipped default), and a sentence saying which."""
     from rover_drake.prm.checkpoint import checkpoint_kind, default_prm
+    from rover_drake.prm.consensus_prior import prior_is_on
     from rover_drake.prm.modeling_prm import RoVerPrm
 
     if settings.prm and checkpoint_kind(settings.prm) == "locator":
         from rover_drake.prm.modeling_locator import LocatorVerifier
 
-        if settings.prm_score is not None or settings.consensus_prior > 0:
+        if settings.prm_score is not None or prior_is_on(settings.consensus_prior):
             raise ValueError("a locator verifier has its own rule (config.json: gain, agree_cos); prm_score and "
                              "consensus_prior are for PRM checkpoints")
         scorer = LocatorVerifier.from_pretrained(settings.prm, device=device).for_task(settings.task)
@@ -181,11 +183,13 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
         prm, what = default_prm(device=device)
     prm.set_dtype(settings.prm_dtype)
     prm.set_score_form(settings.prm_score)
-    if settings.consensus_prior > 0:
-        from rover_drake.prm.consensus_prior import ConsensusPrior
+    if prior_is_on(settings.consensus_prior):
+        from rover_drake.prm.consensus_prior import ConsensusPrior, resolve_prior
 
-        prm = ConsensusPrior(prm, settings.consensus_prior)
-        what += f", under a consensus prior of weight {settings.consensus_prior:g}"
+        prm = ConsensusPrior(prm, resolve_prior(settings.consensus_prior, settings.task))
+        what += (f", under the consensus prior of {settings.consensus_prior} ({settings.task})"
+                 if isinstance(settings.consensus_prior, str)
+                 else f", under a consensus prior of weight {settings.consensus_prior:g}")
     return prm, what
 
 
