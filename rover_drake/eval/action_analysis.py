@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -71,30 +71,37 @@ def first_actions(policy: Any, obs: dict, n: int, rng: np.random.Generator) -> n
     return as_chunks(policy.predict_action(obs, n, rng), n, int(getattr(policy, "chunk_length", 1)))[:, 0, :]
 
 
-def collect_deviations(policy: Any, episodes: Sequence[Any], n: int = 8, stride: int = 2, seed: int = 0,
-                       progress: bool = False) -> dict[str, np.ndarray]:
-    """Per-proposal deviations [P, 6] (first action of each proposal minus the expert's) and their task labels."""
-    rng = np.random.default_rng(seed)
-    steps = int(getattr(policy, "n_obs_steps", 1))
-    devs, tasks = [], []
+def recorded_ticks(episodes: Sequence[Any], stride: int, n_obs_steps: int, desc: str = "",
+                   progress: bool = False) -> Iterator[tuple[Any, dict, int, dict]]:
+    """(episode, its arrays, t, the policy's observation at t with `expert_action`) at every `stride`-th tick, in
+    order, with a progress bar when asked."""
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc="analyze-actions",
-                   unit="tick")
+        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc=desc, unit="tick")
     for ep in episodes:
         arrays = ep.arrays()
         for t in range(0, len(ep), stride):
-            obs = policy_observation(arrays, t, ep.instruction, steps)
-            obs["expert_action"] = arrays["action"][t]  # read only by RecordedExpertNoise
-            first = first_actions(policy, obs, n, rng)
-            devs.append(first[:, :POSE_DIM] - arrays["action"][t][:POSE_DIM])
-            tasks += [ep.meta.get("task", "?")] * len(first)
+            obs = policy_observation(arrays, t, ep.instruction, n_obs_steps)
+            obs["expert_action"] = np.asarray(arrays["action"][t], dtype=np.float64)  # read only by RecordedExpertNoise
+            yield ep, arrays, t, obs
             if bar is not None:
                 bar.update(1)
     if bar is not None:
         bar.close()
+
+
+def collect_deviations(policy: Any, episodes: Sequence[Any], n: int = 8, stride: int = 2, seed: int = 0,
+                       progress: bool = False) -> dict[str, np.ndarray]:
+    """Per-proposal deviations [P, 6] (first action of each proposal minus the expert's) and their task labels."""
+    rng = np.random.default_rng(seed)
+    devs, tasks = [], []
+    for ep, arrays, t, obs in recorded_ticks(episodes, stride, int(getattr(policy, "n_obs_steps", 1)),
+                                             "analyze-actions", progress):
+        first = first_actions(policy, obs, n, rng)
+        devs.append(first[:, :POSE_DIM] - arrays["action"][t][:POSE_DIM])
+        tasks += [ep.meta.get("task", "?")] * len(first)
     if not devs:
         raise ValueError("no ticks to analyze: the episode folders hold no episodes")
     return {"deviation": np.concatenate(devs), "task": np.asarray(tasks)}

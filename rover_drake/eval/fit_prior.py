@@ -24,7 +24,7 @@ import numpy as np
 from rover_drake.interfaces import POSE_DIM
 from rover_drake.prm.consensus_prior import fit_prior_weights, write_prior_file
 
-from .action_analysis import RecordedExpertNoise, first_actions, policy_observation
+from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
 
 
 def estimate_of(prm: Any, cache: Any, proposals: np.ndarray) -> np.ndarray:
@@ -47,32 +47,16 @@ def collect_ticks(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, st
     if n < 1 or stride < 1:
         raise ValueError(f"need N >= 1 proposals and a stride >= 1, got N={n}, stride={stride}")
     rng = np.random.default_rng(seed)
-    steps = int(getattr(source, "n_obs_steps", 1))
     rows: dict[str, dict[str, list]] = {}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc="fit-consensus-prior",
-                   unit="tick")
-    for ep in episodes:
-        arrays = ep.arrays()
-        task = str(ep.meta.get("task", "?"))
-        for t in range(0, len(ep), stride):
-            expert = np.asarray(arrays["action"][t], dtype=np.float64)
-            obs = policy_observation(arrays, t, ep.instruction, steps)
-            obs["expert_action"] = expert  # read only by RecordedExpertNoise
-            props = first_actions(source, obs, n, rng)
-            props[:, :POSE_DIM] = np.clip(props[:, :POSE_DIM], -1.0, 1.0)  # as rover_select scores them
-            cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
-            r = rows.setdefault(task, {"estimate": [], "mean": [], "expert": []})
-            r["estimate"].append(estimate_of(prm, cache, props))
-            r["mean"].append(props[:, :POSE_DIM].mean(axis=0))
-            r["expert"].append(np.clip(expert[:POSE_DIM], -1.0, 1.0))
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+    for ep, arrays, t, obs in recorded_ticks(episodes, stride, int(getattr(source, "n_obs_steps", 1)),
+                                             "fit-consensus-prior", progress):
+        props = first_actions(source, obs, n, rng)
+        props[:, :POSE_DIM] = np.clip(props[:, :POSE_DIM], -1.0, 1.0)  # as rover_select scores them
+        cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
+        r = rows.setdefault(str(ep.meta.get("task", "?")), {"estimate": [], "mean": [], "expert": []})
+        r["estimate"].append(estimate_of(prm, cache, props))
+        r["mean"].append(props[:, :POSE_DIM].mean(axis=0))
+        r["expert"].append(np.clip(obs["expert_action"][:POSE_DIM], -1.0, 1.0))
     if not rows:
         raise ValueError("no ticks to fit on: the episode folders hold no episodes")
     return {task: {k: np.asarray(v) for k, v in r.items()} for task, r in sorted(rows.items())}

@@ -41,7 +41,7 @@ import numpy as np
 from rover_drake.interfaces import POSE_DIM
 from rover_drake.prm.consensus_prior import prior_arg
 
-from .action_analysis import RecordedExpertNoise, first_actions, policy_observation
+from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
 from .selectors import pose_distance, spearman
 
 RULES = ("prm", "consensus")
@@ -131,36 +131,22 @@ def measure(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, expansio
     if not all(np.isfinite(s) and s >= 0 for s in refs):
         raise ValueError(f"reference noise must be finite and >= 0, got {list(reference_noise)}")
     rules = RULES + tuple(reference_rule(s) for s in refs)
-    steps = int(getattr(source, "n_obs_steps", 1))
     tallies: dict[str, ShareTally] = {}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=sum(len(range(0, len(ep), stride)) for ep in episodes), desc=f"prm-ranking {label}",
-                   unit="tick")
-    for ep in episodes:
-        arrays = ep.arrays()
+    for ep, arrays, t, obs in recorded_ticks(episodes, stride, int(getattr(source, "n_obs_steps", 1)),
+                                             f"prm-ranking {label}", progress):
         task = str(ep.meta.get("task", "?"))
         verifier = prm_for_task(prm, task)
-        for t in range(0, len(ep), stride):
-            expert = np.asarray(arrays["action"][t], dtype=np.float64)
-            obs = policy_observation(arrays, t, ep.instruction, steps)
-            obs["expert_action"] = expert  # read only by RecordedExpertNoise
-            props = first_actions(source, obs, n, rng)
-            cache = verifier.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
-            scorer = HandleScorer(PrmHandle(verifier, cache))
-            res = rover_select(props, scorer, config, rng, condition=scorer.condition)
-            target = np.clip(expert[:POSE_DIM], -1.0, 1.0)
-            others = {reference_rule(s): int(np.argmin(np.linalg.norm(
-                res.candidates[:, :POSE_DIM] - (target + s * ref_rng.standard_normal(POSE_DIM)), axis=1)))
-                for s in refs}
-            for key in (task, "all"):
-                tallies.setdefault(key, ShareTally(rules)).add(res.candidates, res.rewards, expert, n, others)
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+        expert = obs["expert_action"]
+        props = first_actions(source, obs, n, rng)
+        cache = verifier.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
+        scorer = HandleScorer(PrmHandle(verifier, cache))
+        res = rover_select(props, scorer, config, rng, condition=scorer.condition)
+        target = np.clip(expert[:POSE_DIM], -1.0, 1.0)
+        others = {reference_rule(s): int(np.argmin(np.linalg.norm(
+            res.candidates[:, :POSE_DIM] - (target + s * ref_rng.standard_normal(POSE_DIM)), axis=1)))
+            for s in refs}
+        for key in (task, "all"):
+            tallies.setdefault(key, ShareTally(rules)).add(res.candidates, res.rewards, expert, n, others)
     if not tallies:
         raise ValueError("no ticks to measure: the episode folders hold no episodes")
     return {k: tallies[k].summary() for k in sorted(tallies, key=lambda k: (k == "all", k))}

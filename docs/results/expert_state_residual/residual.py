@@ -91,10 +91,12 @@ def main(out, train, vals):
             d = np.linalg.norm(D["c"][k] - D["a"][k][:, None], axis=2)
             gain = d[:, 0] - d.min(1)
             miss = np.abs(em[:, 5]) > 0.5
-            r["yaw_miss"][t] = {"ticks": int(miss.sum()), "share_of_oracle_gain": round(float(gain[miss].sum() / gain.sum()), 3)}
-            lines.append(f"  {t}: rms m " + " ".join(f"{v:.3f}" for v in r["rms_m"][t]) + " | rms e "
-                         + " ".join(f"{v:.3f}" for v in r["rms_e"][t]) + " | corr " + " ".join(f"{v:+.2f}" for v in r["corr_errors"][t])
-                         + f" | drz of m off > 0.5 on {miss.sum()} ticks, {100 * r['yaw_miss'][t]['share_of_oracle_gain']:.0f}% of the oracle's gain")
+            share_miss = round(float(gain[miss].sum() / gain.sum()), 3)
+            r["yaw_miss"][t] = {"ticks": int(miss.sum()), "share_of_oracle_gain": share_miss}
+            row = lambda v, f: " ".join(format(x, f) for x in v)  # noqa: E731
+            lines.append(f"  {t}: rms m {row(r['rms_m'][t], '.3f')} | rms e {row(r['rms_e'][t], '.3f')} | corr "
+                         f"{row(r['corr_errors'][t], '+.2f')} | drz of m off > 0.5 on {miss.sum()} ticks, "
+                         f"{100 * share_miss:.0f}% of the oracle's gain")
         res["val"][Path(p).name] = r
     out = Path(out)
     (out / "residual.json").write_text(json.dumps(res, indent=1) + "\n")
