@@ -1,0 +1,10 @@
+#!/bin/sh
+# closed loop on val seeds 51 900-51 919, three cells with headroom, K = 32: with the fitted prior, then the PRM alone
+set -e
+export OMP_NUM_THREADS=1
+. /root/venv/bin/activate
+W=/root/rover-work/s42
+cd /work/main
+C="pick_place/unseen_position pick_place/unseen_object stack_bowls/unseen_position"
+rover-drake eval --policy dp --tasks $C --methods base consensus rover_dg --K 32 --seeds val --seed-offset 1900 --episodes 20 --consensus-prior models/checkpoints/prm_small/consensus_prior.json --dtype fp32 --workers 2 --out $W/cl2_prior
+rover-drake eval --policy dp --tasks $C --methods rover_dg --K 32 --seeds val --seed-offset 1900 --episodes 20 --dtype fp32 --workers 2 --out $W/cl2_plain
