@@ -121,6 +121,17 @@ def save_optimizer(optimizer: torch.optim.Optimizer, folder: str | Path) -> None
     (Path(folder) / OPTIMIZER_META_NAME).write_text(json.dumps(meta))
 
 
+def save_training_checkpoint(folder: str | Path, model: Any, optimizer: torch.optim.Optimizer,
+                             state: dict[str, Any], metadata: dict[str, str] | None = None) -> None:
+    """`folder` = the model's config.json + model.safetensors + the optimizer's state + trainer_state.json (`state`),
+    written atomically: what a resumable run keeps of its last finished epoch."""
+    with atomic_folder(folder) as tmp:
+        model.config.save(tmp / CONFIG_NAME)
+        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME, metadata=metadata)
+        save_optimizer(optimizer, tmp)
+        (tmp / TRAINER_STATE_NAME).write_text(json.dumps(state, indent=1))
+
+
 def load_optimizer(optimizer: torch.optim.Optimizer, folder: str | Path) -> None:
     folder = Path(folder)
     meta_path = folder / OPTIMIZER_META_NAME

@@ -23,6 +23,7 @@ import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
 from rover_drake.prm.consensus_prior import fit_prior_weights, write_prior_file
+from rover_drake.tts.rover import clip_pose
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
 
@@ -50,8 +51,7 @@ def collect_ticks(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, st
     rows: dict[str, dict[str, list]] = {}
     for ep, arrays, t, obs in recorded_ticks(episodes, stride, int(getattr(source, "n_obs_steps", 1)),
                                              "fit-consensus-prior", progress):
-        props = first_actions(source, obs, n, rng)
-        props[:, :POSE_DIM] = np.clip(props[:, :POSE_DIM], -1.0, 1.0)  # as rover_select scores them
+        props = clip_pose(first_actions(source, obs, n, rng))[0]  # as rover_select scores them
         cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
         r = rows.setdefault(str(ep.meta.get("task", "?")), {"estimate": [], "mean": [], "expert": []})
         r["estimate"].append(estimate_of(prm, cache, props))

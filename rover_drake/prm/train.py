@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, load_optimizer, log_epoch, parse_override,
-                                     read_jsonl, save_optimizer)
+                                     read_jsonl, save_training_checkpoint)
 from rover_drake.interfaces import POSE_DIM
 
 from .configuration_prm import PrmConfig
@@ -172,18 +172,6 @@ def evaluate_by_task(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: i
     return out
 
 
-def save_training_checkpoint(folder: Path, model: RoVerPrm, optimizer: torch.optim.Optimizer,
-                             state: dict[str, Any]) -> None:
-    """`folder` = config.json + model.safetensors + optimizer state + trainer_state.json, written atomically."""
-    from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, save_tensors
-
-    with atomic_folder(folder) as tmp:
-        model.config.save(tmp / CONFIG_NAME)
-        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME, metadata={"format": "pt", "model": "RoVerPrm"})
-        save_optimizer(optimizer, tmp)
-        (tmp / TRAINER_STATE_NAME).write_text(json.dumps(state, indent=1))
-
-
 def make_optimizer(model: RoVerPrm, config: PrmConfig) -> torch.optim.AdamW:
     # No weight decay on biases, norms, embeddings and the query tokens (GPT-2 practice).
     decay, no_decay = [], []
@@ -298,7 +286,8 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
         history.append(row)
         log_epoch(row, out / LOG_NAME if out is not None else None, progress)
         if out is not None:
-            save_training_checkpoint(out / LAST, model, optimizer, {"epoch": epoch + 1, "step": step})
+            save_training_checkpoint(out / LAST, model, optimizer, {"epoch": epoch + 1, "step": step},
+                                     metadata={"format": "pt", "model": "RoVerPrm"})
             plot_curves(history, out / PLOT_NAME)
     if out is not None:
         model.save_pretrained(out / FINAL)

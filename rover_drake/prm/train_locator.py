@@ -31,9 +31,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from rover_drake.checkpoints import (CONFIG_NAME, TRAINER_STATE_NAME, WEIGHTS_NAME, CheckpointError, JsonConfig,
-                                     atomic_folder, load_optimizer, log_epoch, save_optimizer,
-                                     save_tensors)
+from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, JsonConfig, load_optimizer, log_epoch,
+                                     save_training_checkpoint)
 
 from .configuration_locator import LocatorConfig
 from .locator_data import LocatorRows, load_row_sets
@@ -153,14 +152,6 @@ def held_out_metrics(model: LocatorVerifier, rows: LocatorRows, located: np.ndar
     return out
 
 
-def _save_last(folder: Path, model: LocatorVerifier, optimizer: torch.optim.Optimizer, state: dict) -> None:
-    with atomic_folder(folder) as tmp:
-        model.config.save(tmp / CONFIG_NAME)
-        save_tensors(model.state_dict(), tmp / WEIGHTS_NAME)
-        save_optimizer(optimizer, tmp)
-        (tmp / TRAINER_STATE_NAME).write_text(json.dumps(state, indent=1))
-
-
 def _optimizer(params, lr: float, weight_decay: float) -> torch.optim.AdamW:
     return torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay)
 
@@ -233,7 +224,7 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
                     ("xy_err", "xy_err_true_points", "xy_err_zero", "cos_xy")  # the head is untrained in stage 1
                 row.update({f"val_{k}": m[k] for k in keys})
             # The checkpoint first: a run killed between the two logs the epoch again on resume, never loses it.
-            _save_last(out / LAST, model, optimizer, {"stage": name, "epoch": ep + 1, "step": s})
+            save_training_checkpoint(out / LAST, model, optimizer, {"stage": name, "epoch": ep + 1, "step": s})
             log_epoch(row, out / LOG_NAME, progress)
 
     # One read of the episodes: the locator's rows (with images) and the head's (every labelled tick, none).
@@ -300,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--resume continues the run as it was configured (OUT/train_config.json); "
                          f"drop {', '.join('--' + k.replace('_', '-') for k in overrides)}")
     train_locator(args.data, args.out, LocatorTrainConfig(**overrides), resume=args.resume,
-                          progress=not args.quiet, device=args.device)
+                  progress=not args.quiet, device=args.device)
     per_task = json.loads((args.out / VAL_BY_TASK_NAME).read_text())
     for name, m in per_task.items():
         print(f"  {name:>12}: " + ", ".join(f"{k}={m[k]:.3f}" for k in

@@ -84,6 +84,18 @@ class Scene:
         return Scene(d["task"], d["condition"], int(d["seed"]), objs, dict(d["target"]), d["instruction"])
 
 
+def swap_words(text: str, pairs) -> str | None:
+    """`text` with each (a, b) of `pairs` replaced once, all at the same time (so that a b that is another pair's
+    a is not replaced again: two names can trade places); None where some a is not in `text`."""
+    if any(a not in text for a, _ in pairs):
+        return None
+    for i, (a, _) in enumerate(pairs):  # through placeholders
+        text = text.replace(a, f"\0{i}\0", 1)
+    for i, (_, b) in enumerate(pairs):
+        text = text.replace(f"\0{i}\0", b)
+    return text
+
+
 def _schema_transform(position, yaw: float) -> Transform:
     t = Transform()
     t.translation = [float(v) for v in position]

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from rover_drake.tasks import catalog
-from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z, robot_bodies, touching
+from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z, robot_bodies, swap_words, touching
 from rover_drake.tasks.expert_math import (FINGERTIP_BELOW_TCP, funnel_height, funnel_xy, grasp_yaw, servo_action,
                                            yaw_error)
 from rover_drake.tasks.regions import SEEN_REGION, UNSEEN_POSITION_REGION, sample_separated
@@ -98,16 +98,9 @@ class PickPlace(Task):
                   for x in (named, place)]
         if None in rivals:
             return None
-        pairs = [(self.block_words(named), self.block_words(rivals[0])),
-                 (f"{place.color} square", f"{rivals[1].color} square")]
-        if any(a not in scene.instruction for a, _ in pairs):
-            return None
-        text = scene.instruction
-        for i, (a, _) in enumerate(pairs):  # through placeholders, so that a swap is never swapped back
-            text = text.replace(a, f"\0{i}\0", 1)
-        for i, (_, b) in enumerate(pairs):
-            text = text.replace(f"\0{i}\0", b)
-        return text, {"object": rivals[0].name, "place": rivals[1].name}
+        text = swap_words(scene.instruction, [(self.block_words(named), self.block_words(rivals[0])),
+                                              (f"{place.color} square", f"{rivals[1].color} square")])
+        return None if text is None else (text, {"object": rivals[0].name, "place": rivals[1].name})
 
     @staticmethod
     def block_words(obj: SceneObject) -> str:

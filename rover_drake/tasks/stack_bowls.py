@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from rover_drake.tasks import catalog
-from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z, robot_bodies, touching
+from rover_drake.tasks.base import Scene, SceneObject, Task, TABLE_TOP_Z, robot_bodies, swap_words, touching
 from rover_drake.tasks.expert_math import FINGERTIP_BELOW_TCP
 from rover_drake.tasks.pick_place import pick_and_place_action
 from rover_drake.tasks.regions import SEEN_REGION, UNSEEN_POSITION_REGION, sample_separated
@@ -67,10 +67,8 @@ class StackBowls(Task):
         bowl" (the words then name the large bowl to lift; a grounding label, not a task the expert can do)."""
         top, base = scene.object(scene.target["object"]), scene.object(scene.target["place"])
         a, b = f"{top.color} bowl", f"{base.color} bowl"
-        if a not in scene.instruction or b not in scene.instruction:
-            return None
-        text = scene.instruction.replace(a, "\0", 1).replace(b, a, 1).replace("\0", b)
-        return text, {"object": base.name, "place": top.name}
+        text = swap_words(scene.instruction, [(a, b), (b, a)])
+        return None if text is None else (text, {"object": base.name, "place": top.name})
 
     @staticmethod
     def nested(small_xyz, small_rpy, large_xyz, large_rpy) -> bool:

@@ -100,7 +100,7 @@ def test_an_interrupted_run_resumes_to_the_same_verifier(folders, config, tmp_pa
     assert not torch.equal(whole.state_dict()["loc.kp.weight"], start["loc.kp.weight"])
     assert not torch.equal(whole.state_dict()["head.net.0.weight"], start["head.net.0.weight"])
 
-    real_save, saves = tl._save_last, []
+    real_save, saves = tl.save_training_checkpoint, []
 
     def save_then_die(folder, model, optimizer, state):
         real_save(folder, model, optimizer, state)
@@ -108,7 +108,7 @@ def test_an_interrupted_run_resumes_to_the_same_verifier(folders, config, tmp_pa
         if (state["stage"], state["epoch"]) in (("locator", 1), ("head", 2)):
             raise KeyboardInterrupt  # killed after a checkpoint, once in each stage
 
-    monkeypatch.setattr(tl, "_save_last", save_then_die)
+    monkeypatch.setattr(tl, "save_training_checkpoint", save_then_die)
     with pytest.raises(KeyboardInterrupt):
         tl.train_locator(folders, tmp_path / "cut", tc, config, progress=False)
     with pytest.raises(FileExistsError, match="already holds a run"):
