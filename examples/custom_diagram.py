@@ -4,7 +4,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from rover_drake.policies import ScriptedNoisyPolicy
-from rover_drake.prm import PrmConfig, RoVerPrm
+from rover_drake.verifiers.prm import PrmConfig, RoVerPrm
 from rover_drake.station import build_station, get_plant, load_scenario
 from rover_drake.systems import ObservationSystem, PolicySystem, PrivilegedObservation, PrmSystem, RoVerSelector
 from rover_drake.systems.loop import connect_observation

@@ -13,8 +13,8 @@ import sys
 # name -> (module, one-line help)
 COMMANDS = {
     "collect": ("rover_drake.rollout.collect", "record scripted-expert demonstrations"),
-    "train-prm": ("rover_drake.prm.train", "train the RoVer process reward model"),
-    "train-locator": ("rover_drake.prm.train_locator", "train the locator verifier on episodes with object poses"),
+    "train-prm": ("rover_drake.verifiers.prm.train", "train the RoVer process reward model"),
+    "train-locator": ("rover_drake.verifiers.locator.train_locator", "train the locator verifier on episodes with object poses"),
     "train-policy": ("rover_drake.rollout.train_policy", "train the Diffusion Policy base on demonstrations"),
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),

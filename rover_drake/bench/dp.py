@@ -28,7 +28,7 @@ def bench_dp(policy_checkpoint: str | None = None, repeats: int = 20, threads: i
     import torch
 
     from rover_drake.policies.diffusion import DiffusionPolicy
-    from rover_drake.prm.precision import describe_cpu
+    from rover_drake.precision import describe_cpu
     from rover_drake.rollout.settings import dp_checkpoint
     from rover_drake.threads import default_threads
 

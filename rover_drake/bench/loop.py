@@ -11,7 +11,7 @@ renders, the diagram's glue.
 
 `--threads` defaults to `rover_drake.threads.default_threads()`, the cores actually free (CPU affinity minus the
 1-minute load average, at least 1). `--dtype` (default auto) is the PRM's scoring dtype: bf16 only where it is
-native (avx512_bf16/amx_bf16 CPUs, CUDA), else fp32 (rover_drake/prm/precision.py).
+native (avx512_bf16/amx_bf16 CPUs, CUDA), else fp32 (rover_drake/precision.py).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ whatever K, so it is measured at small K and extrapolated linearly beyond (flagg
 `feature_cache` beyond `--feature-cache-max`. A large fp32 matmul measured in the same run gives the machine's peak.
 
 dtype (`--dtype`, default auto): bf16 only where it is native (CPU flags avx512_bf16 or amx_bf16, or CUDA), fp32
-elsewhere (rover_drake/prm/precision.py): on an AVX2-only CPU bf16 matmuls are emulated and hundreds of times
+elsewhere (rover_drake/precision.py): on an AVX2-only CPU bf16 matmuls are emulated and hundreds of times
 slower. The JSON records the CPU capability, the native-bf16 flags found, the dtype chosen. When the chosen dtype is
 bf16, fp32 is measured beside it.
 
@@ -38,10 +38,10 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from rover_drake.prm.baselines import score_feature_cache, score_no_cache
-from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoVerPrm
-from rover_drake.prm.precision import DTYPE_CHOICES, describe_cpu, dtype_name, resolve_dtype
+from rover_drake.bench.baselines import score_feature_cache, score_no_cache
+from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
+from rover_drake.precision import DTYPE_CHOICES, describe_cpu, dtype_name, resolve_dtype
 from rover_drake.threads import available_cores, default_threads
 
 

@@ -7,7 +7,7 @@ At every `stride`-th tick of expert episodes (training seeds: the prior is then 
 base policy draws N proposals; m is their mean pose as scored (clipped to [-1, 1]), e the PRM's expert-pose
 estimate (`PerceptionCache.expert`, read after `condition` where the PRM takes the proposals). Per task,
 `fit_prior_weights` finds the share of e that best predicts the expert in each pose dimension, and so the
-weights of `ConsensusPrior` (`rover_drake/prm/consensus_prior.py`). `rover-drake prm-ranking --consensus-prior
+weights of `ConsensusPrior` (`rover_drake/verifiers/consensus_prior.py`). `rover-drake prm-ranking --consensus-prior
 FILE` and `rover-drake eval --consensus-prior FILE` rank under it. Why per dimension: at expert states the
 Diffusion Policy's mean is far closer than the PRM's estimate in x, y and the rotations, while in the yaw step of
 stack_bowls the two are about as good (`docs/results/expert_state_residual/`).
@@ -22,7 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
-from rover_drake.prm.consensus_prior import fit_prior_weights, write_prior_file
+from rover_drake.verifiers.consensus_prior import fit_prior_weights, write_prior_file
 from rover_drake.tts.rover import clip_pose
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rover_drake.checkpoints import weights_sha256
     from rover_drake.data import EpisodeDataset
-    from rover_drake.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
+    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
     from rover_drake.rollout.settings import LoopSettings, dp_checkpoint, make_policy, make_prm
 
     from .ranking_share import parse_source

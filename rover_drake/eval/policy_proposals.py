@@ -7,7 +7,7 @@
 At tick t of each episode the policy sees the recorded observation and its history (as in `prm-ranking`) and
 draws N proposals; their first actions, all carrying the voted gripper (Algorithm 1), are what RoVer would rank
 there, and the expert action recorded at t labels them. The PRM trains on them as policy-proposal tuples
-(`rover_drake/prm/policy_tuples.py`). Use demonstrations the policy did not train on, so that its errors are the
+(`rover_drake/verifiers/prm/policy_tuples.py`). Use demonstrations the policy did not train on, so that its errors are the
 ones it makes on new scenes.
 
 One `<episode>.npz` per episode, written atomically: an interrupted run resumes where it stopped. The noise of
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rover_drake.prm.dataset import PROPOSALS_META, proposals_file
+from rover_drake.verifiers.prm.dataset import PROPOSALS_META, proposals_file
 from rover_drake.tts.gripper import apply_gripper, gripper_vote
 
 from .action_analysis import first_actions, policy_observation

@@ -39,10 +39,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
-from rover_drake.prm.consensus_prior import prior_arg
+from rover_drake.verifiers.consensus_prior import prior_arg
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
-from .selectors import pose_distance, spearman
+from rover_drake.verifiers.reference import pose_distance
+from .ranking import spearman
 
 RULES = ("prm", "consensus")
 
@@ -217,7 +218,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dtype", default="auto", help="PRM scoring dtype: auto, fp32, bf16")
     p.add_argument("--consensus-prior", type=prior_arg, default=0.0, metavar="W|FILE",
                    help="rank by the PRM under a consensus prior of this weight, or of a prior file's weights per "
-                        "task and pose dimension (rover_drake/prm/consensus_prior.py)")
+                        "task and pose dimension (rover_drake/verifiers/consensus_prior.py)")
     p.add_argument("--reference-noise", type=float, nargs="*", default=[],
                    help="yardsticks estimate@S: the candidate nearest the expert plus N(0, S^2) pose noise")
     p.add_argument("--out", required=True)
@@ -227,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from rover_drake.data import EpisodeDataset
-    from rover_drake.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
+    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
     torch.set_num_threads(1)

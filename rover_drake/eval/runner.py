@@ -6,7 +6,7 @@ Methods (`METHODS`):
     rover_dg      RoVer, direction-guided expansion (Algorithm 1), N proposals + M cone expansions, PRM argmax.
     rover_random  RoVer with Gaussian expansion N(0, sigma^2 I6) at the same N, M, PRM argmax.
     oracle        the candidate nearest (6-D pose) to the scripted expert's action among the N proposals + M
-                  Gaussian expansions: an upper bound on what any verifier could buy (`eval/selectors.py`).
+                  Gaussian expansions: an upper bound on what any verifier could buy (`verifiers/reference.py`).
     consensus     the candidate nearest to the mean of the N proposals, same candidate set, no verifier.
 All but base run through the same PrmSystem -> RoVerSelector -> `rover_select` path; oracle and consensus are
 PRM-like score functions (selectors.py), so the candidates come from one code path.
@@ -32,7 +32,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from rover_drake.prm.consensus_prior import prior_arg
+from rover_drake.verifiers.consensus_prior import prior_arg
 
 METHODS = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 PRM_METHODS = ("rover_dg", "rover_random")  # the ones that score with the PRM (and get ranking statistics)
@@ -102,10 +102,10 @@ class EvalConfig:
     prm_score: str | None = None  # what the PRM ranks by: None as trained, "head" the reward head alone
     consensus_prior: float | str = 0.0  # rover_* rank by the PRM under this consensus prior: a weight or a
     # prior file (LoopSettings)
-    dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/prm/precision.py)
+    dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/precision.py)
 
     def __post_init__(self) -> None:
-        from rover_drake.prm.precision import check_dtype_name
+        from rover_drake.precision import check_dtype_name
         from rover_drake.rollout.settings import POLICIES, default_policy_kind
 
         check_dtype_name(self.dtype)
@@ -132,11 +132,11 @@ class EvalConfig:
             raise ValueError(f"unknown policy {self.policy!r}; expected one of {POLICIES}")
         if self.policy != "dp":  # no U-Net to run: recorded as the folders written before the key
             object.__setattr__(self, "dp_time_major", False)
-        from rover_drake.prm.configuration_prm import check_score_form
+        from rover_drake.verifiers.prm.configuration_prm import check_score_form
         from rover_drake.tts import TtsConfig
 
         check_score_form(self.prm_score)
-        from rover_drake.prm.consensus_prior import check_prior_spec
+        from rover_drake.verifiers.consensus_prior import check_prior_spec
 
         object.__setattr__(self, "consensus_prior", check_prior_spec(self.consensus_prior))
         TtsConfig(chunk_score_steps=self.chunk_score_steps)  # its checks, before any worker starts
@@ -212,7 +212,7 @@ def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
     rover_random. The hash keeps a results folder from mixing rows of two PRMs that share a path (a shipped
     checkpoint replaced between runs)."""
     from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, weights_sha256
-    from rover_drake.prm.checkpoint import find_prm_checkpoint
+    from rover_drake.verifiers.prm.checkpoint import find_prm_checkpoint
 
     folder = Path(config.prm) if config.prm else find_prm_checkpoint()
     sigma_base, note, sha = 0.1, "an untrained PRM (no checkpoint)", None
@@ -257,10 +257,10 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
     """(the PRM or PRM-like scorer of a method, a note saying which)."""
-    from rover_drake.eval.selectors import ConsensusScorer, OracleScorer
+    from rover_drake.verifiers.reference import ConsensusScorer, OracleScorer
 
     if method in PRM_METHODS:
-        from rover_drake.prm.checkpoint import checkpoint_kind
+        from rover_drake.verifiers.prm.checkpoint import checkpoint_kind
 
         bound = task if (cfg.prm and checkpoint_kind(cfg.prm) == "locator") \
             or isinstance(cfg.consensus_prior, str) else None
@@ -278,7 +278,7 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
     import torch
 
     torch.set_num_threads(1)  # one job per core
-    from rover_drake.eval.selectors import RankingRecorder
+    from rover_drake.eval.ranking import RankingRecorder
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import make_loop
     from rover_drake.rollout.video import CameraRecorder, write_video
@@ -469,7 +469,7 @@ def write_videos(config: EvalConfig, rows: list[dict], out: Path, sigma: float, 
 
 
 def add_arguments(p) -> None:
-    from rover_drake.prm.configuration_prm import REWARD_FORMS
+    from rover_drake.verifiers.prm.configuration_prm import REWARD_FORMS
 
     p.add_argument("--tasks", nargs="+", default=None,
                    help="task or task/condition names (default: all seven task-conditions)")

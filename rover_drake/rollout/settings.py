@@ -35,7 +35,7 @@ class LoopSettings:
         expansion_sigma: the test-time expansion scale; None takes the PRM checkpoint's training `sigma_base` (the
             paper uses the same number for both).
         prm: a verifier checkpoint folder: a PRM's, or a locator verifier's (config.json kind "locator",
-            `prm/modeling_locator.py`, bound to `task`); None: the shipped PRM (or an untrained one, said so in
+            `verifiers/locator/modeling_locator.py`, bound to `task`); None: the shipped PRM (or an untrained one, said so in
             the notes).
         reselect_every_step: re-select inside a chosen chunk at every tick.
         chunk_score_steps: judge a chunked proposal's candidates by the mean PRM reward over this many of its
@@ -47,11 +47,11 @@ class LoopSettings:
         prm_score: what the PRM ranks by (`RoVerPrm.set_score_form`): None as trained, "head" the reward head
             alone (drops an "estimate" model's distance to its expert-pose regression).
         consensus_prior: rank by the PRM's reward under a consensus prior of this weight
-            (`rover_drake.prm.consensus_prior.ConsensusPrior`: minus weight x |pose - mean of the proposals|^2 /
+            (`rover_drake.verifiers.consensus_prior.ConsensusPrior`: minus weight x |pose - mean of the proposals|^2 /
             (2 tau^2)); 0 ranks by the PRM alone; the path of a prior file (`rover-drake fit-consensus-prior`)
             gives this task's weight per pose dimension.
         prm_dtype: the PRM's scoring dtype: "auto" (bf16 only where native: AVX512-BF16/AMX CPUs or CUDA; fp32
-            elsewhere; see rover_drake/prm/precision.py), "fp32" (exact) or "bf16".
+            elsewhere; see rover_drake/precision.py), "fp32" (exact) or "bf16".
     """
 
     task: str = "pick_place"
@@ -78,7 +78,7 @@ class LoopSettings:
     consensus_prior: float | str = 0.0
 
     def __post_init__(self) -> None:
-        from rover_drake.prm.precision import check_dtype_name
+        from rover_drake.precision import check_dtype_name
         from rover_drake.tasks import get_task
 
         check_dtype_name(self.prm_dtype)
@@ -97,7 +97,7 @@ class LoopSettings:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
-        from rover_drake.prm.consensus_prior import check_prior_spec
+        from rover_drake.verifiers.consensus_prior import check_prior_spec
 
         object.__setattr__(self, "consensus_prior", check_prior_spec(self.consensus_prior))
 
@@ -164,12 +164,12 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
 
 def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
     """The PRM the settings name (a checkpoint folder, else the shipped default), and a sentence saying which."""
-    from rover_drake.prm.checkpoint import checkpoint_kind, default_prm
-    from rover_drake.prm.consensus_prior import prior_is_on
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, default_prm
+    from rover_drake.verifiers.consensus_prior import prior_is_on
+    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
 
     if settings.prm and checkpoint_kind(settings.prm) == "locator":
-        from rover_drake.prm.modeling_locator import LocatorVerifier
+        from rover_drake.verifiers.locator.modeling_locator import LocatorVerifier
 
         if settings.prm_score is not None or prior_is_on(settings.consensus_prior):
             raise ValueError("a locator verifier has its own rule (config.json: gain, agree_cos); prm_score and "
@@ -184,7 +184,7 @@ def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, st
     prm.set_dtype(settings.prm_dtype)
     prm.set_score_form(settings.prm_score)
     if prior_is_on(settings.consensus_prior):
-        from rover_drake.prm.consensus_prior import ConsensusPrior, resolve_prior
+        from rover_drake.verifiers.consensus_prior import ConsensusPrior, resolve_prior
 
         prm = ConsensusPrior(prm, resolve_prior(settings.consensus_prior, settings.task))
         what += (f", under the consensus prior of {settings.consensus_prior} ({settings.task})"

@@ -9,8 +9,8 @@ from pathlib import Path
 
 def build_default_loop(task: str = "pick_place", seed: int = 0):
     """The default RoVer loop for `task`, with a tiny untrained PRM (the structure does not depend on weights)."""
-    from rover_drake.prm.configuration_prm import PrmConfig
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 

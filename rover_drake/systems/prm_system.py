@@ -28,7 +28,7 @@ class PrmSystem(LeafSystem):
     def __init__(self, prm: Any, control_period: float = 0.1, dtype: Any = None) -> None:
         """`dtype`: the PRM's scoring dtype ("auto", "fp32", "bf16"; set on the PRM with `set_dtype`, so the
         selector's `score` calls use it too). None keeps the PRM's own setting, which for `RoVerPrm` defaults to
-        "auto": bf16 only where it is native (AVX512-BF16/AMX CPUs, CUDA), else fp32 (rover_drake/prm/precision.py).
+        "auto": bf16 only where it is native (AVX512-BF16/AMX CPUs, CUDA), else fp32 (rover_drake/precision.py).
         """
         super().__init__()
         for name in ("pre_encode", "score"):

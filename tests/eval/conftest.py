@@ -6,8 +6,8 @@ def tiny_prm_dir(tmp_path_factory):
     """A tiny untrained PRM checkpoint folder (the eval jobs load PRMs by folder)."""
     import torch
 
-    from rover_drake.prm.configuration_prm import PrmConfig
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
 
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("prm") / "tiny_prm"

@@ -79,7 +79,7 @@ def test_a_prm_replaced_under_the_same_path_is_refused_for_prm_methods_only(tmp_
 
     import torch
 
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
 
     prm = tmp_path / "prm"
     shutil.copytree(tiny_prm_dir, prm)
@@ -218,7 +218,7 @@ def test_the_diffusion_policy_is_named_by_its_weights_not_its_path(tmp_path):
 
 def test_the_consensus_prior_reaches_the_prm_methods_only(tiny_prm_dir, tmp_path):
     from rover_drake.eval.runner import _scorer, loop_settings
-    from rover_drake.prm.consensus_prior import ConsensusPrior
+    from rover_drake.verifiers.consensus_prior import ConsensusPrior
 
     cfg = config_from_args(build_parser().parse_args(["eval", "--policy", "scripted", "--consensus-prior", "1.5",
                                                       "--prm", str(tiny_prm_dir), "--out", "x"]))

@@ -8,7 +8,7 @@ import pytest
 
 from rover_drake.eval.action_analysis import RecordedExpertNoise
 from rover_drake.eval.fit_prior import collect_ticks, fit_from_ticks
-from rover_drake.prm.dataset import synthetic_expert, synthetic_steps
+from rover_drake.verifiers.prm.dataset import synthetic_expert, synthetic_steps
 
 
 def _episodes(tmp_path, image_size=32):
@@ -70,9 +70,9 @@ def test_the_cli_fits_a_prm_and_ranking_runs_under_its_file(tmp_path):
 
     from rover_drake.checkpoints import weights_sha256
     from rover_drake.eval import fit_prior, ranking_share
-    from rover_drake.prm.configuration_prm import PrmConfig
-    from rover_drake.prm.consensus_prior import ConsensusPrior
-    from rover_drake.prm.modeling_prm import RoVerPrm
+    from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+    from rover_drake.verifiers.consensus_prior import ConsensusPrior
+    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
     from rover_drake.rollout.settings import LoopSettings, make_prm
 
     torch.manual_seed(0)

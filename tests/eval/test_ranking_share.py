@@ -6,8 +6,8 @@ import pytest
 
 from rover_drake.eval.action_analysis import RecordedExpertNoise
 from rover_drake.eval.ranking_share import ShareTally, measure, parse_source, pick_consensus
-from rover_drake.eval.selectors import pose_distance
-from rover_drake.prm.dataset import synthetic_expert, synthetic_steps
+from rover_drake.verifiers.reference import pose_distance
+from rover_drake.verifiers.prm.dataset import synthetic_expert, synthetic_steps
 
 
 def _pose(*xyz):

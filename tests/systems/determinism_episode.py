@@ -12,7 +12,7 @@ def episode_actions(policy_kind: str, seed: int = 5, ticks: int = 6) -> np.ndarr
     import torch
 
     torch.set_num_threads(1)
-    from rover_drake.prm import PrmConfig, RoVerPrm
+    from rover_drake.verifiers.prm import PrmConfig, RoVerPrm
     from rover_drake.rollout import run_episode
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from rover_drake.policies import ScriptedNoisyPolicy
-from rover_drake.prm.configuration_prm import PrmConfig
-from rover_drake.prm.modeling_prm import RoVerPrm
+from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
 from rover_drake.rollout import run_episode
 from rover_drake.systems.loop import build_loop
 from rover_drake.tasks import get_task
@@ -110,7 +110,7 @@ def test_write_diagram(tmp_path):
 
 def test_default_prm_uses_a_shipped_checkpoint_when_there_is_one(tmp_path, monkeypatch):
     from rover_drake.paths import models_dir
-    from rover_drake.prm.checkpoint import default_prm, find_prm_checkpoint
+    from rover_drake.verifiers.prm.checkpoint import default_prm, find_prm_checkpoint
 
     (tmp_path / "package.xml").write_text((models_dir() / "package.xml").read_text())
     monkeypatch.setenv("ROVER_DRAKE_MODELS", str(tmp_path))

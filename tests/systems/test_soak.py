@@ -2,7 +2,7 @@
 
 import torch
 
-from rover_drake.prm import PrmConfig, RoVerPrm
+from rover_drake.verifiers.prm import PrmConfig, RoVerPrm
 from rover_drake.rollout.soak import soak
 
 
