@@ -88,7 +88,7 @@ def funnel_xy(p, goal_xy, z_goal: float, dist: float, rise_first: bool = True) -
 
     With `rise_first` (how the experts execute), a tcp low (3 cm below the funnel) and far (2 cm or more) rises in
     place first, so it does not sweep across the table. False heads for the goal while rising: as a label at states
-    a policy reached it says where to go, where the rise-first action says only "up" (docs/results/dp_dagger/).
+    a policy reached it says where to go, where the rise-first action says only "up".
     """
     if rise_first and p[2] <= z_goal - 0.03 and dist >= 0.02:
         return np.asarray(p[:2], dtype=float)

@@ -58,18 +58,16 @@ class DiffusionConfig(JsonConfig):
     text_max_len: int = 64  # byte encoder: byte tokens (BOS + bytes + EOS)
     text_kernel_size: int = 5  # byte encoder: a 1-D conv over byte embeddings before the mean pool
     image_film: bool = False  # FiLM every encoder stage on the instruction (RT-1's early fusion), so the keypoints
-    # can follow the named object; with the instruction only in the U-Net's conditioning, run 7 acted on the wrong
-    # block or button. Zero-initialized: a new FiLM starts as the identity over warm-started encoders
+    # can follow the named object: with the instruction only in the U-Net's conditioning, the policy can act on the
+    # wrong block or button. Zero-initialized: a new FiLM starts as the identity over warm-started encoders
     grounding_weight: float = 0.0  # > 0 adds an auxiliary loss (ours): a linear head on the current overhead
     # feature predicts the table xy of the named object and its place (from the demonstrations' scene) at each
     # episode's first tick, the one tick where only the words tell which object: later, the arm's motion toward
-    # it tells too (run 9, trained on every tick, located them to 2 cm overall but 10 cm at the first tick).
+    # it tells too, so a head trained on every tick learns the motion, not the words.
     # Only FiLM lets that feature depend on the words. 0: no head
     grounding_counterfactual: bool = False  # also train the grounding head on each first frame under the
     # instruction rewritten to name the other object (`Task.counterfactual`; pick_place only), its target that
-    # object's xy: the same pixels, so only the words can move the estimate. On 800 first frames the shipped
-    # DP's encoder, trained on grounding alone for 1200 steps, put the estimate nearer the wrong block in 11 of 200
-    # validation scenes with these pairs, 24 without, 45 before (docs/results/dp_failures/)
+    # object's xy: the same pixels, so only the words can move the estimate.
     # --- 1-D conditional U-Net ---
     down_dims: tuple[int, ...] = (64, 128, 256)  # channels per level (paper 256, 512, 1024); horizon / 2^(L-1) >= 1
     kernel_size: int = 5  # temporal conv kernel (Chi et al.)

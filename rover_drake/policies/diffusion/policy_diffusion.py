@@ -36,9 +36,7 @@ class DiffusionPolicy:
 
     `time_major` (default True) runs the U-Net at inference in its time-major form (`time_major.py`), 1.5-1.8x
     faster at N = 8 on one CPU core, its actions within about 1e-6 of PyTorch's layers (`time_major=False`). Such
-    differences change an episode's outcome only at chaotic moments (a release, a grasp): on the 350 evaluation
-    scenes 15 outcomes differed between the forms, and with the same 5e-5 noise added to the actions all 15 gave
-    the same outcome under both (docs/results/eval_dp_base_time_major/).
+    differences can change an episode's outcome only at chaotic moments (a release, a grasp).
     """
 
     frame = "world"

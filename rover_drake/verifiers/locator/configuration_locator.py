@@ -36,7 +36,7 @@ class LocatorConfig(JsonConfig):
     principal_point: list[float] = field(default_factory=list)  # (column, row) pixels
     # --- the head: the expert's 6-D action from the state and the two points' offsets ---
     head_width: int = 256
-    # --- the test-time rule (`tts/steering.py`); chosen on val seeds 51 400-51 419 (docs/results/verifier_locator) ---
+    # --- the test-time rule (`steering.py`); tune it on validation seeds ---
     gain: float = 1.0
     agree_cos: float | None = 0.7
     min_move: float = 0.2

@@ -1,18 +1,17 @@
 """The locator verifier: where the named object is and where it goes, from the raw overhead frame, and the expert's
 action from there; with the PRM interface (`pre_encode` / `condition` / `score`) that RoVer's systems call.
 
-The shipped DP's errors at new positions are horizontal, and a PRM that sees through the DP's encoders errs with
-it (docs/results/closed_loop_17c_val/). This verifier has its own eyes, built to extrapolate in position: a small
+A base policy's errors at new positions are mostly horizontal, and a PRM that sees through the policy's encoders
+errs with it. This verifier has its own eyes, built to extrapolate in position: a small
 conv net over the frame's table crop, FiLM-conditioned on the instruction, puts out two spatial-softmax keypoints
 (the object to grasp and its place; push_button's button is its own place), whose pixels become table x, y
 through the camera's known pose (a ray meets the table plane), so a point outside the training region maps as
 exactly as one inside. An MLP head maps the tool's state and the points' offsets (never absolute x, y) to the
 expert's 6-D action `e`. At run time it reads the frame, the state and the words; it ranks candidates by their
-distance to the proposals' mean steered toward e in x, y (`tts/steering.py`).
+distance to the proposals' mean steered toward e in x, y (`steering.py`).
 
 Trained by `rover-drake train-locator` (`train_locator.py`: the locator on where the named things are at each tick,
-privileged, the head on the expert's labels; training seeds only); the shipped one by the prototype
-docs/results/verifier_locator/locator.py, whose recipe that command follows. Shapes: B frames; image [B, 3, S, S]
+privileged, the head on the expert's labels; training seeds only). Shapes: B frames; image [B, 3, S, S]
 float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8]; points [B, 2, 2] table x, y.
 """
 

@@ -12,9 +12,8 @@
 Both stages: AdamW, a one-cycle learning rate, one checkpoint per epoch in `OUT/last/` (the verifier, its
 optimizer, trainer_state.json), written atomically, so that `--resume` continues after the last finished epoch and
 draws what an uninterrupted run would have. `OUT/final/` is the finished verifier (a `LocatorVerifier` folder,
-what `--prm` takes); `OUT/metrics.jsonl` has one line per epoch; `OUT/val_by_task.json` the held-out episodes'
-metrics per task. Episodes are split whole; every choice of the shipped recipe was made on training and
-validation seeds (docs/results/verifier_locator/).
+what `--verifier` takes); `OUT/metrics.jsonl` has one line per epoch; `OUT/val_by_task.json` the held-out episodes'
+metrics per task. Episodes are split whole.
 """
 
 from __future__ import annotations

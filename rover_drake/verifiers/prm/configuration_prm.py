@@ -86,8 +86,8 @@ class PrmConfig(JsonConfig):
     reward_form: str = "head"
     # ours: one more prefix token, a summary of the base policy's N proposals at this tick (their pose mean and
     # spread, `proposal_summary`), and the expert head then estimates a correction to their mean. Where the
-    # proposals' mean locates the expert better than this PRM's perception does (a DP at its training states,
-    # docs/results/prm_run17c/consensus_prior/), the verifier starts from it and learns where it is wrong.
+    # proposals' mean locates the expert better than this PRM's perception does (a policy at its training states),
+    # the verifier starts from it and learns where it is wrong.
     # Scoring needs the tick's proposals: `RoVerPrm.condition(cache, proposals)`; training only ticks that have them.
     proposal_context: bool = False
     lr: float = 3e-4
