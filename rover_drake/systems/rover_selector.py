@@ -10,11 +10,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from rover_drake.interfaces import ACTION_DIM, POSE_DIM, STATE_DIM
+from rover_drake.interfaces import ACTION_DIM, STATE_DIM
 from rover_drake.station.lifetime import weak_callback
 from rover_drake.systems.clock import check_control_period, tick_index
 from rover_drake.systems.seeding import SELECTOR_STREAM, check_seed, tick_rng
-from rover_drake.systems.values import COUNTER_KEYS, Diagnostics, PrmHandle, Proposals
+from rover_drake.systems.values import COUNTER_KEYS, Diagnostics, HandleScorer, PrmHandle, Proposals
 from rover_drake.tts import FALLBACK_HOLD, FALLBACK_NONE, TtsConfig, rover_select
 from rover_drake.tts.frames import local_to_world, state_rotation
 from rover_drake.tts.rover import TtsResult, clip_pose, hold_action
@@ -205,7 +205,9 @@ class RoVerSelector(LeafSystem):
             first = local_to_world(first, state_rotation(arm))
             later = local_to_world(later, state_rotation(arm))
         hold = hold_action(arm)
-        scorer = _Scorer(self._prm, context)
+        # pulls the `prm` input only when a score is needed (Best-of-1 without expansion never encodes); a PRM's
+        # refusal becomes non-finite scores, a fallback counted in prm_refused
+        scorer = HandleScorer(pull=_prm_pull(self._prm, context), tolerate_refusal=True)
         seed = int(context.get_numeric_parameter(self._seed).GetAtIndex(0))
         res = rover_select(first, scorer, self._cfg, tick_rng(seed, k, SELECTOR_STREAM), hold=hold,
                            later=None if self._reselect else later, condition=scorer.condition)
@@ -252,40 +254,19 @@ def _continue_chunk(prev: _Held, k: int, arm: np.ndarray) -> _Held:
                  diagnostics=diag, counts=counts)
 
 
-class _Scorer:
-    """The score function `rover_select` calls for one tick: pulls the `prm` input on first use (Best-of-1
-    without expansion never encodes) and turns a PRM's refusal (FloatingPointError) into non-finite scores, so
-    that the selection falls back and counts it instead of stopping the robot mid-episode. A PRM with proposal
-    context gets the tick's proposals (`condition`) in its handle, a copy of the input's cached one."""
+def _prm_pull(port, context):
+    """Pulls the `prm` input (its render and pre_encode run then), refusing an unconnected one clearly."""
 
-    def __init__(self, port, context) -> None:
-        self._port, self._context = port, context
-        self.handle: PrmHandle | None = None
-        self._proposals: np.ndarray | None = None
-        self.eval_s = 0.0  # seconds spent pulling the input (its render and pre_encode), kept out of "score"
-        self.refused = 0
+    def pull() -> PrmHandle:
+        if not port.HasValue(context):  # HasValue already evaluates a connected port: eval_s times both
+            raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
+                             "use N = 1, M = 0 (the base policy alone)")
+        return port.Eval(context)
 
-    def condition(self, proposals: np.ndarray) -> None:
-        self._proposals = proposals  # read when the input is first pulled
-
-    def __call__(self, cands: np.ndarray):
-        try:
-            if self.handle is None:
-                t = time.perf_counter()  # HasValue already evaluates a connected port: time both
-                if not self._port.HasValue(self._context):
-                    raise ValueError("RoVerSelector: the `prm` input is not connected; connect a PrmSystem or "
-                                     "use N = 1, M = 0 (the base policy alone)")
-                self.handle = self._port.Eval(self._context)
-                if self._proposals is not None:
-                    self.handle = self.handle.conditioned(self._proposals)
-                self.eval_s = time.perf_counter() - t
-            return self.handle.score(cands)
-        except FloatingPointError:  # from pre_encode (pulling the input) or from score
-            self.refused += 1
-            return np.full(len(cands), np.nan), np.full((len(cands), POSE_DIM), np.nan)
+    return pull
 
 
-def _timings_ms(props: Proposals, scorer: _Scorer, res: TtsResult) -> dict:
+def _timings_ms(props: Proposals, scorer: HandleScorer, res: TtsResult) -> dict:
     """Milliseconds per stage of one selection tick (the caller adds "total")."""
     h = scorer.handle.timings if scorer.handle is not None else {}
     return {

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -47,17 +48,50 @@ class PrmHandle:
 
 
 class HandleScorer:
-    """`rover_select`'s score function over one PrmHandle, conditioned on the tick's proposals when rover_select
-    passes them (`condition=scorer.condition`)."""
+    """`rover_select`'s score function over one tick's PrmHandle, conditioned on the tick's proposals when
+    rover_select passes them (`condition=scorer.condition`).
 
-    def __init__(self, handle: PrmHandle) -> None:
-        self.handle = handle
+    The handle is given, or pulled by `pull()` at the first score call (a Best-of-1 tick without expansion then
+    never encodes); the seconds spent pulling and conditioning it are `eval_s`. With `tolerate_refusal` a PRM's
+    refusal (FloatingPointError, from pulling or from scoring) becomes non-finite scores, counted in `refused`, so
+    that the selection falls back instead of stopping the robot mid-episode; without it the error propagates.
+    `handle` is the handle scored with (a conditioned copy, the given or pulled one kept), once the first call made
+    it.
+    """
+
+    def __init__(self, handle: PrmHandle | None = None, *, pull: Callable[[], PrmHandle] | None = None,
+                 tolerate_refusal: bool = False) -> None:
+        if (handle is None) == (pull is None):
+            raise ValueError("HandleScorer needs either a PrmHandle or a pull function, not both or neither")
+        self._base, self._pull = handle, pull
+        self._proposals: np.ndarray | None = None
+        self._tolerate = bool(tolerate_refusal)
+        self.handle: PrmHandle | None = None
+        self.eval_s = 0.0  # seconds pulling the handle (a pull's render and pre_encode) and conditioning it
+        self.refused = 0
 
     def condition(self, proposals: np.ndarray) -> None:
-        self.handle = self.handle.conditioned(proposals)
+        """Scores from now on against the handle conditioned on `proposals` [N, 7] (rover_select calls it once,
+        before its first score call)."""
+        self._proposals = proposals
+        self.handle = None
 
     def __call__(self, actions: np.ndarray):
-        return self.handle.score(actions)
+        try:
+            if self.handle is None:
+                t = time.perf_counter()
+                if self._base is None:
+                    self._base = self._pull()
+                self.handle = self._base
+                if self._proposals is not None:
+                    self.handle = self._base.conditioned(self._proposals)
+                self.eval_s = time.perf_counter() - t
+            return self.handle.score(actions)
+        except FloatingPointError:
+            if not self._tolerate:
+                raise
+            self.refused += 1
+            return np.full(len(actions), np.nan), np.full((len(actions), POSE_DIM), np.nan)
 
 
 # Cumulative per-episode counters in Diagnostics.counters. Fallbacks that picked the action: best_finite,
