@@ -39,11 +39,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
+from rover_drake.stats import spearman
 from rover_drake.verifiers.consensus_prior import prior_arg
+from rover_drake.verifiers.reference import pose_distance
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
-from rover_drake.verifiers.reference import pose_distance
-from .ranking import spearman
 
 RULES = ("prm", "consensus")
 

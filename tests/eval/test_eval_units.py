@@ -8,7 +8,7 @@ import pytest
 
 from rover_drake.eval.report import SUMMARY_KEYS, markdown_tables, summarize, wilson_interval, write_report
 from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, video_seed_candidates
-from rover_drake.eval.ranking import rankdata, spearman
+from rover_drake.stats import rankdata, spearman
 from rover_drake.verifiers.reference import ConsensusScorer, OracleScorer, pose_distance
 from rover_drake.tasks import task_conditions
 from rover_drake.tts import TtsConfig, rover_select

@@ -5,8 +5,9 @@ import math
 import pytest
 import torch
 
+from rover_drake.stats import spearman
 from rover_drake.verifiers.prm.losses import bradley_terry_loss, direction_loss
-from rover_drake.verifiers.prm.metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy, spearman
+from rover_drake.verifiers.prm.metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
 from rover_drake.verifiers.prm.sampling import (adaptive_sigma, direction_targets, rmse_to_expert, sample_anchor_tuples,
                                       sample_distance_sweep)
 
