@@ -22,8 +22,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
-from rover_drake.verifiers.consensus_prior import fit_prior_weights, write_prior_file
 from rover_drake.tts.rover import clip_pose
+from rover_drake.verifiers.consensus_prior import fit_prior_weights, write_prior_file
+from rover_drake.verifiers.reference import proposal_mean
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
 
@@ -55,7 +56,7 @@ def collect_ticks(prm: Any, source: Any, episodes: Sequence[Any], n: int = 8, st
         cache = prm.pre_encode(policy_observation(arrays, t, ep.instruction, 1))
         r = rows.setdefault(str(ep.meta.get("task", "?")), {"estimate": [], "mean": [], "expert": []})
         r["estimate"].append(estimate_of(prm, cache, props))
-        r["mean"].append(props[:, :POSE_DIM].mean(axis=0))
+        r["mean"].append(proposal_mean(props))
         r["expert"].append(np.clip(obs["expert_action"][:POSE_DIM], -1.0, 1.0))
     if not rows:
         raise ValueError("no ticks to fit on: the episode folders hold no episodes")

@@ -41,7 +41,7 @@ import numpy as np
 from rover_drake.interfaces import POSE_DIM
 from rover_drake.stats import spearman
 from rover_drake.verifiers.consensus_prior import prior_arg
-from rover_drake.verifiers.reference import pose_distance
+from rover_drake.verifiers.reference import pose_distance, proposal_mean
 
 from .action_analysis import RecordedExpertNoise, first_actions, policy_observation, recorded_ticks
 
@@ -51,7 +51,7 @@ RULES = ("prm", "consensus")
 def pick_consensus(candidates: np.ndarray, num_proposals: int) -> int:
     """The candidate nearest (6-D pose) to the mean of the first `num_proposals` rows, the proposals."""
     c = np.asarray(candidates, dtype=np.float64)
-    return int(np.argmin(pose_distance(c, c[:num_proposals].mean(axis=0))))
+    return int(np.argmin(pose_distance(c, proposal_mean(c[:num_proposals]))))
 
 
 def reference_rule(noise: float) -> str:

@@ -17,6 +17,7 @@ from rover_drake.tts.selection import (
 __all__ = [
     "ACTION_DIM", "POSE_DIM", "MODES", "TtsConfig", "cone_sample", "gaussian_sample", "expand_proposals",
     "split_budget", "local_to_world", "world_to_local", "state_rotation", "gripper_vote",
-    "apply_gripper", "rover_select", "CandidatePool", "clip_pose", "TtsResult", "hold_action", "select_best", "FALLBACK_NONE",
+    "apply_gripper", "rover_select", "CandidatePool", "clip_pose", "TtsResult", "hold_action", "select_best",
+    "FALLBACK_NONE",
     "FALLBACK_BEST_FINITE", "FALLBACK_FIRST_PROPOSAL", "FALLBACK_HOLD",
 ]

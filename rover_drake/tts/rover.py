@@ -168,5 +168,5 @@ def _refine(pool: CandidatePool, score_fn: ScoreFn, config: TtsConfig, rng: np.r
         pool.add(new, np.full(M, pool.parents[chosen]))
         pool.timings["expand"] += time.perf_counter() - t
         pool.score(score_fn)
-        chosen, _ = select_best(pool.rewards)  # the main call had a finite reward, so this is an argmax over finite ones
+        chosen, _ = select_best(pool.rewards)  # the main call had a finite reward: an argmax over finite ones
     return chosen

@@ -34,6 +34,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rover_drake.interfaces import POSE_DIM
+from rover_drake.verifiers.reference import proposal_mean
 
 
 PRIOR_FILE_KIND = "rover-drake consensus prior"
@@ -170,7 +171,7 @@ class ConsensusPrior:
         if p.ndim != 2 or p.shape[0] < 1 or p.shape[1] < POSE_DIM or not np.all(np.isfinite(p[:, :POSE_DIM])):
             raise ValueError(f"proposals must be a finite [N >= 1, 7] array, got shape {p.shape}")
         cond = getattr(self.prm, "condition", None)
-        return (cond(inner, proposals) if cond is not None else inner), p[:, :POSE_DIM].mean(axis=0)
+        return (cond(inner, proposals) if cond is not None else inner), proposal_mean(p)
 
     def score(self, cache: tuple[Any, Any], actions: Any) -> tuple[np.ndarray, Any]:
         inner, mean = cache

@@ -32,6 +32,11 @@ def expert_action(task, obs: dict) -> np.ndarray:
     return np.asarray(task.expert_action(priv["scene"], obs), dtype=np.float64).reshape(-1)
 
 
+def proposal_mean(proposals: np.ndarray) -> np.ndarray:
+    """The mean pose [6] of a tick's proposals [N, 7] (the consensus of the policy's samples)."""
+    return np.asarray(proposals, dtype=np.float64)[:, :POSE_DIM].mean(axis=0)
+
+
 def pose_distance(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Euclidean distance in the 6-D pose between candidates [K, 7] and one target action (its pose clipped to
     [-1, 1], the range candidates live in)."""
@@ -71,5 +76,5 @@ class ConsensusScorer:
 
     def score(self, cache, actions: np.ndarray):
         actions = np.asarray(actions, dtype=np.float64)
-        mean = actions[: self.num_proposals].mean(axis=0)
+        mean = proposal_mean(actions[: self.num_proposals])
         return -pose_distance(actions, mean), np.zeros((len(actions), POSE_DIM))

@@ -31,6 +31,7 @@ from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, atomic_folder, lo
 from rover_drake.interfaces import OBS_INSTRUCTION, OBS_STATE, POSE_DIM, STATE_DIM
 from rover_drake.verifiers.locator.configuration_locator import LocatorConfig
 from rover_drake.verifiers.locator.steering import steered_target, target_scores
+from rover_drake.verifiers.reference import proposal_mean
 
 POINTS = ("object", "place")  # the keypoints, in order
 
@@ -230,9 +231,9 @@ class LocatorScorer:
 
     def condition(self, cache: LocatorCache, proposals: np.ndarray) -> LocatorCache:
         """The cache with this tick's target, from its proposals [N, 7] (a new cache; the given one is kept)."""
-        m = np.asarray(proposals, dtype=np.float64)[:, :POSE_DIM].mean(0)
         c = self.config
-        return cache._replace(target=steered_target(m, cache.estimate, c.gain, c.agree_cos, c.min_move)[0])
+        target = steered_target(proposal_mean(proposals), cache.estimate, c.gain, c.agree_cos, c.min_move)[0]
+        return cache._replace(target=target)
 
     def score(self, cache: LocatorCache, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(cache, LocatorCache) or cache.target is None:
