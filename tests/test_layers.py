@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rover_drake"
 
 # Rooms by floor, bottom first: a room may import rooms on lower floors only. A new room must be placed here.
 FLOORS = (
-    ("interfaces", "paths", "threads", "precision", "checkpoints", "layers"),  # shared vocabulary and helpers
+    ("interfaces", "paths", "threads", "precision", "checkpoints", "layers", "stats"),  # shared vocabulary and helpers
     ("tts", "station", "data"),  # pure math; the Drake station; the episode format
     ("tasks",),
     ("policies",),

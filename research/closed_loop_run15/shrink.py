@@ -10,7 +10,7 @@ import torch
 torch.set_num_threads(1)
 from rover_drake.rollout.settings import LoopSettings, make_loop, make_policy, make_prm
 from rover_drake.rollout.episode import run_episode
-from rover_drake.verifiers.reference import expert_action, spearman
+from rover_drake.stats import spearman
 from rover_drake.tasks import get_task
 
 task_name = sys.argv[1]; seeds = [int(s) for s in sys.argv[2].split(",")]; out = sys.argv[3]
