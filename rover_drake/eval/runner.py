@@ -9,7 +9,7 @@ Methods (`METHODS`):
                   Gaussian expansions: an upper bound on what any verifier could buy (`verifiers/reference.py`).
     consensus     the candidate nearest to the mean of the N proposals, same candidate set, no verifier.
 All but base run through the same PrmSystem -> RoVerSelector -> `rover_select` path; oracle and consensus are
-PRM-like score functions (selectors.py), so the candidates come from one code path.
+verifiers too (`verifiers/reference.py`, built by `load_verifier`), so the candidates come from one code path.
 
 Compute sweep: `K` (candidates per tick) sets N = K // 4 proposals and M = K - N expansions (N:M = 1:3, so K = 32
 is the default N = 8, M = 24); K must be a multiple of 4. Without K, (N, M) is used as given. `base` does not
@@ -42,6 +42,17 @@ GROWABLE = ("tasks", "methods", "K", "N", "M", "episodes")
 # fp32, as trained, candidates by their first action, the DP's U-Net in PyTorch's conv layers
 DEFAULTS_OF_NEWER_KEYS = {"dtype": "fp32", "chunk_score_steps": 1, "prm_score": None, "dp_time_major": False,
                           "consensus_prior": 0.0}
+# keys EvalConfig renamed, old name -> new: an old folder's config.json is read under the new names
+RENAMED_KEYS = {"prm": "verifier"}
+RENAMED_RESOLVED_KEYS = {"prm": "verifier", "prm_sha256": "verifier_sha256"}
+
+
+def upgrade_config(old: dict) -> dict:
+    """A config.json as written by any version, under today's key names (`RENAMED_KEYS`)."""
+    new = {RENAMED_KEYS.get(k, k): v for k, v in old.items()}
+    if isinstance(new.get("resolved"), dict):
+        new["resolved"] = {RENAMED_RESOLVED_KEYS.get(k, k): v for k, v in new["resolved"].items()}
+    return new
 
 
 def k_to_nm(K: int) -> tuple[int, int]:
@@ -78,7 +89,8 @@ class EvalConfig:
     tasks: "task/condition" cells (see `parse_cells`; () = all seven). seeds, seed_offset, episodes: episode i
     of every cell and method uses scene seed `rover_drake.tasks.seeds.seeds(seeds, episodes, seed_offset)[i]`.
     K: candidate budgets (see `k_to_nm`); () uses (N, M). policy: "dp" | "scripted" (None: dp where its
-    checkpoint exists). prm: a verifier checkpoint folder, a PRM's or a locator's (None: the shipped PRM).
+    checkpoint exists). verifier: what the rover_* methods rank by, a spec of `verifiers.factory.load_verifier` (a
+    PRM's or a locator's checkpoint folder, "prm", "consensus", "oracle"; None: the default, the shipped locator).
     """
 
     tasks: tuple = ()
@@ -96,8 +108,8 @@ class EvalConfig:
     pose_noise: float = 0.3
     alpha_deg: float = 30.0
     chunk_score_steps: int = 1  # TtsConfig.chunk_score_steps: chunk steps a candidate is judged by (1: first only)
-    expansion_sigma: float | None = None  # None: the PRM checkpoint's sigma_base
-    prm: str | None = None
+    expansion_sigma: float | None = None  # None: the verifier checkpoint's sigma_base
+    verifier: str | None = None
     max_steps: int | None = None
     prm_score: str | None = None  # what the PRM ranks by: None as trained, "head" the reward head alone
     consensus_prior: float | str = 0.0  # rover_* rank by the PRM under this consensus prior: a weight or a
@@ -194,33 +206,29 @@ def load_results(path: Path) -> list[dict]:
 
 
 @functools.lru_cache(maxsize=4)
-def _prm_for(folder: str | None, dtype: str = "auto", score: str | None = None,
-             consensus_prior: float | str = 0.0, task: str | None = None):
-    """One loaded verifier per checkpoint, dtype, score form, prior and process (it keeps no episode state);
-    `task` binds a locator verifier or a prior file's weights (None for a PRM alone, which reads the task from
-    the words)."""
-    from rover_drake.rollout.settings import LoopSettings, make_prm
+def _verifier_for(spec: str | None, dtype: str = "auto", score: str | None = None,
+                  consensus_prior: float | str = 0.0, task: str | None = None, num_proposals: int | None = None):
+    """One loaded verifier per spec, dtype, score form, prior, task and process (it keeps no episode state);
+    `task` is None for a verifier not bound to one (a PRM alone reads the task from the words)."""
+    from rover_drake.verifiers.factory import load_verifier
 
-    return make_prm(LoopSettings(policy="scripted", prm=folder, prm_dtype=dtype, prm_score=score,
-                                 consensus_prior=consensus_prior, **({"task": task} if task else {})))
+    return load_verifier(spec, task=task, dtype=dtype, score_form=score, consensus_prior=consensus_prior,
+                         num_proposals=num_proposals)
 
 
 def prm_facts(config: EvalConfig) -> tuple[float, str, str | None]:
-    """(the expansion scale every expanding method uses, which PRM checkpoint, the SHA-256 of its weights file or
+    """(the expansion scale every expanding method uses, which verifier, the SHA-256 of its weights file or
     None), read from the checkpoint without loading weights (the parent of forked workers stays torch-free). The
     scale is the given one, else the checkpoint's sigma_base, so that oracle and consensus expand exactly like
-    rover_random. The hash keeps a results folder from mixing rows of two PRMs that share a path (a shipped
+    rover_random. The hash keeps a results folder from mixing rows of two verifiers that share a path (a shipped
     checkpoint replaced between runs)."""
     from rover_drake.checkpoints import CONFIG_NAME, WEIGHTS_NAME, weights_sha256
-    from rover_drake.verifiers.prm.checkpoint import find_prm_checkpoint
+    from rover_drake.verifiers.factory import describe_spec
 
-    folder = Path(config.prm) if config.prm else find_prm_checkpoint()
-    sigma_base, note, sha = 0.1, "an untrained PRM (no checkpoint)", None
+    folder, note = describe_spec(config.verifier)
+    sigma_base, sha = 0.1, None
     if folder is not None:
-        cfg_file = folder / CONFIG_NAME
-        if not cfg_file.is_file():
-            raise FileNotFoundError(f"PRM checkpoint {folder} has no {CONFIG_NAME}")
-        sigma_base, note = float(json.loads(cfg_file.read_text()).get("sigma_base", 0.1)), str(folder)
+        sigma_base = float(json.loads((folder / CONFIG_NAME).read_text()).get("sigma_base", 0.1))
         if (folder / WEIGHTS_NAME).is_file():
             sha = weights_sha256(folder)
     sigma = float(config.expansion_sigma) if config.expansion_sigma is not None else sigma_base
@@ -250,25 +258,23 @@ def loop_settings(cfg: EvalConfig, method: str, task: str, condition: str, N: in
     if method == "base":
         return LoopSettings(**common, rover=False, N=1, M=0)
     return LoopSettings(**common, rover=True, N=N, M=M, mode="dg" if method == "rover_dg" else "random",
-                        prm=cfg.prm, privileged=True, prm_dtype=cfg.dtype, chunk_score_steps=cfg.chunk_score_steps,
+                        verifier=cfg.verifier, privileged=True, prm_dtype=cfg.dtype,
+                        chunk_score_steps=cfg.chunk_score_steps,
                         prm_score=cfg.prm_score if method in PRM_METHODS else None,
                         consensus_prior=cfg.consensus_prior if method in PRM_METHODS else 0.0)
 
 
 def _scorer(cfg: EvalConfig, method: str, task: str, N: int):
-    """(the PRM or PRM-like scorer of a method, a note saying which)."""
-    from rover_drake.verifiers.reference import ConsensusScorer, OracleScorer
+    """(the verifier of a method, a note saying which): the configured one for rover_*, the reference scorer of
+    oracle and consensus, none for base."""
+    from rover_drake.verifiers.factory import bound_to, load_verifier
 
     if method in PRM_METHODS:
-        from rover_drake.verifiers.prm.checkpoint import checkpoint_kind
-
-        bound = task if (cfg.prm and checkpoint_kind(cfg.prm) == "locator") \
-            or isinstance(cfg.consensus_prior, str) else None
-        return _prm_for(cfg.prm, cfg.dtype, cfg.prm_score, cfg.consensus_prior, bound)
-    if method == "oracle":
-        return OracleScorer(task), "oracle: nearest candidate to the scripted expert"
-    if method == "consensus":
-        return ConsensusScorer(N), "consensus: nearest candidate to the proposals' mean"
+        bound = bound_to(cfg.verifier, cfg.consensus_prior)
+        return _verifier_for(cfg.verifier, cfg.dtype, cfg.prm_score, cfg.consensus_prior,
+                             task if "task" in bound else None, N if "num_proposals" in bound else None)
+    if method in ("oracle", "consensus"):
+        return load_verifier(method, task=task, num_proposals=N)
     return None, "none"
 
 
@@ -285,8 +291,8 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
 
     cfg = EvalConfig(**config_dict)
     task, cond, method, N, M, seed = key
-    scorer, prm_note = _scorer(cfg, method, task, N)
-    loop, notes = make_loop(loop_settings(cfg, method, task, cond, N, M, sigma), scene_seed=seed, prm=scorer)
+    scorer, verifier_note = _scorer(cfg, method, task, N)
+    loop, notes = make_loop(loop_settings(cfg, method, task, cond, N, M, sigma), scene_seed=seed, verifier=scorer)
     ranking = RankingRecorder(loop.task) if method in PRM_METHODS else None
     camera = CameraRecorder() if video else None
     hooks = [h for h in (ranking, camera) if h is not None]
@@ -300,7 +306,7 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
         write_video(video, camera.frames, fps=1.0 / loop.control_period)
     row = result.as_dict()
     row.update({"task": task, "condition": cond, "method": method, "policy": cfg.policy, "N": int(N), "M": int(M),
-                "seed": int(seed), "prm": prm_note, "policy_note": notes["policy"]})
+                "seed": int(seed), "verifier": verifier_note, "policy_note": notes["policy"]})
     if ranking is not None:
         row["ranking"] = ranking.summary()
     return row
@@ -359,16 +365,16 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg_dict = json.loads(json.dumps(asdict(config)))
-    sigma, prm_note, prm_sha = prm_facts(config)
+    sigma, verifier_note, verifier_sha = prm_facts(config)
     dp_sha = policy_sha256(config)
     record_cfg = {**cfg_dict, "resolved": {"expansion_sigma": sigma, "budgets": config.budgets,
-                                           "prm_sha256": prm_sha, "policy_sha256": dp_sha,
+                                           "verifier_sha256": verifier_sha, "policy_sha256": dp_sha,
                                            "seed_list": [config.seed_list[0], config.seed_list[-1]],
-                                           "K_rule": "N = K // 4, M = K - N", "prm": prm_note,
+                                           "K_rule": "N = K // 4, M = K - N", "verifier": verifier_note,
                                            "oracle_consensus_expansion": "random (Gaussian), same sigma"}}
     cfg_path = out / "config.json"
     if cfg_path.is_file():
-        old = json.loads(cfg_path.read_text())
+        old = upgrade_config(json.loads(cfg_path.read_text()))
         old_dp_sha = old.get("resolved", {}).get("policy_sha256")  # folders written before it have none
         # with both hashes known, the weights say whether the DP is the same, whatever path named it
         by_hash = ("policy_checkpoint",) if old_dp_sha is not None and dp_sha is not None else ()
@@ -380,9 +386,9 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
         old_sigma = old.get("resolved", {}).get("expansion_sigma")
         if old_sigma is not None and old_sigma != sigma:
             changed.append("resolved.expansion_sigma")
-        old_sha = old.get("resolved", {}).get("prm_sha256")  # folders written before the hash was kept have none
-        if old_sha is not None and old_sha != prm_sha and set(config.methods) & set(PRM_METHODS):
-            changed.append("resolved.prm_sha256 (the PRM's weights)")
+        old_sha = old.get("resolved", {}).get("verifier_sha256")  # folders written before the hash was kept have none
+        if old_sha is not None and old_sha != verifier_sha and set(config.methods) & set(PRM_METHODS):
+            changed.append("resolved.verifier_sha256 (the verifier's weights)")
         if changed:
             raise ValueError(f"{out} holds results of another setting ({changed} differ); use a new --out folder")
     cfg_path.write_text(json.dumps(record_cfg, indent=2))
@@ -497,8 +503,10 @@ def add_arguments(p) -> None:
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--pose-noise", type=float, default=0.3, help="the scripted noisy policy's pose-noise std")
-    p.add_argument("--prm", default=None, help="verifier checkpoint folder: a PRM's, or a locator verifier's "
-                   "such as models/checkpoints/locator (default: the shipped PRM)")
+    p.add_argument("--verifier", "--prm", dest="verifier", default=None,
+                   help="what the rover_* methods rank by: a checkpoint folder (a PRM's such as "
+                        "models/checkpoints/prm_small, or a locator verifier's), prm (the shipped PRM), consensus or "
+                        "oracle (default: the shipped locator verifier, models/checkpoints/locator)")
     p.add_argument("--prm-score", choices=REWARD_FORMS, default=None,
                    help="what the PRM ranks by (default: as trained); head: its reward head alone")
     p.add_argument("--consensus-prior", type=prior_arg, default=0.0, metavar="W|FILE",
@@ -524,8 +532,8 @@ def config_from_args(args) -> EvalConfig:
                       policy=args.policy, policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                       dp_time_major=args.dp_time_major, pose_noise=args.pose_noise,
                       alpha_deg=args.alpha, chunk_score_steps=args.chunk_score_steps, prm_score=args.prm_score,
-                      consensus_prior=args.consensus_prior, expansion_sigma=args.expansion_sigma, prm=args.prm,
-                      max_steps=args.max_steps, dtype=args.dtype)
+                      consensus_prior=args.consensus_prior, expansion_sigma=args.expansion_sigma,
+                      verifier=args.verifier, max_steps=args.max_steps, dtype=args.dtype)
 
 
 def run(args) -> int:

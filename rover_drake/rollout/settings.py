@@ -32,11 +32,12 @@ class LoopSettings:
         rover: False runs the base policy alone (its first proposal, no PRM).
         N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle
             (degrees) and refinement rounds.
-        expansion_sigma: the test-time expansion scale; None takes the PRM checkpoint's training `sigma_base` (the
-            paper uses the same number for both).
-        prm: a verifier checkpoint folder: a PRM's, or a locator verifier's (config.json kind "locator",
-            `verifiers/locator/modeling_locator.py`, bound to `task`); None: the shipped PRM (or an untrained one, said so in
-            the notes).
+        expansion_sigma: the test-time expansion scale; None takes the verifier checkpoint's training `sigma_base`
+            (the paper uses the same number for both).
+        verifier: what ranks the candidates, a spec of `rover_drake.verifiers.factory.load_verifier`: a checkpoint
+            folder (a PRM's, or a locator verifier's, bound to `task`), "consensus", "oracle", "prm" (the shipped
+            PRM); None: the default verifier, the shipped locator verifier (else the shipped PRM, else an untrained
+            one; the notes say which).
         reselect_every_step: re-select inside a chosen chunk at every tick.
         chunk_score_steps: judge a chunked proposal's candidates by the mean PRM reward over this many of its
             steps (`TtsConfig.chunk_score_steps`; 1 = first action only).
@@ -68,7 +69,7 @@ class LoopSettings:
     alpha_deg: float = 30.0
     expansion_sigma: float | None = None
     refine_rounds: int = 0
-    prm: str | None = None
+    verifier: str | None = None
     reselect_every_step: bool = False
     chunk_score_steps: int = 1
     cameras: bool = True
@@ -162,74 +163,52 @@ def make_policy(settings: LoopSettings, task: Any) -> tuple[Any, str]:
             f"the scripted expert + N(0, {settings.pose_noise}^2) pose noise")
 
 
-def make_prm(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
-    """The PRM the settings name (a checkpoint folder, else the shipped default), and a sentence saying which."""
-    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, default_prm
-    from rover_drake.verifiers.consensus_prior import prior_is_on
-    from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
+def make_verifier(settings: LoopSettings, device: str | None = None) -> tuple[Any, str]:
+    """The verifier the settings name (`load_verifier`, bound to the settings' task), and a sentence saying which."""
+    from rover_drake.verifiers.factory import load_verifier
 
-    if settings.prm and checkpoint_kind(settings.prm) == "locator":
-        from rover_drake.verifiers.locator.modeling_locator import LocatorVerifier
-
-        if settings.prm_score is not None or prior_is_on(settings.consensus_prior):
-            raise ValueError("a locator verifier has its own rule (config.json: gain, agree_cos); prm_score and "
-                             "consensus_prior are for PRM checkpoints")
-        scorer = LocatorVerifier.from_pretrained(settings.prm, device=device).for_task(settings.task)
-        scorer.set_dtype(settings.prm_dtype)
-        return scorer, f"locator verifier {settings.prm} ({settings.task})"
-    if settings.prm:
-        prm, what = RoVerPrm.from_pretrained(settings.prm, device=device), f"PRM checkpoint {settings.prm}"
-    else:
-        prm, what = default_prm(device=device)
-    prm.set_dtype(settings.prm_dtype)
-    prm.set_score_form(settings.prm_score)
-    if prior_is_on(settings.consensus_prior):
-        from rover_drake.verifiers.consensus_prior import ConsensusPrior, resolve_prior
-
-        prm = ConsensusPrior(prm, resolve_prior(settings.consensus_prior, settings.task))
-        what += (f", under the consensus prior of {settings.consensus_prior} ({settings.task})"
-                 if isinstance(settings.consensus_prior, str)
-                 else f", under a consensus prior of weight {settings.consensus_prior:g}")
-    return prm, what
+    return load_verifier(settings.verifier, task=settings.task, dtype=settings.prm_dtype, device=device,
+                         score_form=settings.prm_score, consensus_prior=settings.consensus_prior,
+                         num_proposals=settings.N)
 
 
-def tts_config(settings: LoopSettings, prm: Any = None):
-    """The TtsConfig of the settings; the expansion scale defaults to the PRM's training sigma_base."""
+def tts_config(settings: LoopSettings, verifier: Any = None):
+    """The TtsConfig of the settings; the expansion scale defaults to the verifier's training sigma_base."""
     from rover_drake.tts import TtsConfig
 
     sigma = settings.expansion_sigma
     if sigma is None:
-        sigma = float(getattr(getattr(prm, "config", None), "sigma_base", 0.1))
+        sigma = float(getattr(getattr(verifier, "config", None), "sigma_base", 0.1))
     return TtsConfig(num_proposals=settings.N, num_expansions=settings.M, mode=settings.mode,
                      alpha=math.radians(settings.alpha_deg), expansion_sigma=sigma,
                      refine_rounds=settings.refine_rounds, chunk_score_steps=settings.chunk_score_steps)
 
 
-def make_loop(settings: LoopSettings, scene_seed: int, *, prm: Any = None, policy: Any = None,
+def make_loop(settings: LoopSettings, scene_seed: int, *, verifier: Any = None, policy: Any = None,
               meshcat: Any = None) -> tuple[Any, dict]:
     """Builds the loop of `settings` for the scene of `scene_seed`.
 
-    `prm` / `policy` reuse already-loaded objects (a worker running many episodes loads them once). Returns the
-    RoVerLoop and notes {"policy": ..., "prm": ...} saying what was used.
+    `verifier` / `policy` reuse already-loaded objects (a worker running many episodes loads them once). Returns
+    the RoVerLoop and notes {"policy": ..., "verifier": ...} saying what was used.
     """
     from rover_drake.systems.loop import build_loop
     from rover_drake.tasks import get_task
 
     task = get_task(settings.task)
     scene = task.sample_scene(scene_seed, settings.condition)
-    notes = {"prm": "none"}
+    notes = {"verifier": "none"}
     if policy is None:
         policy, notes["policy"] = make_policy(settings, task)
     else:
         notes["policy"] = type(policy).__name__
     config = None
     if settings.rover:
-        if prm is None:
-            prm, notes["prm"] = make_prm(settings)
+        if verifier is None:
+            verifier, notes["verifier"] = make_verifier(settings)
         else:
-            notes["prm"] = settings.prm or "given"
-        config = tts_config(settings, prm)
-    loop = build_loop(task, scene, policy=policy, prm=prm if settings.rover else None, config=config,
+            notes["verifier"] = settings.verifier or "given"
+        config = tts_config(settings, verifier)
+    loop = build_loop(task, scene, policy=policy, prm=verifier if settings.rover else None, config=config,
                       rover=settings.rover, meshcat=meshcat, reselect_every_step=settings.reselect_every_step,
                       cameras=settings.cameras, privileged=settings.privileged)
     return loop, notes

@@ -11,10 +11,12 @@ from pydrake.systems.framework import LeafSystem
 from rover_drake.station.lifetime import weak_callback
 from rover_drake.systems.clock import check_control_period, tick_index
 from rover_drake.systems.values import PrmHandle
+from rover_drake.verifiers.base import check_verifier
 
 
 class PrmSystem(LeafSystem):
-    """Wraps a PRM (`pre_encode(obs) -> cache`, `score(cache, actions) -> (rewards, dirs)`).
+    """Wraps a verifier (`rover_drake.verifiers.base.Verifier`: `pre_encode(obs) -> cache`, `score(cache, actions)
+    -> (rewards, dirs)`), the PRM or any other.
 
     Input port: `observation` (abstract dict, from ObservationSystem).
     Output port: `prm` (abstract `PrmHandle`): the PRM plus this tick's `pre_encode` result. Drake caches the output
@@ -31,10 +33,7 @@ class PrmSystem(LeafSystem):
         "auto": bf16 only where it is native (AVX512-BF16/AMX CPUs, CUDA), else fp32 (rover_drake/precision.py).
         """
         super().__init__()
-        for name in ("pre_encode", "score"):
-            if not callable(getattr(prm, name, None)):
-                raise ValueError(f"{type(prm).__name__} is not a PRM: it needs {name}() "
-                                 "(pre_encode(obs) -> cache, score(cache, actions[K, 7]) -> (rewards, dirs))")
+        check_verifier(prm)
         if dtype is not None:
             if not callable(getattr(prm, "set_dtype", None)):
                 raise ValueError(f"PrmSystem(dtype={dtype!r}): {type(prm).__name__} has no set_dtype()")

@@ -241,7 +241,7 @@ def test_systems_reject_bad_arguments_clearly():
         PolicySystem(object())
     with pytest.raises(ValueError, match="num_proposals"):
         PolicySystem(TargetPolicy(), num_proposals=0)
-    with pytest.raises(ValueError, match="not a PRM"):
+    with pytest.raises(ValueError, match=r"not a verifier: it needs pre_encode\(\)"):
         PrmSystem(object())
     with pytest.raises(ValueError, match="TtsConfig"):
         RoVerSelector(config={"N": 8})

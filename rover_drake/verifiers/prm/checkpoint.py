@@ -59,19 +59,3 @@ def default_prm(preset: str = "small", device: str | None = None, seed: int = 0)
     return prm, (f"an UNTRAINED '{preset}' PRM (no PRM checkpoint under models/checkpoints/): its scores are "
                  "random, so RoVer's choices here are uninformed")
 
-
-def checkpoint_kind(folder: str | Path) -> str:
-    """What a verifier checkpoint folder holds, from its config.json: "locator" (`LocatorConfig`, kind "locator")
-    or "prm" (a `PrmConfig`, which has no kind field)."""
-    path = Path(folder) / CONFIG_NAME
-    if not path.is_file():
-        raise FileNotFoundError(f"verifier checkpoint {folder} has no {CONFIG_NAME} (expected a checkpoint folder "
-                                f"with {CONFIG_NAME} and {WEIGHTS_NAME})")
-    try:
-        cfg = json.loads(path.read_text())
-    except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-    kind = cfg.get("kind", "prm") if isinstance(cfg, dict) else None
-    if kind not in ("prm", "locator"):
-        raise ValueError(f"{path}: unknown verifier kind {kind!r}; expected a PRM config or kind 'locator'")
-    return kind
