@@ -5,9 +5,13 @@
     python examples/dual_arm_pick_place.py --no-rover      # the base policy alone
     python examples/dual_arm_pick_place.py --video run.mp4 --html replay.html
 
-The base policy is the task's scripted expert with Gaussian pose noise (ScriptedNoisyPolicy); the PRM is the
-shipped PRM checkpoint under models/checkpoints/ when there is one, else an untrained small PRM (said so on
-stderr). One JSON line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ...
+The base policy is the shipped Diffusion Policy (models/checkpoints/dp) where its checkpoint exists, else the task's
+scripted expert with Gaussian pose noise (ScriptedNoisyPolicy); `--policy` picks one. The verifier is the default
+of `rover_drake.verifiers.factory.load_verifier`: the shipped locator verifier (models/checkpoints/locator), else
+the shipped PRM, else an untrained small PRM; `--verifier` takes a PRM's or a locator's checkpoint folder (the
+shipped PRM: models/checkpoints/prm_small), prm, or consensus. stderr says which policy and verifier ran. One JSON
+line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ..., and which policy and
+verifier ran.
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--expansion-sigma", type=float, default=None,
                    help="test-time expansion scale (default: the PRM checkpoint's sigma_base)")
     p.add_argument("--refine", type=int, default=0, help="extra refinement rounds around the current best")
-    p.add_argument("--prm", default=None, help="verifier checkpoint folder: a PRM's, or the locator verifier's "
-                   "models/checkpoints/locator (default: the shipped PRM)")
+    p.add_argument("--verifier", "--prm", dest="verifier", default=None,
+                   help="a verifier checkpoint folder (a PRM's such as models/checkpoints/prm_small, or a locator "
+                        "verifier's), prm or consensus (default: the shipped locator verifier)")
     p.add_argument("--policy", choices=("dp", "scripted"), default=None,
                    help="base policy: the shipped Diffusion Policy (default where it exists) or the scripted expert "
                         "plus pose noise")
@@ -62,7 +67,7 @@ def main(argv=None) -> int:
                             policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
                             pose_noise=args.pose_noise,
                             rover=not args.no_rover, N=args.N, M=args.M, mode=args.mode, alpha_deg=args.alpha,
-                            expansion_sigma=args.expansion_sigma, refine_rounds=args.refine, prm=args.prm)
+                            expansion_sigma=args.expansion_sigma, refine_rounds=args.refine, verifier=args.verifier)
     meshcat = None
     if args.meshcat or args.html:
         from pydrake.geometry import StartMeshcat
@@ -70,7 +75,7 @@ def main(argv=None) -> int:
         meshcat = StartMeshcat()
     loop, notes = make_loop(settings, scene_seed=args.seed, meshcat=meshcat)
     scene = loop.scene
-    print(f"base policy: {notes['policy']}; PRM: {notes['prm']}", file=sys.stderr)
+    print(f"base policy: {notes['policy']}; verifier: {notes['verifier']}", file=sys.stderr)
 
     record = CameraRecorder()
 
@@ -88,7 +93,7 @@ def main(argv=None) -> int:
         print(f"wrote {args.video} ({len(record.frames)} frames)", file=sys.stderr)
 
     out = {"task": args.task, "condition": args.condition, "seed": args.seed, "instruction": scene.instruction,
-           **summary.as_dict()}
+           **summary.as_dict(), "policy": notes["policy"], "verifier": notes["verifier"]}
     print(json.dumps(out))
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat stays up until you press Enter ...")

@@ -1,7 +1,8 @@
 """The `rover-drake` command. Thin: each subcommand parses its flags, then calls the library.
 
 Each subcommand lives in a library module that defines `add_arguments(parser)` and `run(args) -> int`;
-the import is lazy so that `rover-drake --help` stays fast and one broken extra cannot break the rest.
+only the named subcommand's module is imported, so that `rover-drake --help` stays fast (no torch) and one broken
+extra cannot break the rest.
 """
 
 from __future__ import annotations
@@ -34,30 +35,49 @@ BENCHES = {
 }
 
 
-def _add(sub, name, module, help_text):
+def _add(sub, name, module, help_text, load: bool):
+    """One subcommand; `load` imports its module for its flags (skipped when another subcommand is named, so that
+    `rover-drake --help` and each command import only what they need)."""
     p = sub.add_parser(name, help=help_text, description=help_text)
     p.set_defaults(_module=module)
-    try:
-        importlib.import_module(module).add_arguments(p)
-    except ImportError as exc:  # keep the rest of the CLI usable
-        p.set_defaults(_import_error=exc)
+    if load:
+        try:
+            importlib.import_module(module).add_arguments(p)
+        except ImportError as exc:  # keep the rest of the CLI usable
+            p.set_defaults(_import_error=exc)
     return p
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _named(argv) -> tuple[str, ...] | None:
+    """The subcommand path argv names: ("eval",), ("bench", "loop"), ("bench",), () for none; None for argv None
+    (every subcommand's flags are added). The top-level parser's only option is -h, so the first word that is not
+    an option is the command."""
+    if argv is None:
+        return None
+    words = [a for a in argv if not a.startswith("-")]
+    if not words:
+        return ()
+    return tuple(words[:2]) if words[0] == "bench" else (words[0],)
+
+
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The command's parser. With `argv`, only the subcommand it names imports its module for its flags (the
+    top-level help lists the commands from `COMMANDS` and `BENCHES` alone); without, every subcommand's are added."""
+    named = _named(argv)
     parser = argparse.ArgumentParser(prog="rover-drake", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in COMMANDS.items():
-        _add(sub, name, module, help_text)
+        _add(sub, name, module, help_text, load=named is None or named == (name,))
     bench = sub.add_parser("bench", help="benchmarks; each compares two things in one run")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     for name, (module, help_text) in BENCHES.items():
-        _add(bench_sub, name, module, help_text)
+        _add(bench_sub, name, module, help_text, load=named is None or named == ("bench", name))
     return parser
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     if getattr(args, "_import_error", None) is not None:
         print(f"rover-drake: {args._module} is not available: {args._import_error}", file=sys.stderr)
         return 2

@@ -2,7 +2,8 @@
 
 Setting: the pick-and-place scene, both 128x128 cameras, 10 Hz, the base policy (`--policy dp|scripted`; the
 shipped Diffusion Policy where it exists, else the scripted expert plus pose noise), the small PRM
-(the shipped checkpoint when present; speed does not depend on the weights), N=8 proposals and M=24
+(`--verifier prm`, the default here: the shipped checkpoint when present; speed does not depend on the weights;
+any `load_verifier` spec may be timed instead), N=8 proposals and M=24
 direction-guided expansions. The same run then drives the base policy alone (N=1, M=0, no PRM) over the same
 number of ticks, and reports the ratios. Both runs start with a short warm-up episode that is not timed.
 `tick_ms` is the mean per selection tick (render, policy, PRM, ...); `selection_ms_per_tick` spreads it over all
@@ -31,12 +32,13 @@ from rover_drake.rollout.episode import TIMING_KEYS
 def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int = 8, M: int = 24, mode: str = "dg",
                threads: int | None = None, warmup_steps: int = 3, policy: str | None = None,
                dtype: str = "auto", policy_checkpoint: str | None = None,
-               action_steps: int | None = None, dp_time_major: bool = True) -> dict[str, Any]:
+               action_steps: int | None = None, dp_time_major: bool = True,
+               verifier: str | None = "prm") -> dict[str, Any]:
     """Runs RoVer and the base policy for `steps` ticks each and returns the report (see the module doc)."""
     import torch
 
     from rover_drake.rollout.episode import run_episode
-    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_verifier
 
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
@@ -45,11 +47,11 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
     torch.set_num_threads(int(threads) if threads is not None else default_threads())
     settings = LoopSettings(task=task, policy=policy, pose_noise=0.3, N=N, M=M, mode=mode, prm_dtype=dtype,
                             policy_checkpoint=policy_checkpoint, action_steps=action_steps,
-                            dp_time_major=dp_time_major)
-    prm, prm_what = make_prm(settings)
+                            dp_time_major=dp_time_major, verifier=verifier)
+    prm, prm_what = make_verifier(settings)
     runs = {}
     for name, rover in (("rover", True), ("base", False)):
-        loop, _ = make_loop(dataclasses.replace(settings, rover=rover), scene_seed=seed, prm=prm)
+        loop, _ = make_loop(dataclasses.replace(settings, rover=rover), scene_seed=seed, verifier=prm)
         run_episode(loop, seed=seed, max_steps=warmup_steps, stop_on_success=False, stop_on_failure=False)
         s = run_episode(loop, seed=seed, max_steps=steps, stop_on_success=False, stop_on_failure=False)
         wall_ms = 1e3 * s.wall_s / max(s.steps, 1)
@@ -78,7 +80,7 @@ def bench_loop(task: str = "pick_place", steps: int = 50, seed: int = 0, N: int 
         "setting": {"task": task, "policy": settings.policy, "policy_checkpoint": policy_checkpoint,
                     "action_steps": action_steps, "dp_time_major": dp_time_major, "seed": seed,
                     "steps": steps, "N": N, "M": M, "mode": mode, "control_hz": 10,
-                    "cameras": ["overhead", "wrist"], "prm": prm_what, "torch_threads": torch.get_num_threads(),
+                    "cameras": ["overhead", "wrist"], "verifier": prm_what, "torch_threads": torch.get_num_threads(),
                     "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
                     "torch_cpu_capability": str(torch.backends.cpu.get_cpu_capability()),
                     "device": str(getattr(prm, "device", "cpu")), "prm_dtype": dtype,
@@ -104,6 +106,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="torch CPU threads (default: the cores actually free; with 2 OpenMP threads on a busy "
                              "2-core machine the PRM slows down many times over)")
     parser.add_argument("--dtype", choices=("auto", "fp32", "bf16"), default="auto", help="PRM scoring dtype")
+    parser.add_argument("--verifier", "--prm", dest="verifier", default="prm",
+                        help="the verifier timed: prm (the shipped PRM, default), a PRM's or a locator verifier's "
+                             "checkpoint folder, or consensus (rover_drake.verifiers.factory.load_verifier)")
     parser.add_argument("--dp-time-major", action=argparse.BooleanOptionalAction, default=True,
                         help="the Diffusion Policy's U-Net in its time-major form (default); --no-dp-time-major: "
                              "PyTorch's conv layers")
@@ -113,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     report = bench_loop(task=args.task, steps=args.steps, seed=args.seed, N=args.N, M=args.M, mode=args.mode,
                         threads=args.threads, policy=args.policy, dtype=args.dtype,
                         policy_checkpoint=args.policy_checkpoint, action_steps=args.action_steps,
-                        dp_time_major=args.dp_time_major)
+                        dp_time_major=args.dp_time_major, verifier=args.verifier)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -83,7 +83,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", nargs="+", required=True,
                    help="expert episode folders of the training range (the prior is measured on validation ones)")
     p.add_argument("--proposals", default="dp", help="proposal source: dp (default) or scripted:S")
-    p.add_argument("--prm", default=None, help="PRM checkpoint folder (default: the shipped PRM)")
+    p.add_argument("--verifier", "--prm", dest="verifier", default=None,
+                   help="the PRM checkpoint folder the prior is fitted for (default: the shipped PRM)")
     p.add_argument("--policy-checkpoint", default=None, help="Diffusion Policy folder for `dp` (default: shipped)")
     p.add_argument("--N", type=int, default=8, help="proposals per tick")
     p.add_argument("--stride", type=int, default=2, help="use every stride-th tick")
@@ -97,20 +98,17 @@ def run(args: argparse.Namespace) -> int:
 
     from rover_drake.checkpoints import weights_sha256
     from rover_drake.data import EpisodeDataset
-    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
-    from rover_drake.rollout.settings import LoopSettings, dp_checkpoint, make_policy, make_prm
+    from rover_drake.rollout.settings import LoopSettings, dp_checkpoint, make_policy
+    from rover_drake.verifiers.factory import load_verifier, resolve_spec
 
     from .ranking_share import parse_source
 
     torch.set_num_threads(1)
     kind, noise = parse_source(args.proposals)
-    prm_path = Path(args.prm) if args.prm else find_prm_checkpoint()
+    prm_path = resolve_spec(args.verifier or "prm")[1]
     if prm_path is None:
-        raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
-    if checkpoint_kind(prm_path) != "prm":
-        raise ValueError(f"{prm_path} is a {checkpoint_kind(prm_path)} checkpoint; a consensus prior is fitted for "
-                         "a PRM checkpoint")
-    prm = make_prm(LoopSettings(policy="scripted", prm=str(prm_path), prm_dtype=args.dtype))[0]
+        raise FileNotFoundError("no PRM checkpoint: pass --verifier FOLDER (config.json + model.safetensors)")
+    prm = load_verifier(str(prm_path), dtype=args.dtype, kinds=("prm",))[0]  # a consensus prior is for PRMs
     episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
     policy_folder = None
     if kind == "dp":

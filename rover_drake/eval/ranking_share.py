@@ -207,8 +207,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", nargs="+", required=True, help="held-out expert episode folders (validation seeds)")
     p.add_argument("--proposals", nargs="+", default=["scripted:0.1", "scripted:0.45"],
                    help="proposal sources: scripted:S (expert + N(0, S^2) pose noise) and/or dp")
-    p.add_argument("--prm", default=None, help="verifier checkpoint folder, a PRM's or a locator verifier's "
-                   "(default: the shipped PRM)")
+    p.add_argument("--verifier", "--prm", dest="verifier", default=None,
+                   help="verifier checkpoint folder, a PRM's or a locator verifier's (default: the shipped PRM)")
     p.add_argument("--policy-checkpoint", default=None, help="Diffusion Policy folder for `dp` (default: shipped)")
     p.add_argument("--N", type=int, default=8, help="proposals per tick")
     p.add_argument("--expansions", type=int, default=3, help="Gaussian candidates per proposal")
@@ -228,24 +228,23 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from rover_drake.data import EpisodeDataset
-    from rover_drake.verifiers.prm.checkpoint import checkpoint_kind, find_prm_checkpoint
-    from rover_drake.rollout.settings import LoopSettings, make_prm
+    from rover_drake.verifiers.factory import bound_to, load_verifier, resolve_spec
 
     torch.set_num_threads(1)
     sources = [(spec, *parse_source(spec)) for spec in args.proposals]
     if args.N < 1 or args.expansions < 0 or not np.isfinite(args.sigma) or args.sigma < 0:
         raise ValueError(f"--N must be >= 1, --expansions >= 0 and --sigma >= 0, got {args.N}, {args.expansions}, "
                          f"{args.sigma}")
-    prm_path = Path(args.prm) if args.prm else find_prm_checkpoint()
+    prm_path = resolve_spec(args.verifier or "prm")[1]
     if prm_path is None:
-        raise FileNotFoundError("no PRM checkpoint: pass --prm FOLDER (config.json + model.safetensors)")
+        raise FileNotFoundError("no PRM checkpoint: pass --verifier FOLDER (config.json + model.safetensors)")
     episodes = [ep for folder in args.data for ep in EpisodeDataset(folder)]
 
-    def load(task: str = "pick_place"):
-        return make_prm(LoopSettings(task=task, policy="scripted", prm=str(prm_path), prm_dtype=args.dtype,
-                                     consensus_prior=args.consensus_prior))[0]
+    def load(task: str | None = None):
+        return load_verifier(str(prm_path), task=task, dtype=args.dtype, consensus_prior=args.consensus_prior,
+                             kinds=("prm", "locator"))[0]
 
-    if checkpoint_kind(prm_path) == "locator" or isinstance(args.consensus_prior, str):  # bound to a task
+    if "task" in bound_to(str(prm_path), args.consensus_prior):  # one verifier per task
         prm = {t: load(t) for t in sorted({str(ep.meta.get("task", "?")) for ep in episodes})}
     else:
         prm = load()
@@ -270,7 +269,7 @@ def run(args: argparse.Namespace) -> int:
                   f"Spearman {m['prm_spearman']:.2f} ({m['ticks']} ticks); follows the expert's x/y/z: {follow}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"prm": str(prm_path), "consensus_prior": args.consensus_prior,
+    meta = {"verifier": str(prm_path), "consensus_prior": args.consensus_prior,
             "policy_checkpoint": args.policy_checkpoint, "N": args.N,
             "reference_noise": list(args.reference_noise),
             "expansions_per_proposal": args.expansions, "sigma": args.sigma, "stride": args.stride,

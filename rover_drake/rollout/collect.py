@@ -122,11 +122,11 @@ def collect(task: str, condition: str, episodes: int, out: str | Path, seed: int
     prm = config = None
     if prm_checkpoint is not None:
         from rover_drake.checkpoints import weights_sha256
-        from rover_drake.rollout.settings import LoopSettings, make_prm, tts_config
+        from rover_drake.rollout.settings import LoopSettings, make_verifier, tts_config
 
         settings = LoopSettings(task=task, condition=condition, policy="dp", policy_checkpoint=str(policy_checkpoint),
-                                prm=str(prm_checkpoint))  # RoVer's defaults, loaded as `eval` loads them
-        prm, _ = make_prm(settings)
+                                verifier=str(prm_checkpoint))  # RoVer's defaults, loaded as `eval` loads them
+        prm, _ = make_verifier(settings)
         config = tts_config(settings, prm)
         header["executor"] = "rover"
         header["prm_sha256"] = weights_sha256(prm_checkpoint)

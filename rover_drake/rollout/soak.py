@@ -30,21 +30,22 @@ def rss_mb() -> float:
 
 
 def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task: str = "pick_place",
-         prm: Any = None, progress: bool = True) -> dict:
-    """Runs `episodes` RoVer episodes (scene seeds from the validation range) and returns the memory report."""
+         verifier: Any = None, progress: bool = True) -> dict:
+    """Runs `episodes` RoVer episodes (scene seeds from the validation range) and returns the memory report;
+    `verifier` reuses a loaded one (default: the default verifier, `load_verifier(None)`)."""
     import numpy as np
     import torch
 
     from rover_drake.rollout.episode import run_episode
-    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_verifier
     from rover_drake.tasks.seeds import seeds
 
     if episodes <= warmup:
         raise ValueError(f"episodes ({episodes}) must exceed warmup ({warmup}) to measure growth after it")
     torch.set_num_threads(1)
     settings = LoopSettings(task=task, N=4, M=8)
-    if prm is None:
-        prm, _ = make_prm(settings)
+    if verifier is None:
+        verifier, _ = make_verifier(settings)
     rss = []
     bar = None
     if progress:
@@ -52,7 +53,7 @@ def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task:
 
         bar = tqdm(total=episodes, desc="soak", unit="ep")
     for seed in seeds("val", episodes):
-        loop, _ = make_loop(settings, scene_seed=seed, prm=prm)
+        loop, _ = make_loop(settings, scene_seed=seed, verifier=verifier)
         run_episode(loop, seed=seed, max_steps=max_steps)
         del loop
         gc.collect()

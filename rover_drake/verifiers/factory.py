@@ -96,7 +96,7 @@ def bound_to(spec: str | Path | None, consensus_prior: float | str = 0.0) -> fro
 
 def load_verifier(spec: str | Path | None = None, *, task: str | None = None, dtype: str = "auto",
                   device: str | None = None, score_form: str | None = None, consensus_prior: float | str = 0.0,
-                  num_proposals: int | None = None) -> tuple[Any, str]:
+                  num_proposals: int | None = None, kinds: tuple[str, ...] = KINDS) -> tuple[Any, str]:
     """The verifier a spec names (see the module doc), and a sentence saying which.
 
     task: binds a locator verifier (its head is conditioned on the task) and the oracle (the task's scripted
@@ -106,6 +106,8 @@ def load_verifier(spec: str | Path | None = None, *, task: str | None = None, dt
     score_form, consensus_prior: what a PRM ranks by (`RoVerPrm.set_score_form`) and its consensus prior (a weight
         or a prior file, `consensus_prior.ConsensusPrior`); PRMs only.
     num_proposals: the consensus scorer's N (the first N scored rows are the proposals); required for it.
+    kinds: the kinds (`KINDS`) the caller takes; a spec of another kind is refused naming it (a consensus prior is
+        fitted for PRMs only, say).
     """
     from rover_drake.precision import check_dtype_name
     from rover_drake.verifiers.consensus_prior import check_prior_spec, prior_is_on
@@ -113,6 +115,9 @@ def load_verifier(spec: str | Path | None = None, *, task: str | None = None, dt
     check_dtype_name(dtype)
     consensus_prior = check_prior_spec(consensus_prior)
     kind, folder = resolve_spec(spec)
+    if kind not in kinds:
+        raise ValueError(f"verifier {str(spec) if spec is not None else 'default'!r} is a {kind} verifier; this takes "
+                         f"{' or '.join(kinds)} verifiers")
     if kind != "prm" and (score_form is not None or prior_is_on(consensus_prior)):
         what = "a locator verifier has its own rule (config.json: gain, agree_cos)" if kind == "locator" \
             else f"the {kind} scorer has no PRM reward"
