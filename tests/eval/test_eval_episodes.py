@@ -14,8 +14,8 @@ from rover_drake.eval.runner import config_from_args
 ROW_FIELDS = ("task", "condition", "method", "policy", "N", "M", "seed", "success", "steps", "tick_ms", "counters")
 
 
-def _config(prm, **kw):
-    base = dict(tasks=("pick_place/seen",), K=(8,), episodes=1, policy="scripted", prm=prm, max_steps=3)
+def _config(verifier, **kw):
+    base = dict(tasks=("pick_place/seen",), K=(8,), episodes=1, policy="scripted", verifier=verifier, max_steps=3)
     base.update(kw)
     return EvalConfig(**base)
 
@@ -27,7 +27,7 @@ def run_dir(tmp_path_factory, tiny_prm_dir):
     return out, rows
 
 
-def test_every_method_writes_a_row(run_dir):
+def test_every_method_writes_a_row(run_dir, tiny_prm_dir):
     out, rows = run_dir
     assert sorted(r["method"] for r in rows) == sorted(METHODS)
     for r in rows:
@@ -37,7 +37,8 @@ def test_every_method_writes_a_row(run_dir):
     by = {r["method"]: r for r in rows}
     assert by["rover_dg"]["mode"] == "dg" and by["oracle"]["mode"] == by["consensus"]["mode"] == "random"
     assert by["rover_dg"]["ranking"]["ticks"] == 3 and "ranking" not in by["oracle"]
-    assert by["oracle"]["prm"].startswith("oracle") and by["base"]["prm"] == "none"
+    assert by["oracle"]["verifier"].startswith("oracle") and by["base"]["verifier"] == "none"
+    assert by["rover_dg"]["verifier"] == f"PRM checkpoint {tiny_prm_dir}" and "prm" not in by["rover_dg"]
     assert len(load_results(out / "results.jsonl")) == 5
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["resolved"]["budgets"] == [[2, 6]] and cfg["resolved"]["expansion_sigma"] == 0.1
@@ -85,13 +86,13 @@ def test_a_prm_replaced_under_the_same_path_is_refused_for_prm_methods_only(tmp_
     shutil.copytree(tiny_prm_dir, prm)
     out = tmp_path / "eval"
     evaluate(_config(str(prm), methods=("base", "rover_dg")), out, workers=1, progress=False)
-    sha = json.loads((out / "config.json").read_text())["resolved"]["prm_sha256"]
+    sha = json.loads((out / "config.json").read_text())["resolved"]["verifier_sha256"]
     assert isinstance(sha, str) and len(sha) == 64
     model = RoVerPrm.from_pretrained(prm, device="cpu")
     with torch.no_grad():
         model.reward_query.add_(1.0)
     model.save_pretrained(prm)
-    with pytest.raises(ValueError, match="prm_sha256"):
+    with pytest.raises(ValueError, match="verifier_sha256"):
         evaluate(_config(str(prm), methods=("base", "rover_dg")), out, workers=1, progress=False)
     rows = evaluate(_config(str(prm), methods=("base", "oracle")), out, workers=1, progress=False)
     assert sorted(r["method"] for r in rows) == ["base", "oracle"]
@@ -178,11 +179,11 @@ def test_videos_pass_over_a_seed_whose_rerun_flips_a_row(tmp_path, tiny_prm_dir)
 
 
 def test_the_prm_score_form_reaches_the_loaded_prm(tiny_prm_dir):
-    from rover_drake.rollout.settings import LoopSettings, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_verifier
 
-    prm, _ = make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir), prm_score="head"))
+    prm, _ = make_verifier(LoopSettings(policy="scripted", verifier=str(tiny_prm_dir), prm_score="head"))
     assert prm.score_form == "head"
-    assert make_prm(LoopSettings(policy="scripted", prm=str(tiny_prm_dir)))[0].score_form is None
+    assert make_verifier(LoopSettings(policy="scripted", verifier=str(tiny_prm_dir)))[0].score_form is None
 
 
 def test_the_diffusion_policy_is_named_by_its_weights_not_its_path(tmp_path):
@@ -232,11 +233,11 @@ def test_the_consensus_prior_reaches_the_prm_methods_only(tiny_prm_dir, tmp_path
     with pytest.raises(ValueError, match="consensus_prior"):
         _config(tiny_prm_dir, consensus_prior=-1.0)
     rows = evaluate(_config(tiny_prm_dir, methods=("rover_dg",), consensus_prior=1.0), tmp_path, progress=False)
-    assert rows[0]["steps"] == 3 and rows[0]["ranking"]["ticks"] == 3 and "consensus prior" in rows[0]["prm"]
+    assert rows[0]["steps"] == 3 and rows[0]["ranking"]["ticks"] == 3 and "consensus prior" in rows[0]["verifier"]
 
 
 def test_a_locator_verifier_scores_each_task_bound_to_it(tmp_path):
-    """`--prm` naming a locator verifier folder: the rover methods load it once per task (its head is conditioned
+    """`--verifier` naming a locator verifier folder: the rover methods load it once per task (its head is conditioned
     on the task), and every selection tick is scored."""
     from rover_drake.paths import checkpoints_dir
 
@@ -245,6 +246,6 @@ def test_a_locator_verifier_scores_each_task_bound_to_it(tmp_path):
     rows = evaluate(cfg, tmp_path, workers=1, progress=False)
     assert len(rows) == 4
     for r in rows:
-        assert r["prm"] == f"locator verifier {folder} ({r['task']})", r["prm"]
+        assert r["verifier"] == f"locator verifier {folder} ({r['task']})", r["verifier"]
         assert r["ranking"]["ticks"] == 3 and r["counters"]["prm_refused"] == 0
     assert json.loads((tmp_path / "config.json").read_text())["resolved"]["expansion_sigma"] == 0.1

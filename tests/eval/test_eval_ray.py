@@ -29,7 +29,7 @@ def test_two_episodes_as_ray_tasks_match_local_and_leave_nothing(tmp_path, tiny_
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     cfg = EvalConfig(tasks=("push_button/seen",), methods=("base",), episodes=2, policy="scripted",
-                     prm=tiny_prm_dir, max_steps=2)
+                     verifier=tiny_prm_dir, max_steps=2)
     temp = tempfile.mkdtemp(prefix="rdray", dir="/tmp")  # short: Ray's socket paths must fit 107 characters
     # Ray 2.61 otherwise generates its auth token into ~/.ray/auth_token: give it one inside the temp dir
     token = Path(temp) / "auth_token"

@@ -73,7 +73,7 @@ def test_the_cli_fits_a_prm_and_ranking_runs_under_its_file(tmp_path):
     from rover_drake.verifiers.prm.configuration_prm import PrmConfig
     from rover_drake.verifiers.consensus_prior import ConsensusPrior
     from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
-    from rover_drake.rollout.settings import LoopSettings, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_verifier
 
     torch.manual_seed(0)
     prm_dir = tmp_path / "prm"
@@ -82,18 +82,19 @@ def test_the_cli_fits_a_prm_and_ranking_runs_under_its_file(tmp_path):
     out = tmp_path / "prior.json"
     p = argparse.ArgumentParser()
     fit_prior.add_arguments(p)
-    assert fit_prior.run(p.parse_args(["--data", str(root), "--proposals", "scripted:0.3", "--prm", str(prm_dir),
+    assert fit_prior.run(p.parse_args(["--data", str(root), "--proposals", "scripted:0.3", "--verifier", str(prm_dir),
                                        "--out", str(out)])) == 0
     body = json.loads(out.read_text())
     assert set(body["weights"]) == {"pick_place"} and len(body["weights"]["pick_place"]) == 6
     assert body["prm_weights_sha256"] == weights_sha256(prm_dir) and body["seeds"] == [7000, 7001]
     assert body["fit"]["pick_place"]["ticks"] == 20
-    prm, what = make_prm(LoopSettings(task="pick_place", policy="scripted", prm=str(prm_dir),
-                                      consensus_prior=str(out), prm_dtype="fp32"))
+    prm, what = make_verifier(LoopSettings(task="pick_place", policy="scripted", verifier=str(prm_dir),
+                                           consensus_prior=str(out), prm_dtype="fp32"))
     assert isinstance(prm, ConsensusPrior) and "consensus prior of" in what
     np.testing.assert_allclose(prm.weight, body["weights"]["pick_place"])
     with pytest.raises(ValueError, match="no weights for task 'stack_bowls'"):
-        make_prm(LoopSettings(task="stack_bowls", policy="scripted", prm=str(prm_dir), consensus_prior=str(out)))
+        make_verifier(LoopSettings(task="stack_bowls", policy="scripted", verifier=str(prm_dir),
+                                   consensus_prior=str(out)))
     q = argparse.ArgumentParser()
     ranking_share.add_arguments(q)
     rank_out = tmp_path / "rank"
@@ -102,10 +103,10 @@ def test_the_cli_fits_a_prm_and_ranking_runs_under_its_file(tmp_path):
                                            "--out", str(rank_out)])) == 0
     from rover_drake.eval.runner import EvalConfig, _scorer
 
-    cfg = EvalConfig(tasks=("pick_place/seen",), methods=("rover_dg",), prm=str(prm_dir), consensus_prior=str(out),
-                     dtype="fp32")
+    cfg = EvalConfig(tasks=("pick_place/seen",), methods=("rover_dg",), verifier=str(prm_dir),
+                     consensus_prior=str(out), dtype="fp32")
     scorer, _ = _scorer(cfg, "rover_dg", "pick_place", 8)
     np.testing.assert_allclose(scorer.weight, body["weights"]["pick_place"])  # bound to the cell's task
     report = json.loads((rank_out / "ranking.json").read_text())
-    assert report["settings"]["consensus_prior"] == str(out)
+    assert report["settings"]["consensus_prior"] == str(out) and report["settings"]["verifier"] == str(prm_dir)
     assert report["results"]["scripted:0.3"]["all"]["ticks"] == 20

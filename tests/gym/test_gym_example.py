@@ -25,4 +25,5 @@ def test_gym_example_runs_three_steps_and_prints_json(capsys):
     assert (summary["N"], summary["M"]) == (2, 4)
     for run in ("base", "rover"):
         assert summary[run]["steps"] == 3 and {"success", "reward", "wall_s"} <= set(summary[run])
-    assert "PRM:" in out.err
+    assert "verifier: " in out.err and summary["verifier"].startswith("the default verifier: ")
+    assert summary["policy"].startswith("the scripted expert")  # the suite's default policy (tests/conftest.py)

@@ -30,7 +30,8 @@ def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_modu
     summary = json.loads(lines[0])
     assert {"success", "steps", "wall_s", "sim_s", "tick_ms"} <= set(summary)
     assert summary["steps"] == 3 and summary["N"] == 2 and summary["M"] == 4
-    assert "PRM:" in out.err  # says which PRM it used (trained checkpoint or untrained)
+    assert "verifier: the default verifier: " in out.err  # says which verifier it used
+    assert summary["verifier"].startswith("the default verifier: ") and summary["rover"]
     assert video.stat().st_size > 1000
 
 
@@ -39,8 +40,19 @@ def test_pick_place_example_takes_the_locator_verifier(example_module, capsys):
 
     folder = str(checkpoints_dir() / "locator")
     assert example_module.main(["--max-steps", "2", "--N", "2", "--M", "2", "--task", "stack_bowls",
+                                "--verifier", folder]) == 0
+    out = capsys.readouterr()
+    assert f"verifier: locator verifier {folder} (stack_bowls)" in out.err
+    assert json.loads(out.out.splitlines()[-1])["verifier"] == f"locator verifier {folder} (stack_bowls)"
+
+
+def test_pick_place_example_takes_the_prm_by_path_and_the_old_flag(example_module, capsys):
+    from rover_drake.paths import checkpoints_dir
+
+    folder = str(checkpoints_dir() / "prm_small")
+    assert example_module.main(["--max-steps", "1", "--N", "2", "--M", "2", "--policy", "scripted",
                                 "--prm", folder]) == 0
-    assert f"PRM: locator verifier {folder} (stack_bowls)" in capsys.readouterr().err
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["verifier"] == f"PRM checkpoint {folder}"
 
 
 def test_custom_diagram_example_runs(capsys):

@@ -113,11 +113,11 @@ def test_a_non_finite_estimate_is_a_refusal_not_an_action(shipped, monkeypatch):
         scorer.pre_encode(obs)
 
 
-def test_make_prm_loads_a_locator_folder_bound_to_the_task():
-    from rover_drake.rollout.settings import LoopSettings, make_prm
+def test_make_verifier_loads_a_locator_folder_bound_to_the_task():
+    from rover_drake.rollout.settings import LoopSettings, make_verifier
 
-    scorer, what = make_prm(LoopSettings(task="stack_bowls", prm=str(SHIPPED)))
+    scorer, what = make_verifier(LoopSettings(task="stack_bowls", verifier=str(SHIPPED)))
     assert scorer.task == "stack_bowls" and "locator verifier" in what
     assert scorer.config.sigma_base == 0.1
     with pytest.raises(ValueError, match="own rule"):
-        make_prm(LoopSettings(task="stack_bowls", prm=str(SHIPPED), consensus_prior=0.5))
+        make_verifier(LoopSettings(task="stack_bowls", verifier=str(SHIPPED), consensus_prior=0.5))

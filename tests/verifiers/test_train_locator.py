@@ -10,7 +10,7 @@ import rover_drake.verifiers.locator.train_locator as tl
 from rover_drake.cli import main as cli_main
 from rover_drake.data import EpisodeDataset
 from rover_drake.data.writer import open_dataset, write_episode
-from rover_drake.verifiers.prm.checkpoint import checkpoint_kind
+from rover_drake.verifiers.factory import checkpoint_kind
 from rover_drake.verifiers.locator.configuration_locator import LocatorConfig
 from rover_drake.verifiers.locator.locator_data import load_locator_rows
 from rover_drake.verifiers.locator.modeling_locator import LocatorVerifier
