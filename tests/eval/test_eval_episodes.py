@@ -98,6 +98,26 @@ def test_a_prm_replaced_under_the_same_path_is_refused_for_prm_methods_only(tmp_
     assert sorted(r["method"] for r in rows) == ["base", "oracle"]
 
 
+def test_an_old_folder_that_says_prm_resumes_under_verifier(tmp_path, tiny_prm_dir):
+    """Folders written before the rename keep "prm" in config.json (and resolved "prm", "prm_sha256"): read under
+    the new names, the same setting resumes (nothing reruns), and another verifier is still refused."""
+    out = tmp_path / "eval"
+    rows = evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["verifier"] == tiny_prm_dir and "prm" not in cfg and "prm_sha256" not in cfg["resolved"]
+    old = {("prm" if k == "verifier" else k): v for k, v in cfg.items()}
+    old["resolved"] = {{"verifier": "prm", "verifier_sha256": "prm_sha256"}.get(k, k): v
+                       for k, v in cfg["resolved"].items()}
+    (out / "config.json").write_text(json.dumps(old))
+    lines = (out / "results.jsonl").read_text()
+    again = evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
+    assert sorted(map(row_key, again)) == sorted(map(row_key, rows))
+    assert (out / "results.jsonl").read_text() == lines  # nothing reran
+    (out / "config.json").write_text(json.dumps({**old, "prm": "models/checkpoints/other"}))
+    with pytest.raises(ValueError, match=r"\['verifier'\] differ"):
+        evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
+
+
 def test_cli_builds_the_config():
     args = build_parser().parse_args(["eval", "--tasks", "push_button", "stack_bowls/seen", "--K", "8", "32",
                                       "--methods", "base", "oracle", "--seeds", "val", "--episodes", "3",

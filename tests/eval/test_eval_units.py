@@ -149,3 +149,14 @@ def test_video_seed_is_one_where_the_methods_differ():
             _row("pick_place", "seen", "rover_dg", 2, False, 2, 6), _row("pick_place", "seen", "base", 2, True)]
     assert video_seed_candidates(rows, (8, 24))[0] == ("pick_place", "seen", 1)
     assert video_seed_candidates(rows[:2], (8, 24)) == []
+
+
+def test_an_old_config_is_read_under_the_renamed_keys():
+    from rover_drake.eval.runner import upgrade_config
+
+    old = {"prm": "models/checkpoints/prm_small", "N": 8, "resolved": {"prm": "x", "prm_sha256": "ab", "budgets": []}}
+    new = upgrade_config(old)
+    assert new == {"verifier": "models/checkpoints/prm_small", "N": 8,
+                   "resolved": {"verifier": "x", "verifier_sha256": "ab", "budgets": []}}
+    assert upgrade_config(new) == new and "prm" in old  # today's keys pass through; the input is not changed
+    assert "prm" not in EvalConfig.__dataclass_fields__ and "verifier" in EvalConfig.__dataclass_fields__
