@@ -41,3 +41,6 @@ def test_a_named_command_gets_its_flags_and_the_old_prm_spelling():
     for argv in (["prm-ranking", "--data", "d", "--out", "o"], ["fit-consensus-prior", "--data", "d", "--out", "o"]):
         assert build_parser(argv).parse_args([*argv, "--prm", "f"]).verifier == "f"
     assert build_parser(["bench", "loop"]).parse_args(["bench", "loop"]).verifier == "prm"
+    collect = ["collect", "--task", "pick_place", "--episodes", "1", "--out", "o"]
+    for flag in ("--verifier", "--prm-checkpoint"):  # a checkpoint folder: its weights' hash goes in the header
+        assert build_parser(collect).parse_args([*collect, flag, "f"]).prm_checkpoint == "f"

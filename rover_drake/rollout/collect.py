@@ -7,7 +7,7 @@ records the clean expert action at each visited state: corrections from states o
 `--policy-checkpoint DP` (on-policy, DAgger-style) executes a trained Diffusion Policy's first proposal and records
 the expert's action at each state the policy visits; every episode is kept, failed ones too, since the states after
 the policy's mistakes are the point (the header says `"executor": "policy"` and names the weights' SHA-256).
-With it, `--prm-checkpoint PRM` executes RoVer instead (that DP's proposals, direction-guided expansion, the PRM's
+With it, `--verifier PRM` (old spelling `--prm-checkpoint`) executes RoVer instead (that DP's proposals, direction-guided expansion, the PRM's
 pick; `TtsConfig`'s defaults, K = 32) and the expert labels the states the verifier's own choices lead to
 (`"executor": "rover"`, with the PRM's SHA-256): the states a PRM trained on the DP's own episodes has not seen.
 With it, `--direct-labels` records the expert's action without its rise-first rule (`"labels": "direct"`): where a
@@ -174,9 +174,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--direct-labels", action="store_true",
                         help="with --policy-checkpoint: label with the expert moving across while it rises, not "
                              "its rise-in-place-first action")
-    parser.add_argument("--prm-checkpoint", default=None,
-                        help="with --policy-checkpoint: execute RoVer (that policy + this PRM, direction-guided, "
-                             "K = 32) and record the expert's action at its states")
+    parser.add_argument("--verifier", "--prm-checkpoint", dest="prm_checkpoint", default=None,
+                        help="with --policy-checkpoint: execute RoVer (that policy + this verifier checkpoint folder, "
+                             "a PRM's or a locator's; direction-guided, K = 32) and record the expert's action at its "
+                             "states")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

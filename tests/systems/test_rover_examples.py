@@ -57,4 +57,5 @@ def test_pick_place_example_takes_the_prm_by_path_and_the_old_flag(example_modul
 
 def test_custom_diagram_example_runs(capsys):
     runpy.run_path(str(EXAMPLES / "custom_diagram.py"), run_name="__main__")
-    assert "chose candidate" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "chose candidate" in out and "verifier: the default verifier: " in out
