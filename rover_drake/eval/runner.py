@@ -186,7 +186,8 @@ def row_key(row: dict) -> tuple:
 
 
 def load_results(path: Path) -> list[dict]:
-    """The finished episodes in `path`; a torn line (an interrupted write) is skipped, so it is rerun."""
+    """The finished episodes in `path`; a torn line (an interrupted write) is skipped, so it is rerun. Rows written
+    before a key was renamed are read under the new name (`RENAMED_KEYS`)."""
     rows = []
     path = Path(path)
     if not path.is_file():
@@ -201,7 +202,8 @@ def load_results(path: Path) -> list[dict]:
             except json.JSONDecodeError:
                 continue
             if isinstance(row, dict) and "seed" in row:
-                rows.append(row)
+                rows.append({RENAMED_KEYS.get(k, k): v for k, v in row.items()} if row.keys().isdisjoint(
+                    RENAMED_KEYS.values()) else row)
     return rows
 
 

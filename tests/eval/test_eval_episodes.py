@@ -109,10 +109,14 @@ def test_an_old_folder_that_says_prm_resumes_under_verifier(tmp_path, tiny_prm_d
     old["resolved"] = {{"verifier": "prm", "verifier_sha256": "prm_sha256"}.get(k, k): v
                        for k, v in cfg["resolved"].items()}
     (out / "config.json").write_text(json.dumps(old))
+    (out / "results.jsonl").write_text("".join(json.dumps({("prm" if k == "verifier" else k): v for k, v in r.items()})
+                                               + "\n" for r in rows))
     lines = (out / "results.jsonl").read_text()
+    assert '"prm": "none"' in lines and '"verifier"' not in lines
     again = evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
     assert sorted(map(row_key, again)) == sorted(map(row_key, rows))
     assert (out / "results.jsonl").read_text() == lines  # nothing reran
+    assert {r["method"]: r["verifier"] for r in again} == {"base": "none", "rover_dg": f"PRM checkpoint {tiny_prm_dir}"}
     (out / "config.json").write_text(json.dumps({**old, "prm": "models/checkpoints/other"}))
     with pytest.raises(ValueError, match=r"\['verifier'\] differ"):
         evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
