@@ -48,8 +48,11 @@ RENAMED_RESOLVED_KEYS = {"prm": "verifier", "prm_sha256": "verifier_sha256"}
 
 
 def upgrade_config(old: dict) -> dict:
-    """A config.json as written by any version, under today's key names (`RENAMED_KEYS`)."""
+    """A config.json as written by any version, under today's key names (`RENAMED_KEYS`). An old `"prm": null`
+    ran the shipped PRM, the default then, so it reads as `"verifier": "prm"` (the default is now the locator)."""
     new = {RENAMED_KEYS.get(k, k): v for k, v in old.items()}
+    if "prm" in old and "verifier" not in old and old["prm"] is None:
+        new["verifier"] = "prm"
     if isinstance(new.get("resolved"), dict):
         new["resolved"] = {RENAMED_RESOLVED_KEYS.get(k, k): v for k, v in new["resolved"].items()}
     return new

@@ -122,6 +122,21 @@ def test_an_old_folder_that_says_prm_resumes_under_verifier(tmp_path, tiny_prm_d
         evaluate(_config(tiny_prm_dir, methods=("base", "rover_dg")), out, workers=1, progress=False)
 
 
+def test_an_old_folder_of_the_old_default_resumes_with_the_shipped_prm_named(tmp_path):
+    """`"prm": null` ran the shipped PRM (then the default): it resumes under `verifier="prm"`, and is refused
+    under today's default (the locator verifier)."""
+    out = tmp_path / "eval"
+    cfg = dict(tasks=("pick_place/seen",), methods=("base",), episodes=1, policy="scripted", max_steps=2)
+    evaluate(EvalConfig(**cfg, verifier="prm"), out, workers=1, progress=False)
+    written = json.loads((out / "config.json").read_text())
+    old = {("prm" if k == "verifier" else k): (None if k == "verifier" else v) for k, v in written.items()}
+    (out / "config.json").write_text(json.dumps(old))
+    assert len(evaluate(EvalConfig(**cfg, verifier="prm"), out, workers=1, progress=False)) == 1
+    (out / "config.json").write_text(json.dumps(old))
+    with pytest.raises(ValueError, match=r"\['verifier'\] differ"):
+        evaluate(EvalConfig(**cfg), out, workers=1, progress=False)
+
+
 def test_cli_builds_the_config():
     args = build_parser().parse_args(["eval", "--tasks", "push_button", "stack_bowls/seen", "--K", "8", "32",
                                       "--methods", "base", "oracle", "--seeds", "val", "--episodes", "3",

@@ -159,4 +159,6 @@ def test_an_old_config_is_read_under_the_renamed_keys():
     assert new == {"verifier": "models/checkpoints/prm_small", "N": 8,
                    "resolved": {"verifier": "x", "verifier_sha256": "ab", "budgets": []}}
     assert upgrade_config(new) == new and "prm" in old  # today's keys pass through; the input is not changed
+    assert upgrade_config({"prm": None})["verifier"] == "prm"  # the old default, the shipped PRM
+    assert upgrade_config({"verifier": None})["verifier"] is None
     assert "prm" not in EvalConfig.__dataclass_fields__ and "verifier" in EvalConfig.__dataclass_fields__
