@@ -1,5 +1,6 @@
-"""PRM checkpoints: finding the shipped one and the out-of-the-box default. The folder format itself (config.json +
-model.safetensors, atomic writes, no unpickling) is `rover_drake.checkpoints`, shared with the Diffusion Policy."""
+"""PRM checkpoints: finding the shipped one and the default PRM (`verifiers.factory.load_verifier("prm")`, the
+last fallback of the default verifier). The folder format itself (config.json + model.safetensors, atomic writes,
+no unpickling) is `rover_drake.checkpoints`, shared with the Diffusion Policy."""
 
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ def find_prm_checkpoint() -> Path | None:
 
 
 def default_prm(preset: str = "small", device: str | None = None, seed: int = 0) -> tuple[Any, str]:
-    """The PRM to use out of the box, and a sentence saying which one it is.
+    """The default PRM (`load_verifier("prm")`), and a sentence saying which one it is.
 
     The shipped checkpoint when there is one; otherwise a freshly initialised (untrained) `preset` PRM, whose
     scores carry no information: it exercises the loop and its timing, not RoVer's gains.
