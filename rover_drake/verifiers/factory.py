@@ -54,7 +54,7 @@ def shipped_locator() -> Path | None:
 
 
 def resolve_spec(spec: str | Path | None) -> tuple[str, Path | None]:
-    """(the kind a spec names, its checkpoint folder or None), reading config.json only (no torch).
+    """(the kind a spec names, its checkpoint folder or None), from config.json alone (no weights are loaded).
 
     The folder is None for the words "consensus" and "oracle" and for an untrained PRM (no shipped one)."""
     from rover_drake.verifiers.prm.checkpoint import find_prm_checkpoint
@@ -121,7 +121,8 @@ def load_verifier(spec: str | Path | None = None, *, task: str | None = None, dt
     if kind != "prm" and (score_form is not None or prior_is_on(consensus_prior)):
         what = "a locator verifier has its own rule (config.json: gain, agree_cos)" if kind == "locator" \
             else f"the {kind} scorer has no PRM reward"
-        raise ValueError(f"{what}; score_form and consensus_prior are for PRM checkpoints (verifier {spec!r})")
+        raise ValueError(f"{what}; score_form and consensus_prior are for PRM checkpoints (verifier "
+                         f"{str(spec) if spec is not None else 'the default'!r})")
     if kind in ("locator", "oracle") and not task:
         raise ValueError(f"the {kind} verifier ({spec if spec is not None else 'the default'}) is bound to one task: "
                          "pass task=")
@@ -147,7 +148,7 @@ def load_verifier(spec: str | Path | None = None, *, task: str | None = None, dt
     from rover_drake.verifiers.prm.checkpoint import default_prm
     from rover_drake.verifiers.prm.modeling_prm import RoVerPrm
 
-    if folder is not None and spec is not None and spec != "prm":
+    if spec not in (None, "prm"):  # a PRM checkpoint folder
         prm, what = RoVerPrm.from_pretrained(folder, device=device), f"PRM checkpoint {folder}"
     else:
         prm, what = default_prm(device=device)
