@@ -1,5 +1,6 @@
-"""PRM checkpoints: finding the shipped one and the out-of-the-box default. The folder format itself (config.json +
-model.safetensors, atomic writes, no unpickling) is `rover_drake.checkpoints`, shared with the Diffusion Policy."""
+"""PRM checkpoints: finding the shipped one and the default PRM (`verifiers.factory.load_verifier("prm")`, the
+last fallback of the default verifier). The folder format itself (config.json + model.safetensors, atomic writes,
+no unpickling) is `rover_drake.checkpoints`, shared with the Diffusion Policy."""
 
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ def find_prm_checkpoint() -> Path | None:
 
 
 def default_prm(preset: str = "small", device: str | None = None, seed: int = 0) -> tuple[Any, str]:
-    """The PRM to use out of the box, and a sentence saying which one it is.
+    """The default PRM (`load_verifier("prm")`), and a sentence saying which one it is.
 
     The shipped checkpoint when there is one; otherwise a freshly initialised (untrained) `preset` PRM, whose
     scores carry no information: it exercises the loop and its timing, not RoVer's gains.
@@ -59,19 +60,3 @@ def default_prm(preset: str = "small", device: str | None = None, seed: int = 0)
     return prm, (f"an UNTRAINED '{preset}' PRM (no PRM checkpoint under models/checkpoints/): its scores are "
                  "random, so RoVer's choices here are uninformed")
 
-
-def checkpoint_kind(folder: str | Path) -> str:
-    """What a verifier checkpoint folder holds, from its config.json: "locator" (`LocatorConfig`, kind "locator")
-    or "prm" (a `PrmConfig`, which has no kind field)."""
-    path = Path(folder) / CONFIG_NAME
-    if not path.is_file():
-        raise FileNotFoundError(f"verifier checkpoint {folder} has no {CONFIG_NAME} (expected a checkpoint folder "
-                                f"with {CONFIG_NAME} and {WEIGHTS_NAME})")
-    try:
-        cfg = json.loads(path.read_text())
-    except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-    kind = cfg.get("kind", "prm") if isinstance(cfg, dict) else None
-    if kind not in ("prm", "locator"):
-        raise ValueError(f"{path}: unknown verifier kind {kind!r}; expected a PRM config or kind 'locator'")
-    return kind
