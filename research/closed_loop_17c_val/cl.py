@@ -46,7 +46,7 @@ CK = os.path.abspath("models/checkpoints/dp")
 def one(key):
     import torch
     torch.set_num_threads(1)
-    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_verifier
     from rover_drake.rollout.episode import run_episode
     from rover_drake.verifiers.reference import ConsensusScorer
     from rover_drake.verifiers.consensus_prior import ConsensusPrior
@@ -63,7 +63,7 @@ def one(key):
         mode, folder = method.split(":", 1)
         n_exp, mode = (0, "random") if mode == "bon" else (24, mode)
         s = LoopSettings(**common, rover=True, N=8, M=n_exp, mode=mode, prm_dtype="fp32", prm=os.path.abspath(folder))
-        scorer = make_prm(s)[0]
+        scorer = make_verifier(s)[0]
     elif method == "base":
         s, scorer = LoopSettings(**common, rover=False, N=1, M=0), None
     elif method == "consensus":
@@ -72,11 +72,11 @@ def one(key):
         from half import EstimateTranslation      # K = 32; estz: the estimate in z only, m elsewhere
         folder = method.split(":", 1)[1] if ":" in method else None
         s = k32("dg", prm_dtype="fp32", **prm_at(folder))
-        scorer = EstimateTranslation(make_prm(s)[0], "z" if method.startswith("estz") else "t")
+        scorer = EstimateTranslation(make_verifier(s)[0], "z" if method.startswith("estz") else "t")
     elif method.startswith("ens:"):  # ens:A+B+...: RoVer-DG with the ensemble of those PRM checkpoint folders
         from half import Ensemble
         s = k32("dg", prm_dtype="fp32")
-        scorer = Ensemble([make_prm(k32("dg", prm_dtype="fp32", **prm_at(f)))[0] for f in method[4:].split("+")])
+        scorer = Ensemble([make_verifier(k32("dg", prm_dtype="fp32", **prm_at(f)))[0] for f in method[4:].split("+")])
     elif method.startswith(("shrinkt_", "shrinkxy_")):  # shrinkt_G: nearest (G x_t, m_r); shrinkxy_G: only x, y
         from half import ShrunkExpertTranslation        # scaled; random expansion, K = 32
         s = k32()
@@ -119,12 +119,12 @@ def one(key):
         from half import ProgressXY     # less LAM |pose - m|^2; random expansion, K = 32
         _, src, lam = method.split("_")
         s = k32(prm_dtype="fp32")
-        scorer = ProgressXY(src, lam, task=task, prm=make_prm(s)[0] if src == "prm" else None)
+        scorer = ProgressXY(src, lam, task=task, prm=make_verifier(s)[0] if src == "prm" else None)
     elif method.startswith("logdir"):  # logdir: consensus's choice, logging m, e, x per selection (half.DirectionLog)
         from half import DirectionLog   # to OUT's folder, dirs_CELL_SEED.jsonl
         s = k32(prm_dtype="fp32")
         path = os.path.join(os.path.dirname(os.path.abspath(OUT)), f"dirs_{task}_{cond}_{seed}.jsonl")
-        scorer = DirectionLog(path, task, make_prm(s)[0])
+        scorer = DirectionLog(path, task, make_verifier(s)[0])
     elif method.startswith(("towardt_", "towardr_", "towardxy_", "towardz_")):  # towardD_F: toward the expert in
         from half import TowardExpertIn                                    # the dims D (half.DIMS) only
         s = k32()
@@ -137,11 +137,11 @@ def one(key):
     elif method.startswith("bon"):  # bon_oracle / bon_prm: best of the 8 proposals, no expansion
         from rover_drake.verifiers.reference import OracleScorer
         s = LoopSettings(**common, rover=True, N=8, M=0, mode="random", prm_dtype="fp32")
-        scorer = OracleScorer(task) if method == "bon_oracle" else make_prm(s)[0]
+        scorer = OracleScorer(task) if method == "bon_oracle" else make_verifier(s)[0]
     else:
         mode = "dg" if method.startswith("dg") else "random"
         s = k32(mode, prm_dtype="fp32")
-        prm, _ = make_prm(s)
+        prm, _ = make_verifier(s)
         w = float(method.split("_w")[1]) if "_w" in method else 0.0
         scorer = ConsensusPrior(prm, w) if w > 0 else prm
         if method.startswith(("dgrot_", "dgrotx_")):  # dgrot_LAM: RoVer-DG, the PRM's reward less LAM |rot(a) -

@@ -16,12 +16,12 @@ CK = os.path.abspath("models/checkpoints/dp")
 def one(seed):
     import torch
     torch.set_num_threads(1)
-    from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+    from rover_drake.rollout.settings import LoopSettings, make_loop, make_verifier
     from rover_drake.rollout.episode import run_episode
     from rover_drake.verifiers.reference import expert_action
     s = LoopSettings(task="pick_place", condition=COND, policy="dp", policy_checkpoint=CK, privileged=True,
                      rover=True, N=8, M=24, mode="dg", prm_dtype="fp32", **PRM)
-    prm, _ = make_prm(s)
+    prm, _ = make_verifier(s)
     loop, _ = make_loop(s, scene_seed=seed, prm=prm)
     out = {}
     def on_tick(k, lp, context):

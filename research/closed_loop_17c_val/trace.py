@@ -1,7 +1,7 @@
 """Trace one closed-loop episode: per fresh selection, the proposals, the chosen candidate, the expert, the PRM estimate."""
 import sys, json, numpy as np, torch
 torch.set_num_threads(1)
-from rover_drake.rollout.settings import LoopSettings, make_loop, make_prm
+from rover_drake.rollout.settings import LoopSettings, make_loop, make_verifier
 from rover_drake.rollout.episode import run_episode
 from rover_drake.verifiers.reference import expert_action, OracleScorer, ConsensusScorer
 task, cond, method, seed, out = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
@@ -13,7 +13,7 @@ if method == "base":
 else:
     s = LoopSettings(**common, rover=True, N=8, M=24, mode="dg" if method == "rover_dg" else "random", prm_dtype="fp32")
     scorer = {"oracle": lambda: OracleScorer(task), "consensus": lambda: ConsensusScorer(8)}.get(method, lambda: None)()
-prm, _ = make_prm(LoopSettings(**common, prm_dtype="fp32"))
+prm, _ = make_verifier(LoopSettings(**common, prm_dtype="fp32"))
 loop, notes = make_loop(s, scene_seed=seed, prm=scorer if scorer is not None else (prm if method != "base" else None))
 rec = []
 def on_tick(k, lp, context):

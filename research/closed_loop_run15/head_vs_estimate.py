@@ -10,7 +10,7 @@ import numpy as np
 import torch
 torch.set_num_threads(1)
 from rover_drake.interfaces import POSE_DIM
-from rover_drake.rollout.settings import LoopSettings, make_loop, make_policy, make_prm
+from rover_drake.rollout.settings import LoopSettings, make_loop, make_policy, make_verifier
 from rover_drake.rollout.episode import run_episode
 from rover_drake.tasks import get_task
 
@@ -18,7 +18,7 @@ task_name, seeds, out = sys.argv[1], [int(s) for s in sys.argv[2].split(",")], s
 st = LoopSettings(task=task_name, condition="seen", policy="dp", rover=True, N=8, M=0, privileged=True)
 task = get_task(task_name)
 policy, _ = make_policy(st, task)
-prm, _ = make_prm(st)
+prm, _ = make_verifier(st)
 print("tau", float(prm.estimate_log_tau.exp()), flush=True)
 
 

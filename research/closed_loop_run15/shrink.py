@@ -8,7 +8,7 @@ import json, sys
 import numpy as np
 import torch
 torch.set_num_threads(1)
-from rover_drake.rollout.settings import LoopSettings, make_loop, make_policy, make_prm
+from rover_drake.rollout.settings import LoopSettings, make_loop, make_policy, make_verifier
 from rover_drake.rollout.episode import run_episode
 from rover_drake.stats import spearman
 from rover_drake.tasks import get_task
@@ -17,7 +17,7 @@ task_name = sys.argv[1]; seeds = [int(s) for s in sys.argv[2].split(",")]; out =
 st = LoopSettings(task=task_name, condition="seen", policy="dp", rover=True, N=8, M=0, privileged=True)
 task = get_task(task_name)
 policy, _ = make_policy(st, task)
-prm, _ = make_prm(st)
+prm, _ = make_verifier(st)
 rows = []
 for seed in seeds:
     loop, _ = make_loop(st, seed, prm=prm, policy=policy)

@@ -9,7 +9,7 @@ import torch
 
 torch.set_num_threads(1)
 from locator import load_folders
-from rover_drake.rollout.settings import LoopSettings, make_prm
+from rover_drake.rollout.settings import LoopSettings, make_verifier
 
 out = {}
 for folder in sys.argv[1:]:
@@ -18,7 +18,7 @@ for folder in sys.argv[1:]:
     texts = [json.load(open(os.path.join(ep, "meta.json")))["instruction"]
              for ep in sorted(glob.glob(os.path.join(folder, "episode_*/")))]
     task = "pick_place" if "pick_place" in folder else "stack_bowls"
-    prm = make_prm(LoopSettings(task=task, condition="seen", policy="dp", rover=True, prm_dtype="fp32"))[0]
+    prm = make_verifier(LoopSettings(task=task, condition="seen", policy="dp", rover=True, prm_dtype="fp32"))[0]
     E = []
     # the wrist frames are needed too: reload them per episode
     for ep_i, ep in enumerate(sorted(glob.glob(os.path.join(folder, "episode_*/")))):
