@@ -131,17 +131,23 @@ def test_recorded_proposals_reach_the_training_ticks_and_the_run(tmp_path):
         load_demonstrations(roots, image_size=32, proposals=[tmp_path])
     record(HistoryPolicy(), roots[0], props_dir, n=4, seed=0, progress=False)
 
+    # train-prm holds out episodes with its seed: take the first seed whose split holds out one episode of each
+    # task, so that the pick_place proposals are validated and the push_button episode (none) is not
+    seed = next(s for s in range(50)
+                if set(demos.split_by_episode(0.34, seed=s)[1].task.tolist()) == {"pick_place", "push_button"})
+    held = demos.split_by_episode(0.34, seed=seed)[1]
     out = tmp_path / "run"
     rc = main(["train-prm", "--data", *map(str, roots), "--proposals", str(props_dir), "--subsample", "1.0",
-               "--preset", "tiny", "--epochs", "1", "--val-fraction", "0.34", "--out", str(out),
+               "--preset", "tiny", "--epochs", "1", "--val-fraction", "0.34", "--out", str(out), "--seed", str(seed),
                "--set", "batch_size=8", "--set", "policy_tuple_fraction=0.5"])
     assert rc == 0
     per_task = json.loads((out / "val_by_task.json").read_text())
+    assert set(per_task) == {"all", "pick_place", "push_button"}
     with_props = [t for t in per_task if t != "all" and "val_policy_pairwise_acc" in per_task[t]]
-    assert set(with_props) <= {"pick_place"}
-    if with_props:  # the split held out a pick_place episode: the run measured ranking on its proposals
-        assert per_task["all"]["val_policy_ticks"] == per_task["pick_place"]["val_policy_ticks"] > 0
-        assert 0.0 <= per_task["all"]["val_policy_top1"] <= 1.0
+    assert with_props == ["pick_place"]  # the held-out pick_place episode's proposals were ranked, only they
+    n_pp = int((held.task == "pick_place").sum())
+    assert per_task["all"]["val_policy_ticks"] == per_task["pick_place"]["val_policy_ticks"] == n_pp == 20
+    assert 0.0 <= per_task["all"]["val_policy_top1"] <= 1.0
 
 
 def test_training_on_policy_tuples_learns_to_rank_the_policys_proposals():
