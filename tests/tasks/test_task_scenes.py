@@ -204,11 +204,41 @@ def test_objects_start_wholly_on_the_table():
 
 
 def test_every_seed_gets_a_layout():
+    """Every seed gets a layout that holds: inside its condition's region, the clearance discs apart, the objects
+    the task needs present and the target and the instruction naming them."""
     # Seeds 53 (seen) and 138 (unseen_object) of pick_place once ran out of rejection-sampling tries.
-    from rover_drake.tasks import get_task
+    from rover_drake.tasks import pick_place, push_button, stack_bowls
+
+    clearance = {("block", None): pick_place.BLOCK_CLEARANCE, ("target", None): pick_place.SQUARE_CLEARANCE,
+                 ("panel", None): push_button.PANEL_CLEARANCE, ("bowl", "large"): stack_bowls.LARGE_CLEARANCE,
+                 ("bowl", "small"): stack_bowls.SMALL_CLEARANCE}
+    kinds = {"pick_place": ["block", "block", "target", "target"], "push_button": ["panel", "panel"],
+             "stack_bowls": ["bowl", "bowl"]}
+    roles = {"pick_place": {"object": "block", "place": "target"}, "push_button": {"object": "panel"},
+             "stack_bowls": {"object": "bowl", "place": "bowl"}}
+
+    def radius(o):
+        return clearance.get((o.kind, o.shape), clearance.get((o.kind, None)))
 
     for name in ("pick_place", "push_button", "stack_bowls"):
         task = get_task(name)
         for condition in task.conditions:
+            reg = UNSEEN_POSITION_REGION if condition == "unseen_position" else SEEN_REGION
             for seed in range(200):
-                task.sample_scene(seed, condition)
+                scene = task.sample_scene(seed, condition)
+                where = (name, condition, seed)
+                objs = scene.objects
+                assert sorted(o.kind for o in objs) == sorted(kinds[name]), where
+                assert len({o.name for o in objs}) == len(objs), where
+                for o in objs:
+                    assert reg.contains(o.position[:2]), (*where, o.name)
+                for i in range(len(objs)):
+                    for j in range(i):
+                        d = np.linalg.norm(np.subtract(objs[i].position[:2], objs[j].position[:2]))
+                        assert d >= radius(objs[i]) + radius(objs[j]), (*where, objs[i].name, objs[j].name, d)
+                assert set(scene.target) == set(roles[name]), where
+                named = {role: scene.object(n) for role, n in scene.target.items()}  # KeyError if absent
+                assert all(named[r].kind == k for r, k in roles[name].items()), where
+                assert len({o.name for o in named.values()}) == len(named), where
+                for o in named.values():
+                    assert o.color in scene.instruction, (*where, o.name, scene.instruction)
