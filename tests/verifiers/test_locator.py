@@ -65,6 +65,21 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
     (tmp_path / "bad" / "config.json").write_text(json.dumps({**cfg, "width": 32}))
     with pytest.raises(ValueError, match="wrong shapes"):
         LocatorVerifier.from_pretrained(tmp_path / "bad")
+    from safetensors.torch import load_file, save_file
+
+    from rover_drake.checkpoints import CheckpointError
+
+    weights = (tmp_path / "loc" / "model.safetensors").read_bytes()
+    (tmp_path / "bad" / "config.json").write_text(json.dumps(cfg))
+    (tmp_path / "bad" / "model.safetensors").write_bytes(weights[: len(weights) // 2])  # an interrupted copy
+    with pytest.raises(CheckpointError, match=r"model\.safetensors is corrupt or not a safetensors file"):
+        LocatorVerifier.from_pretrained(tmp_path / "bad")
+    state = load_file(str(tmp_path / "loc" / "model.safetensors"))
+    name = next(k for k, v in state.items() if v.is_floating_point())
+    state[name][(0,) * state[name].dim()] = float("inf")
+    save_file(state, str(tmp_path / "bad" / "model.safetensors"))
+    with pytest.raises(CheckpointError, match=rf"weights in .*bad contain NaN/inf \(e\.g\. \['{name}'\]\)"):
+        LocatorVerifier.from_pretrained(tmp_path / "bad")
 
 
 @pytest.mark.parametrize("condition", ["seen", "unseen_position"])
@@ -82,6 +97,36 @@ def test_the_shipped_locator_finds_the_named_bowl_and_follows_the_words(shipped,
                                   np.full(2, shipped.task_index("stack_bowls")))
         assert np.linalg.norm(pts[0] - truth, axis=1).max() < 0.02, (seed, text, pts[0], truth)
         assert np.linalg.norm(pts[1] - truth[::-1], axis=1).max() < 0.03, (seed, swapped, pts[1], truth)
+
+
+def _keypoint_errors(shipped, task, seed, condition):
+    """Per word form (own, swapped roles): the larger of the two points' errors (m) against the objects those words
+    name (push_button's button is its own place)."""
+    from rover_drake.tasks import get_task
+
+    obs, scene = _first_observation(task, condition, seed)
+    roles = ("object", "place") if "place" in scene.target else ("object", "object")
+    text, target = get_task(task).swapped_roles(scene)
+    pts, _ = shipped.estimate(np.stack([obs["overhead"]] * 2), [scene.instruction, text],
+                              np.stack([obs["state"]] * 2), np.full(2, shipped.task_index(task)))
+    errors = []
+    for p, named in zip(pts, (scene.target, target)):
+        truth = np.array([scene.object(named[r]).position[:2] for r in roles])
+        errors.append(float(np.linalg.norm(p - truth, axis=1).max()))
+    return errors
+
+
+@pytest.mark.parametrize("task", ["pick_place", "push_button"])
+def test_the_shipped_locator_finds_the_named_things_of_the_other_tasks(shipped, task):
+    """First frames of val scenes, under the own and the swapped-roles words. Seen positions: both points within
+    2.5 cm (measured at most 1.8 cm). Unseen positions are harder (measured: 9 of 12 estimates within 5 cm on each
+    task, the median 1.2 cm on pick_place and 0.9 cm on push_button; a miss there is the rival object's place, up
+    to 35 cm), so they are held to the median and to two thirds within 5 cm."""
+    for seed in (50050, 50051):
+        errs = _keypoint_errors(shipped, task, seed, "seen")
+        assert max(errs) < 0.025, (task, seed, errs)
+    unseen = [e for seed in range(50050, 50056) for e in _keypoint_errors(shipped, task, seed, "unseen_position")]
+    assert np.median(unseen) < 0.02 and np.mean(np.array(unseen) < 0.05) >= 2 / 3, (task, np.round(unseen, 3))
 
 
 def test_the_scorer_steers_the_mean_and_refuses_to_score_unconditioned(shipped):

@@ -92,6 +92,24 @@ def test_bad_checkpoints_give_clear_errors(trained, tmp_path):
     (corrupt / "config.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
         RoVerPrm.from_pretrained(corrupt)
+    # weights that read but hold a NaN
+    nan = tmp_path / "nan"
+    nan.mkdir()
+    (nan / "config.json").write_text((src / "config.json").read_text())
+    _write_with_a_nan(src / "model.safetensors", nan / "model.safetensors")
+    with pytest.raises(CheckpointError, match=r"weights in .*nan contain NaN/inf"):
+        RoVerPrm.from_pretrained(nan)
+
+
+def _write_with_a_nan(src, dst):
+    """A copy of a safetensors file with one entry of its first floating-point tensor set to NaN."""
+    from safetensors.torch import load_file, save_file
+
+    state = load_file(str(src))
+    name = next(k for k, v in state.items() if v.is_floating_point())
+    state[name] = state[name].clone()
+    state[name].view(-1)[0] = float("nan")
+    save_file(state, str(dst))
 
 
 def test_resume_continues_exactly(tmp_path):
@@ -109,6 +127,34 @@ def test_resume_continues_exactly(tmp_path):
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         train_prm(cfg, train, val, out_dir=tmp_path / "empty", resume=True, progress=False)
+    # a damaged last checkpoint is refused, naming what is wrong, before any training step
+    import shutil
+
+    def damaged(name, damage):
+        run = tmp_path / name
+        shutil.copytree(tmp_path / "cut", run)
+        damage(run / "last")
+        return run
+
+    def truncate(last):
+        data = (last / "optimizer.safetensors").read_bytes()
+        (last / "optimizer.safetensors").write_bytes(data[: len(data) // 2])
+
+    def fewer_params(last):
+        meta = json.loads((last / "optimizer.json").read_text())
+        meta["param_groups"][0]["params"] = meta["param_groups"][0]["params"][:-1]
+        (last / "optimizer.json").write_text(json.dumps(meta))
+
+    cases = [(truncate, r"optimizer\.safetensors is corrupt"),
+             (lambda last: (last / "optimizer.json").write_text("{cut"), r"optimizer state .* is not valid JSON"),
+             (fewer_params, r"optimizer state in .* does not match the model"),
+             (lambda last: _write_with_a_nan(last / "model.safetensors", last / "model.safetensors"),
+              r"weights in .* contain NaN/inf")]
+    for k, (damage, message) in enumerate(cases):
+        run = damaged(f"damaged_{k}", damage)
+        with pytest.raises(CheckpointError, match=message):
+            train_prm(cfg, train, val, out_dir=run, resume=True, progress=False, max_steps_per_epoch=3)
+        assert [json.loads(r)["epoch"] for r in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2]
 
 
 def test_demonstrations_and_cli(tmp_path):
