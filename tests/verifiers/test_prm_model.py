@@ -197,6 +197,8 @@ def test_estimate_reward_form_scores_by_distance_to_the_expert_estimate(tiny_con
     # rewards here are in the hundreds (a sharp distance term), so fp32 agreement is relative: a few ulps
     torch.testing.assert_close(r, rf[0], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(cache.expert, est[0], atol=1e-5, rtol=0)
+    torch.testing.assert_close(d, df[0], atol=1e-5, rtol=0)  # the cached directions are the full forward's
+    assert d.shape == (10, 6) and torch.allclose(d.norm(dim=-1), torch.ones(10), atol=1e-5)
     # the same model without the distance term (the weights shared): the difference is exactly that term
     head_only = RoVerPrm(dataclasses.replace(cfg, reward_form="head", lambda_expert=1.0), device="cpu", dtype="fp32")
     head_only.load_state_dict({k: v for k, v in model.state_dict().items() if k != "estimate_log_tau"})

@@ -13,7 +13,7 @@ from rover_drake.data.writer import open_dataset, write_episode
 from rover_drake.verifiers.prm.checkpoint import checkpoint_kind
 from rover_drake.verifiers.locator.configuration_locator import LocatorConfig
 from rover_drake.verifiers.locator.locator_data import load_locator_rows
-from rover_drake.verifiers.locator.modeling_locator import LocatorVerifier
+from rover_drake.verifiers.locator.modeling_locator import LocatorVerifier, word_ids
 from rover_drake.rollout.collect import collect
 from rover_drake.tasks import get_task
 from rover_drake.tasks.base import Scene
@@ -57,9 +57,16 @@ def test_rows_are_where_the_named_things_are_and_the_swapped_words_name_the_riva
     # the named block moves in the gripper: its label follows it, not where it started
     assert np.linalg.norm(rows.points[own[-1], 0] - rows.points[own[0], 0]) > 0.05
     text, target = get_task("pick_place").swapped_roles(scene)
-    rival = names.index(target["object"])
+    rival, rival_place = names.index(target["object"]), names.index(target["place"])
+    assert {target["object"], target["place"]}.isdisjoint(scene.target.values())  # the rivals, not the named
     np.testing.assert_array_equal(rows.points[swapped, 0], a["object_xyz"][::3, rival, :2])
+    np.testing.assert_array_equal(rows.points[swapped, 1], a["object_xyz"][::3, rival_place, :2])
     assert np.isnan(rows.action[swapped]).all()
+    # the swapped rows carry the swapped sentence's words (naming the rivals), the own rows the instruction's
+    rival_block, rival_square = scene.object(target["object"]), scene.object(target["place"])
+    assert f"{rival_block.color} " in text and f"{rival_square.color} square" in text
+    np.testing.assert_array_equal(rows.words[swapped], np.tile(word_ids(text, config), (len(swapped), 1)))
+    np.testing.assert_array_equal(rows.words[own], np.tile(word_ids(scene.instruction, config), (len(own), 1)))
     assert not np.array_equal(rows.words[swapped[0]], rows.words[own[0]])
     pb = rows.task == config.tasks.index("push_button")
     np.testing.assert_array_equal(rows.points[pb, 0], rows.points[pb, 1])  # the button is its own place
