@@ -28,9 +28,10 @@ def test_cells_default_to_the_seven_task_conditions():
     assert len(parse_cells(())) == 7 == len(task_conditions())
     assert parse_cells(["pick_place"]) == ("pick_place/seen", "pick_place/unseen_object", "pick_place/unseen_position")
     assert parse_cells(["push_button/unseen_position", "push_button/unseen_position"]) == ("push_button/unseen_position",)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="task 'push_button' has no condition 'unseen_object'; it has seen, "
+                                         "unseen_position"):
         parse_cells(["push_button/unseen_object"])  # not a condition of that task
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown task 'fly'; expected one of pick_place, push_button, stack_bowls"):
         parse_cells(["fly"])
     with pytest.raises(ValueError, match="method"):
         EvalConfig(methods=("greedy",), policy="scripted")

@@ -24,11 +24,17 @@ def _equal(a, b):
     return all(np.array_equal(a[k], b[k]) for k in a) and a.keys() == b.keys()
 
 
-def test_check_env_passes_and_render_returns_the_overhead_image():
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_check_env_passes_and_render_returns_the_overhead_image(env_id):
+    import warnings
+
     from gymnasium.utils.env_checker import check_env
 
-    env = gymnasium.make("RoverDrake/PushButton-v0", render_mode="rgb_array")
-    check_env(env.unwrapped)  # with the spec: also remakes the env for each declared render mode
+    env = gymnasium.make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        # check_env only logs a warning (gymnasium.logger.warn) for, e.g., an observation outside its space
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)  # with the spec: also remakes the env for each declared render mode
     obs, _ = env.reset(seed=1)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape == obs["overhead"].shape

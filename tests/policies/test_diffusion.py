@@ -124,7 +124,9 @@ def test_overfits_a_known_answer(overfit):
     # error to the own chunk 0.127 after these 100 steps, 0.29 untrained), so that is only checked loosely.
     _, _, _, actions = data.batch(np.arange(len(data)))
     chunks = actions[:, 1:1 + pol.chunk_length].numpy()  # [W, Ta, 7], from index To-1
-    fresh = DiffusionModel(result.model.config, device="cpu")
+    with torch.random.fork_rng():  # the chance-level baseline is the same whatever ran before
+        torch.manual_seed(0)
+        fresh = DiffusionModel(result.model.config, device="cpu")
     fresh.load_state_dict({k: v for k, v in fresh.state_dict().items()} | {
         k: v for k, v in result.model.state_dict().items() if k.startswith(("action_", "state_"))})
 
@@ -314,11 +316,13 @@ def test_init_from_warm_starts_a_new_schedule(tmp_path):
     assert any(not torch.equal(a, b) for a, b in zip(src.model.state_dict().values(),
                                                       fresh.model.state_dict().values()))
     wider = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, down_dims=(16, 32))
-    with pytest.raises(Exception, match="shape|missing|unexpected"):
+    with pytest.raises(CheckpointError, match=r"online\.safetensors do not match config\.json: \d+ with wrong shapes "
+                                              r"\(e\.g\. \['unet\.down\.0"):
         train_policy(wider, train, val, init_from=tmp_path / "src" / "last", **kw)
     # a new instruction encoder over the trained rest: the text module starts fresh, everything else is loaded
     words_cfg = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2, text_encoder="words")
-    with pytest.raises(Exception, match="missing|unexpected"):
+    with pytest.raises(CheckpointError, match=r"do not match config\.json: \d+ missing \(e\.g\. \['text\.blocks.*"
+                                              r"\d+ unexpected \(e\.g\. \['text\.conv"):
         train_policy(words_cfg, train, val, init_from=tmp_path / "src" / "last", **zero)
     mixed = train_policy(words_cfg, train, val, init_from=tmp_path / "src" / "last", init_fresh=["text."], **zero)
     src_sd, mixed_sd = src.model.state_dict(), mixed.model.state_dict()
@@ -439,7 +443,8 @@ def test_image_film_starts_as_the_identity_over_a_warm_start(tmp_path):
     src = train_policy(config, train, val, out_dir=tmp_path / "src", **kw)
     film_cfg = DiffusionConfig.preset("tiny", epochs=1, batch_size=8, train_noise_samples=2, image_film=True)
     fresh = ["encoders.overhead.film", "encoders.wrist.film"]
-    with pytest.raises(Exception, match="missing|unexpected"):
+    with pytest.raises(CheckpointError, match=r"do not match config\.json: \d+ missing \(e\.g\. "
+                                              r"\['encoders\.overhead\.film\."):
         train_policy(film_cfg, train, val, init_from=tmp_path / "src" / "last", max_steps_per_epoch=0,
                      progress=False, device="cpu")
     warm = train_policy(film_cfg, train, val, init_from=tmp_path / "src" / "last", init_fresh=fresh,

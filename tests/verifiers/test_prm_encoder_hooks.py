@@ -54,7 +54,8 @@ def test_mismatched_encoder_file_is_refused(tmp_path):
     a = _model(0)
     path = tmp_path / "bad.safetensors"
     save_file({"not_a_weight": torch.zeros(3)}, str(path))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"encoder weights do not match TextEncoder: missing \['blocks\.0\..*"
+                                         r"unexpected \['not_a_weight'\]"):
         a.set_text_encoder(path)
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(FileNotFoundError, match=r"encoder weights not found: .*missing\.safetensors"):
         a.set_vision_encoder(tmp_path / "missing.safetensors")
