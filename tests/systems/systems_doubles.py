@@ -106,6 +106,7 @@ class OraclePrm:
         self.refuse_nan = refuse_nan  # raise FloatingPointError instead of returning NaN, as RoVerPrm does
         self.pre_encode_calls = 0
         self.score_batches = []
+        self.scored = []  # every batch of candidates scored, [n, 7] each, in call order
 
     def pre_encode(self, obs):
         self.pre_encode_calls += 1
@@ -115,6 +116,7 @@ class OraclePrm:
     def score(self, cache, actions):
         actions = np.asarray(actions, dtype=float)
         self.score_batches.append(len(actions))
+        self.scored.append(actions.copy())
         diff = cache["a_star"][None, :6] - actions[:, :6]
         n = np.linalg.norm(diff, axis=1)
         r = -n

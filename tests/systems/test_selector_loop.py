@@ -56,9 +56,22 @@ def test_once_per_tick_when_other_events_land_ulps_before_the_tick():
 
 def test_selected_action_is_argmax_and_held_between_ticks(rover_run):
     pol, prm, st, sel, sim = rover_run
+    # Every selection tick executes the candidate nearest the expert action at that tick's observation (the
+    # oracle's score, recomputed here from the candidates it was given, not from what the selector reports).
+    assert len(st.log) == len(pol.calls) == 10 and len(prm.scored) == 20
+    for k, ((_, executed), (_, _, expert)) in enumerate(zip(st.log, pol.calls)):
+        cands = prm.scored[2 * k + 1]  # the tick's second call: all N + M candidates at once
+        assert cands.shape == (32, 7), k
+        known = -np.linalg.norm(expert[None, :6] - cands[:, :6], axis=1)
+        # the PRM input sees the candidates in fp32: the executed one is the nearest to a few ulps, and only it
+        gap = np.abs(cands - executed[None]).max(axis=1)
+        assert int(np.argmin(gap)) == int(np.argmax(known)) and gap.min() < 1e-6 < np.partition(gap, 1)[1], k
     diag = _diag(sim, sel)
     assert diag.tick == 9 and diag.source == "select"
     assert diag.candidates.shape == (32, 7) and diag.rewards.shape == (32,)
+    np.testing.assert_allclose(diag.candidates, prm.scored[-1], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(diag.rewards, -np.linalg.norm(pol.calls[-1][2][None, :6] - prm.scored[-1][:, :6],
+                                                             axis=1), rtol=0, atol=1e-6)
     assert diag.chosen == int(np.argmax(diag.rewards))
     assert np.array_equal(diag.action, diag.candidates[diag.chosen])
     assert np.array_equal(st.log[-1][1], diag.action)
