@@ -43,7 +43,10 @@ def test_loop_case_matches_the_recording(case, prm, recorded):
     np.testing.assert_allclose(now["rewards"][0], recorded[f"{case}/rewards"][0], rtol=0, atol=1e-5, equal_nan=True)
     np.testing.assert_allclose(now["action"], recorded[f"{case}/action"], rtol=0, atol=1e-3)
     np.testing.assert_allclose(now["rewards"], recorded[f"{case}/rewards"], rtol=0, atol=5e-3, equal_nan=True)
+    # the diagnostics' cumulative counters, tick by tick and counter by counter (RECORDED_COUNTERS' order)
+    assert now["counts"].shape == (record_behaviour.TICKS, len(record_behaviour.RECORDED_COUNTERS))
     np.testing.assert_array_equal(now["counts"], recorded[f"{case}/counts"])
+    assert np.isfinite(now["action"]).all()  # whatever failed, the robot got a finite action
     np.testing.assert_allclose(now["q_default"], recorded[f"{case}/q_default"], atol=1e-12)
 
 
@@ -60,3 +63,13 @@ def test_recorded_cases_are_not_degenerate(recorded):
     assert len(set(recorded["dg/chosen"].tolist())) > 1
     assert len(set(recorded["random/chosen"].tolist())) > 1
     assert not np.array_equal(recorded["dg/action"], recorded["random/action"])
+    # the faults case moves each counter, on the ticks where its failure was planted
+    counts = dict(zip(record_behaviour.RECORDED_COUNTERS, recorded["faults/counts"].T))
+    steps = {name: np.flatnonzero(np.diff(c, prepend=0.0)).tolist() for name, c in counts.items()}
+    rb = record_behaviour
+    assert steps["nonfinite_proposals"] == sorted(rb.NAN_PROPOSAL_TICKS)
+    assert steps["hold"] == [t for t, n in rb.NAN_PROPOSAL_TICKS.items() if n == rb.CASES["faults"]["N"]]
+    assert rb.NAN_DIRECTION_TICK in steps["bad_directions"]
+    assert steps["best_finite"] == [rb.NAN_REWARD_TICK]
+    assert steps["prm_refused"] == steps["first_finite_proposal"] == [rb.REFUSED_TICK]
+    assert recorded["faults/chosen"][3] == -1 and np.all(recorded["faults/action"][3, :6] == 0)  # held
