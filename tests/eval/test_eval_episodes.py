@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from rover_drake.eval.runner import METHODS, EvalConfig, evaluate, load_results, row_key, write_videos
+from rover_drake.eval.runner import METHODS, EvalConfig, episode_keys, evaluate, load_results, row_key, write_videos
 from rover_drake.cli import build_parser
 from rover_drake.eval.runner import config_from_args
 
@@ -248,3 +248,50 @@ def test_a_locator_verifier_scores_each_task_bound_to_it(tmp_path):
         assert r["prm"] == f"locator verifier {folder} ({r['task']})", r["prm"]
         assert r["ranking"]["ticks"] == 3 and r["counters"]["prm_refused"] == 0
     assert json.loads((tmp_path / "config.json").read_text())["resolved"]["expansion_sigma"] == 0.1
+
+
+def test_a_killed_evaluate_with_two_workers_resumes_without_rerunning_or_losing_an_episode(tmp_path, tiny_prm_dir):
+    """`rover-drake eval --workers 2`, SIGKILLed (its whole process group, the workers too) once some rows are
+    written, then resumed: every row written before the kill is kept as it was, no episode is run twice, and the
+    episodes are those of an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    episodes = 6
+    cmd = [sys.executable, "-m", "rover_drake.cli", "eval", "--tasks", "push_button/seen", "--methods", "base",
+           "rover_dg", "--K", "8", "--episodes", str(episodes), "--policy", "scripted", "--prm", tiny_prm_dir,
+           "--max-steps", "2", "--workers", "2", "--out", str(out)]
+    config = EvalConfig(tasks=("push_button/seen",), methods=("base", "rover_dg"), K=(8,), episodes=episodes,
+                        policy="scripted", prm=tiny_prm_dir, max_steps=2)
+    wanted = set(episode_keys(config))
+    assert len(wanted) == 2 * episodes
+    results = out / "results.jsonl"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        deadline = time.time() + 240
+        while not (results.is_file() and len(load_results(results)) >= 3):
+            assert proc.poll() is None and time.time() < deadline, "evaluate died or never wrote 3 rows"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the parent and its worker processes, no cleanup
+        proc.wait()
+    before = results.read_bytes()
+    kept = load_results(results)
+    assert 3 <= len(kept) < len(wanted), "the kill must land mid-run"
+    assert len({row_key(r) for r in kept}) == len(kept) <= len(wanted)
+    whole = before[: before.rfind(b"\n") + 1]  # the rows written whole before the kill (a torn tail is rerun)
+
+    rows = evaluate(config, out, workers=2, progress=False)
+    after = results.read_bytes()
+    assert after.startswith(whole)  # no finished row rewritten
+    lines = load_results(results)
+    keys = [row_key(r) for r in lines]
+    assert len(keys) == len(set(keys)) == len(wanted) and set(keys) == wanted  # none run twice, none lost
+    assert {row_key(r) for r in rows} == wanted and len(rows) == len(wanted)
+    for r in kept:
+        assert next(x for x in lines if row_key(x) == row_key(r)) == r
