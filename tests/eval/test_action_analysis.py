@@ -26,18 +26,33 @@ def _dataset(root, episodes=3, T=12, instructions=None):
     return root
 
 
-def test_scripted_noise_gives_its_own_spread_and_no_bias(tmp_path):
+def test_scripted_noise_gives_its_own_spread_and_no_bias(tmp_path, saved_figures):
     root = _dataset(tmp_path / "d")
     r = analyze(RecordedExpertNoise(0.1), [root], tmp_path / "out", n=64, stride=1, label="noise 0.1",
                 progress=False)
     for name, s in r["per_dimension"].items():
         assert abs(s["mean"]) < 0.02 and s["std"] == pytest.approx(0.1, rel=0.1), name
-    # |N(0, 0.1^2 I3)| has median 0.1 * sqrt(chi2_3 median) = 0.154
+    # |N(0, 0.1^2 I3)| has median 0.1 * sqrt(chi2_3 median) = 0.154, so the paper's ratio (sigma_base 0.1 at a
+    # median gap of 0.17) recommends 0.1 * 0.154 / 0.17 = 0.0905 for this noise
     assert r["gap_xyz"]["median"] == pytest.approx(0.154, rel=0.08)
-    assert r["recommended_sigma_base"] == pytest.approx(0.1 / 0.17 * r["gap_xyz"]["median"], rel=1e-3)
-    assert json.loads((tmp_path / "out" / "analysis.json").read_text())["proposals"] == 3 * 12 * 64
+    assert r["recommended_sigma_base"] == pytest.approx(0.0905, rel=0.08)
+    proposals = 3 * 12 * 64
+    assert json.loads((tmp_path / "out" / "analysis.json").read_text())["proposals"] == proposals
     for name in ("deviation_histograms.png", "deviation_scatter.png", "gap_distribution.png"):
         assert (tmp_path / "out" / name).stat().st_size > 5000
+    # the plots show the summary's data: every proposal in each histogram and scatter, each dimension's mean and
+    # std in its title, the median gap where the summary has it
+    hists = saved_figures["deviation_histograms.png"].axes
+    assert len(hists) == 6
+    for ax, (name, s) in zip(hists, r["per_dimension"].items()):
+        assert sum(p.get_height() for p in ax.patches) == proposals, name
+        assert ax.get_title() == f"{name}: mean {s['mean']:+.3f}, std {s['std']:.3f}"
+    scatter = saved_figures["deviation_scatter.png"].axes
+    assert len(scatter) == 4 and all(len(ax.collections[0].get_offsets()) == proposals for ax in scatter)
+    gap_ax = saved_figures["gap_distribution.png"].axes[0]
+    assert sum(p.get_height() for p in gap_ax.patches) == proposals
+    median_line = next(line for line in gap_ax.lines if line.get_label().startswith("median"))
+    assert median_line.get_xdata()[0] == pytest.approx(r["gap_xyz"]["median"], abs=1e-12)
 
 
 def test_history_is_stacked_oldest_first_with_the_first_tick_repeated(tmp_path):
@@ -56,6 +71,12 @@ def test_summary_of_a_known_deviation():
     r = summarize(d)
     assert r["gap_xyz"]["median"] == pytest.approx(0.3) and r["per_dimension"]["dx"]["mean"] == pytest.approx(0.3)
     assert r["sigma_base_0.1_holds"] is True
+    # the paper's own pair: a median translation gap of 0.17 gets its sigma_base of 0.1, and it scales with the gap
+    paper = np.zeros((5, 6))
+    paper[:, 1] = 0.17
+    assert summarize(paper)["recommended_sigma_base"] == pytest.approx(0.1)
+    assert summarize(2 * paper)["recommended_sigma_base"] == pytest.approx(0.2)
+    assert summarize(paper / 2)["sigma_base_0.1_holds"] is False  # 0.085 < 0.1
 
 
 class _Listener:
