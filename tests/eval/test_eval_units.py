@@ -112,7 +112,7 @@ def test_summary_rows_and_wilson_bounds():
     assert (base["ci_low"], base["ci_high"]) == pytest.approx(wilson_interval(2, 4))
 
 
-def test_report_has_the_avg_row_paper_layout_and_plots(tmp_path):
+def test_report_has_the_avg_row_paper_layout_and_plots(tmp_path, saved_figures):
     rank = {"ticks": 10, "top1_oracle": 0.3, "spearman": 0.4, "chosen_dist": 0.2, "oracle_dist": 0.1,
             "first_dist": 0.3}
     rows = []
@@ -133,6 +133,27 @@ def test_report_has_the_avg_row_paper_layout_and_plots(tmp_path):
     write_report(rows, tmp_path)
     for name in ("success.png", "success_vs_k.png", "ranking.png"):
         assert (tmp_path / name).stat().st_size > 1000, name
+    # the plots show the rows' numbers: per cell at K = 32, base 1/3, RoVer DG 2/3, RoVer random 1/3, oracle 3/3
+    from matplotlib.container import BarContainer, ErrorbarContainer
+
+    def bars(ax):
+        return {c.get_label(): [round(p.get_height(), 6) for p in c] for c in ax.containers
+                if isinstance(c, BarContainer)}
+
+    third, two_thirds = round(100 / 3, 6), round(200 / 3, 6)
+    assert bars(saved_figures["success.png"].axes[0]) == {
+        "base": [third] * 2, "RoVer DG": [two_thirds] * 2, "RoVer random": [third] * 2, "oracle": [100.0] * 2}
+    vs_k = saved_figures["success_vs_k.png"].axes[0]
+    lines = {c.get_label(): (list(c.lines[0].get_xdata()), [round(y, 6) for y in c.lines[0].get_ydata()])
+             for c in vs_k.containers if isinstance(c, ErrorbarContainer)}
+    assert lines == {"RoVer DG": ([8, 32], [two_thirds] * 2), "oracle": ([8, 32], [100.0] * 2),
+                     "RoVer random": ([8, 32], [third] * 2)}
+    base_line = next(ln for ln in vs_k.lines if ln.get_label() == "base (K = 1)")
+    assert round(base_line.get_ydata()[0], 6) == third
+    top1, rho = saved_figures["ranking.png"].axes
+    assert bars(top1) == {"RoVer DG": [0.3] * 2, "RoVer random": [0.3] * 2}
+    assert bars(rho) == {"RoVer DG": [0.4] * 2, "RoVer random": [0.4] * 2}
+    assert next(ln for ln in top1.lines if ln.get_label() == "chance 1/K").get_ydata()[0] == 1 / 32
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert isinstance(summary, list) and len(summary) == 2 * (1 + 3 * 2)
     ranking = json.loads((tmp_path / "ranking.json").read_text())
