@@ -282,7 +282,7 @@ def test_windows_pad_with_the_first_obs_and_last_action():
     assert not set(val.instructions) & set(train.instructions)
 
 
-def test_training_resume_is_exact(tmp_path):
+def test_training_resume_is_exact(tmp_path, saved_figures):
     config = DiffusionConfig.preset("tiny", epochs=2, batch_size=8, train_noise_samples=2)
     data = window_data_from_arrays(synthetic_episodes(2), config)
     train, val = data.split_by_episode(0.5, seed=0)
@@ -296,7 +296,12 @@ def test_training_resume_is_exact(tmp_path):
     rows = [json.loads(line) for line in (tmp_path / "part" / "metrics.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [1, 2]
     assert {"train_loss", "val_loss", "lr", "epoch_s", "step_s"} <= set(rows[-1])
-    assert (tmp_path / "part" / "curves.png").is_file()
+    assert (tmp_path / "part" / "curves.png").stat().st_size > 1000
+    # the resumed run's curves plot metrics.jsonl, the epoch before the interruption included
+    fig = saved_figures["curves.tmp.png"]
+    for ax, key in ((fig.axes[0], "train_loss"), (fig.axes[0], "val_loss"), (fig.axes[1], None)):
+        line = next(ln for ln in ax.lines if key is None or ln.get_label() == key)
+        assert list(line.get_xdata()) == [1, 2] and list(line.get_ydata()) == [r[key or "lr"] for r in rows], key
     DiffusionPolicy.from_pretrained(tmp_path / "part" / "final", device="cpu")
 
 

@@ -112,7 +112,13 @@ def _write_with_a_nan(src, dst):
     save_file(state, str(dst))
 
 
-def test_resume_continues_exactly(tmp_path):
+def _plotted(fig, key):
+    """(epochs, values) of the curve labelled `key` in a saved training-curves figure."""
+    line = next(ln for ax in fig.axes for ln in ax.lines if ln.get_label() == key)
+    return list(line.get_xdata()), list(line.get_ydata())
+
+
+def test_resume_continues_exactly(tmp_path, saved_figures):
     cfg = PrmConfig.preset("tiny", epochs=2, batch_size=16)
     data = synthetic_steps(160, image_size=cfg.image_size, seed=1, episode_length=16)
     train, val = data.split_by_episode(0.2, seed=0)
@@ -125,6 +131,11 @@ def test_resume_continues_exactly(tmp_path):
     assert [r["epoch"] for r in resumed.history] == [1, 2]
     a, b = full.model.state_dict(), resumed.model.state_dict()
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+    # the resumed run's curves plot metrics.jsonl, the epoch before the interruption included
+    rows = [json.loads(line) for line in (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()]
+    assert (tmp_path / "cut" / "curves.png").stat().st_size > 1000
+    for key in ("train_loss", "val_pairwise_acc", "val_spearman", "val_angle_deg"):
+        assert _plotted(saved_figures["curves.tmp.png"], key) == ([1, 2], [r[key] for r in rows]), key
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         train_prm(cfg, train, val, out_dir=tmp_path / "empty", resume=True, progress=False)
     # a damaged last checkpoint is refused, naming what is wrong, before any training step
@@ -190,6 +201,19 @@ def test_demonstrations_and_cli(tmp_path):
                "--val-fraction", "0.34", "--out", str(out), "--set", "batch_size=8"])
     assert rc == 0 and (out / "final" / "model.safetensors").is_file()
     per_task = json.loads((out / "val_by_task.json").read_text())
+    # the final model is the trained one, and its per-task validation is what val_by_task.json says: recomputed
+    # here from the model file on the same held-out episodes
+    from rover_drake.verifiers.prm.train import evaluate_by_task
+
+    final = RoVerPrm.from_pretrained(out / "final", device="cpu").eval()
+    torch.manual_seed(final.config.seed)
+    untrained = RoVerPrm(final.config, device="cpu").state_dict()
+    assert any(not torch.equal(v, untrained[k]) for k, v in final.state_dict().items())
+    _, held = both.split_by_episode(0.34, seed=final.config.seed)
+    again = evaluate_by_task(final, held, final.config)
+    assert set(again) == set(per_task)
+    for name, m in per_task.items():
+        assert again[name] == pytest.approx(m, rel=1e-5, abs=1e-6), name
     assert "all" in per_task and set(per_task) - {"all"} <= {"pick_place", "push_button"}
     assert sum(v["ticks"] for k, v in per_task.items() if k != "all") == per_task["all"]["ticks"] > 0
     assert all(0.0 <= v["val_pairwise_acc"] <= 1.0 for v in per_task.values())
