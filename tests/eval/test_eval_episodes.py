@@ -144,7 +144,7 @@ def test_a_learned_policy_loop_carries_the_privileged_observation():
     assert obs["privileged"]["scene"] is priv.scene
 
 
-def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir):
+def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir, video_check):
     cfg = _config(tiny_prm_dir, methods=("base", "oracle"), max_steps=2)
     rows = [{"task": "pick_place", "condition": "seen", "method": "base", "N": 1, "M": 0, "seed": 100000,
              "success": False},
@@ -153,7 +153,7 @@ def test_videos_rerun_a_differing_seed_per_method(tmp_path, tiny_prm_dir):
     info = write_videos(cfg, rows, tmp_path, sigma=0.1)
     assert info["seed"] == 100000 and set(info["videos"]) == {"base", "oracle"}
     for m in ("base", "oracle"):
-        assert (tmp_path / f"video_{m}.mp4").stat().st_size > 1000
+        video_check(tmp_path / f"video_{m}.mp4", "pick_place", "seen", 100000, ticks=2)
     assert json.loads((tmp_path / "videos.json").read_text())["task"] == "pick_place"
 
 

@@ -21,7 +21,7 @@ def example_module():
         sys.path.remove(str(EXAMPLES))
 
 
-def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_module, tmp_path, capsys):
+def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_module, tmp_path, capsys, video_check):
     video = tmp_path / "run.mp4"
     assert example_module.main(["--max-steps", "3", "--N", "2", "--M", "4", "--video", str(video)]) == 0
     out = capsys.readouterr()
@@ -31,7 +31,7 @@ def test_pick_place_example_prints_one_json_line_and_writes_a_video(example_modu
     assert {"success", "steps", "wall_s", "sim_s", "tick_ms"} <= set(summary)
     assert summary["steps"] == 3 and summary["N"] == 2 and summary["M"] == 4
     assert "PRM:" in out.err  # says which PRM it used (trained checkpoint or untrained)
-    assert video.stat().st_size > 1000
+    video_check(video, "pick_place", "seen", 0, ticks=3)  # one frame per tick, the first the scene's start
 
 
 def test_pick_place_example_takes_the_locator_verifier(example_module, capsys):
