@@ -92,9 +92,33 @@ def test_bad_checkpoints_give_clear_errors(trained, tmp_path):
     (corrupt / "config.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
         RoVerPrm.from_pretrained(corrupt)
+    # weights that read but hold a NaN
+    nan = tmp_path / "nan"
+    nan.mkdir()
+    (nan / "config.json").write_text((src / "config.json").read_text())
+    _write_with_a_nan(src / "model.safetensors", nan / "model.safetensors")
+    with pytest.raises(CheckpointError, match=r"weights in .*nan contain NaN/inf"):
+        RoVerPrm.from_pretrained(nan)
 
 
-def test_resume_continues_exactly(tmp_path):
+def _write_with_a_nan(src, dst):
+    """A copy of a safetensors file with one entry of its first floating-point tensor set to NaN."""
+    from safetensors.torch import load_file, save_file
+
+    state = load_file(str(src))
+    name = next(k for k, v in state.items() if v.is_floating_point())
+    state[name] = state[name].clone()
+    state[name].view(-1)[0] = float("nan")
+    save_file(state, str(dst))
+
+
+def _plotted(fig, key):
+    """(epochs, values) of the curve labelled `key` in a saved training-curves figure."""
+    line = next(ln for ax in fig.axes for ln in ax.lines if ln.get_label() == key)
+    return list(line.get_xdata()), list(line.get_ydata())
+
+
+def test_resume_continues_exactly(tmp_path, saved_figures):
     cfg = PrmConfig.preset("tiny", epochs=2, batch_size=16)
     data = synthetic_steps(160, image_size=cfg.image_size, seed=1, episode_length=16)
     train, val = data.split_by_episode(0.2, seed=0)
@@ -107,8 +131,41 @@ def test_resume_continues_exactly(tmp_path):
     assert [r["epoch"] for r in resumed.history] == [1, 2]
     a, b = full.model.state_dict(), resumed.model.state_dict()
     assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+    # the resumed run's curves plot metrics.jsonl, the epoch before the interruption included
+    rows = [json.loads(line) for line in (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()]
+    assert (tmp_path / "cut" / "curves.png").stat().st_size > 1000
+    for key in ("train_loss", "val_pairwise_acc", "val_spearman", "val_angle_deg"):
+        assert _plotted(saved_figures["curves.tmp.png"], key) == ([1, 2], [r[key] for r in rows]), key
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         train_prm(cfg, train, val, out_dir=tmp_path / "empty", resume=True, progress=False)
+    # a damaged last checkpoint is refused, naming what is wrong, before any training step
+    import shutil
+
+    def damaged(name, damage):
+        run = tmp_path / name
+        shutil.copytree(tmp_path / "cut", run)
+        damage(run / "last")
+        return run
+
+    def truncate(last):
+        data = (last / "optimizer.safetensors").read_bytes()
+        (last / "optimizer.safetensors").write_bytes(data[: len(data) // 2])
+
+    def fewer_params(last):
+        meta = json.loads((last / "optimizer.json").read_text())
+        meta["param_groups"][0]["params"] = meta["param_groups"][0]["params"][:-1]
+        (last / "optimizer.json").write_text(json.dumps(meta))
+
+    cases = [(truncate, r"optimizer\.safetensors is corrupt"),
+             (lambda last: (last / "optimizer.json").write_text("{cut"), r"optimizer state .* is not valid JSON"),
+             (fewer_params, r"optimizer state in .* does not match the model"),
+             (lambda last: _write_with_a_nan(last / "model.safetensors", last / "model.safetensors"),
+              r"weights in .* contain NaN/inf")]
+    for k, (damage, message) in enumerate(cases):
+        run = damaged(f"damaged_{k}", damage)
+        with pytest.raises(CheckpointError, match=message):
+            train_prm(cfg, train, val, out_dir=run, resume=True, progress=False, max_steps_per_epoch=3)
+        assert [json.loads(r)["epoch"] for r in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2]
 
 
 def test_demonstrations_and_cli(tmp_path):
@@ -144,6 +201,19 @@ def test_demonstrations_and_cli(tmp_path):
                "--val-fraction", "0.34", "--out", str(out), "--set", "batch_size=8"])
     assert rc == 0 and (out / "final" / "model.safetensors").is_file()
     per_task = json.loads((out / "val_by_task.json").read_text())
+    # the final model is the trained one, and its per-task validation is what val_by_task.json says: recomputed
+    # here from the model file on the same held-out episodes
+    from rover_drake.verifiers.prm.train import evaluate_by_task
+
+    final = RoVerPrm.from_pretrained(out / "final", device="cpu").eval()
+    torch.manual_seed(final.config.seed)
+    untrained = RoVerPrm(final.config, device="cpu").state_dict()
+    assert any(not torch.equal(v, untrained[k]) for k, v in final.state_dict().items())
+    _, held = both.split_by_episode(0.34, seed=final.config.seed)
+    again = evaluate_by_task(final, held, final.config)
+    assert set(again) == set(per_task)
+    for name, m in per_task.items():
+        assert again[name] == pytest.approx(m, rel=1e-5, abs=1e-6), name
     assert "all" in per_task and set(per_task) - {"all"} <= {"pick_place", "push_button"}
     assert sum(v["ticks"] for k, v in per_task.items() if k != "all") == per_task["all"]["ticks"] > 0
     assert all(0.0 <= v["val_pairwise_acc"] <= 1.0 for v in per_task.values())
