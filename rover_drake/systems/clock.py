@@ -23,14 +23,20 @@ class Stopwatch:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
 
-    def __call__(self, name: str):
-        sw = self
+    def __call__(self, name: str) -> "_Timing":
+        return _Timing(self.seconds, name)
 
-        class _Ctx:
-            def __enter__(self):
-                self.t = time.perf_counter()
 
-            def __exit__(self, *exc):
-                sw.seconds[name] = sw.seconds.get(name, 0.0) + time.perf_counter() - self.t
+class _Timing:
+    """One timed block of a Stopwatch (a module-level class: a class made per call is cyclic garbage per tick)."""
 
-        return _Ctx()
+    __slots__ = ("seconds", "name", "t")
+
+    def __init__(self, seconds: dict, name: str) -> None:
+        self.seconds, self.name, self.t = seconds, name, 0.0
+
+    def __enter__(self) -> None:
+        self.t = time.perf_counter()
+
+    def __exit__(self, *exc) -> None:
+        self.seconds[self.name] = self.seconds.get(self.name, 0.0) + time.perf_counter() - self.t

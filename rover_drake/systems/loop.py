@@ -7,6 +7,8 @@
 from __future__ import annotations
 
 import copy
+import gc
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +41,9 @@ class RoVerLoop:
     config: TtsConfig
     control_period: float
 
+    def __post_init__(self) -> None:
+        weakref.finalize(self, _note_dropped)
+
     @property
     def rover(self) -> bool:
         """True when test-time scaling is on (anything beyond the base policy's single proposal)."""
@@ -62,6 +67,29 @@ class RoVerLoop:
             self.privileged_system.set_scene(self.privileged_system.GetMyMutableContextFromRoot(context), self.scene)
         self.policy_system.set_seed(self.policy_system.GetMyMutableContextFromRoot(context), seed)
         self.selector.set_seed(self.selector.GetMyMutableContextFromRoot(context), seed)
+
+
+# A dropped loop's Diagram is not freed by reference counting: pydrake ties every system to its builder, its
+# ports and its parent Diagram with reference cycles (visible to the collector, see station/lifetime.py), and a
+# long-lived process (an evaluation worker) reaches a full collection only rarely, so dropped loops pile up (about
+# 5 MB each). The RoVerLoop itself is in no cycle: its finalizer counts the drops, and the episode runner collects
+# when there are some (`collect_dropped_loops`).
+_dropped = 0
+
+
+def _note_dropped() -> None:
+    global _dropped
+    _dropped += 1
+
+
+def collect_dropped_loops() -> int:
+    """Runs a full garbage collection if a RoVerLoop was dropped since the last one (it frees their Diagrams);
+    returns how many had been dropped (0: nothing to do, no collection ran)."""
+    global _dropped
+    dropped, _dropped = _dropped, 0
+    if dropped:
+        gc.collect()
+    return dropped
 
 
 def build_loop(
