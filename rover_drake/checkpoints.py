@@ -156,8 +156,9 @@ def load_optimizer(optimizer: torch.optim.Optimizer, folder: str | Path) -> None
 
 
 class JsonConfig:
-    """Mixin for a config dataclass saved as config.json: `to_dict`, `from_dict` (unknown fields and malformed
-    values raise ValueError naming them), `save`, `load`. `CONFIG_LABEL` names the config in messages."""
+    """Mixin for a config dataclass saved as config.json: `to_dict`, `from_dict` (unknown fields and values of the
+    wrong type raise ValueError naming the field, the value and the expected form), `save`, `load`.
+    `CONFIG_LABEL` names the config in messages."""
 
     CONFIG_LABEL = "config"
 
@@ -173,6 +174,9 @@ class JsonConfig:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"{label} has unknown fields {unknown}; known fields: {sorted(known)}")
+        from rover_drake.fields import check_mapping
+
+        check_mapping(cls, data, cls.__name__)  # "PrmConfig.dropout is 'x'; expected a number"
         try:
             return cls(**data)
         except TypeError as exc:

@@ -18,7 +18,7 @@ METHOD_ORDER = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 METHOD_LABELS = {"base": "base", "rover_random": "RoVer random", "rover_dg": "RoVer DG", "oracle": "oracle",
                  "consensus": "consensus"}
 SUMMARY_KEYS = ("task", "condition", "method", "policy", "N", "M", "episodes", "successes", "success_rate",
-                "ci_low", "ci_high")
+                "ci_low", "ci_high", "ik_stuck_ticks", "ik_stuck_episodes")
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -45,8 +45,11 @@ def summarize(rows: list[dict]) -> list[dict]:
     for (task, cond, method, policy, n, m), rs in groups.items():
         k = sum(bool(r["success"]) for r in rs)
         lo, hi = wilson_interval(k, len(rs))
+        ik = [int(r["ik_stuck_ticks"]) for r in rs if r.get("ik_stuck_ticks") is not None]  # rows before it: none
         out.append({"task": task, "condition": cond, "method": method, "policy": policy, "N": n, "M": m,
-                    "episodes": len(rs), "successes": k, "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi})
+                    "episodes": len(rs), "successes": k, "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi,
+                    "ik_stuck_ticks": sum(ik) if ik else None,
+                    "ik_stuck_episodes": sum(v > 0 for v in ik) if ik else None})
     rank = {m: i for i, m in enumerate(METHOD_ORDER)}
     out.sort(key=lambda s: (s["task"], s["condition"], s["N"] + s["M"], rank.get(s["method"], 99), s["method"]))
     return out
@@ -161,6 +164,28 @@ def _ranking_markdown(ranking: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _ik_markdown(summary: list[dict]) -> str:
+    """Per method: the control ticks in which an arm's differential IK saturated (found no solution or was stuck),
+    summed over the episodes that recorded them, and how many episodes had any."""
+    per: dict[str, list[int]] = {}
+    for s in summary:
+        if s.get("ik_stuck_ticks") is not None:
+            acc = per.setdefault(s["method"], [0, 0, 0])
+            acc[0] += s["ik_stuck_ticks"]
+            acc[1] += s["ik_stuck_episodes"]
+            acc[2] += s["episodes"]
+    if not per:
+        return ""
+    lines = ["## Differential IK saturation", "",
+             "Control ticks in which an arm's differential IK found no solution or was stuck (`ik_stuck_ticks` of "
+             "the result rows), and the episodes with any.", "",
+             "| method | episodes | ik_stuck_ticks | episodes with any |", "|---|---|---|---|"]
+    for m in _order(per):
+        ticks, hit, n = per[m]
+        lines.append(f"| {METHOD_LABELS.get(m, m)} | {n} | {ticks} | {hit} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(rows: list[dict], out_dir, methods=None) -> list[dict]:
     """Writes summary.json, ranking.json, report.md and the plots into out_dir; returns the summary."""
     out_dir = Path(out_dir)
@@ -173,8 +198,9 @@ def write_report(rows: list[dict], out_dir, methods=None) -> list[dict]:
     policies = sorted({str(r.get("policy")) for r in rows})
     head = [f"# Evaluation: policy {', '.join(policies) or '-'}", "",
             f"{len(rows)} episodes; seeds per cell: {max((s['episodes'] for s in summary), default=0)}.", ""]
+    ik = _ik_markdown(summary)
     (out_dir / "report.md").write_text("\n".join(head) + "\n" + markdown_tables(summary) + "\n"
-                                       + _ranking_markdown(ranking))
+                                       + _ranking_markdown(ranking) + ("\n" + ik if ik else ""))
     if summary:
         _plot_success(summary, out_dir / "success.png")
         if len(budgets(summary)) > 1:

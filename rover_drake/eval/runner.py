@@ -16,7 +16,8 @@ is the default N = 8, M = 24); K must be a multiple of 4. Without K, (N, M) is u
 depend on K and runs once per scene.
 
 Each episode is one job (a worker process or a Ray task) that builds its own diagram from the settings and the
-scene seed, with one torch thread. Resumable: `results.jsonl` gets one whole fsynced line per finished episode, a
+scene seed, with one torch thread; a worker is replaced by a fresh one after `EPISODES_PER_WORKER` episodes
+(`--episodes-per-worker`). Resumable: `results.jsonl` gets one whole fsynced line per finished episode, a
 rerun skips every (task, condition, method, N, M, seed) already there (a torn last line is rerun), and a rerun
 whose settings differ from `config.json` (anything but the lists that only add cells: tasks, methods, K, N/M,
 episodes) is refused.
@@ -27,7 +28,10 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
+import multiprocessing
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -105,9 +109,11 @@ class EvalConfig:
     dtype: str = "auto"  # the PRM's scoring dtype: auto = bf16 only where native (rover_drake/precision.py)
 
     def __post_init__(self) -> None:
+        from rover_drake.fields import check_fields
         from rover_drake.precision import check_dtype_name
         from rover_drake.rollout.settings import POLICIES, default_policy_kind
 
+        check_fields(self)  # types first: "EvalConfig.episodes is 'ten'; expected an integer"
         check_dtype_name(self.dtype)
         from rover_drake.tasks.seeds import seeds
 
@@ -121,11 +127,27 @@ class EvalConfig:
             raise ValueError("no methods to evaluate")
         for k in self.K:
             k_to_nm(k)
-        if not self.K and (self.N < 1 or self.M < 0):
-            raise ValueError(f"need N >= 1 and M >= 0, got N={self.N}, M={self.M}")
-        if self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        seeds(self.seeds, self.episodes, self.seed_offset)  # a known range, not run past its end
+        from rover_drake.fields import require
+
+        label = "EvalConfig"
+        if not self.K:
+            require(self.N >= 1, label, "N", self.N, "an integer >= 1 (policy proposals per tick)")
+            require(self.M >= 0, label, "M", self.M, "an integer >= 0 (expansions per tick)")
+        require(self.episodes >= 1, label, "episodes", self.episodes, "an integer >= 1")
+        require(self.seed_offset >= 0, label, "seed_offset", self.seed_offset, "an integer >= 0")
+        require(self.max_steps is None or self.max_steps >= 1, label, "max_steps", self.max_steps,
+                "null (the task's time limit) or an integer >= 1")
+        require(math.isfinite(self.pose_noise) and self.pose_noise >= 0, label, "pose_noise", self.pose_noise,
+                "a finite number >= 0 (normalized action units)")
+        require(math.isfinite(self.alpha_deg) and 0 <= self.alpha_deg <= 180, label, "alpha_deg", self.alpha_deg,
+                "an angle in [0, 180] degrees")
+        require(self.expansion_sigma is None or (math.isfinite(self.expansion_sigma) and self.expansion_sigma >= 0),
+                label, "expansion_sigma", self.expansion_sigma, "null (the PRM's sigma_base) or a finite number >= 0")
+        try:
+            seeds(self.seeds, self.episodes, self.seed_offset)  # a known range, not run past its end
+        except ValueError as exc:
+            raise ValueError(f"EvalConfig.seeds / episodes / seed_offset ({self.seeds!r}, {self.episodes}, "
+                             f"{self.seed_offset}): {exc}") from exc
         if self.policy is None:
             object.__setattr__(self, "policy", default_policy_kind())
         if self.policy not in POLICIES:
@@ -281,6 +303,7 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
     from rover_drake.eval.ranking import RankingRecorder
     from rover_drake.rollout.episode import run_episode
     from rover_drake.rollout.settings import make_loop
+    from rover_drake.rollout.soak import rss_mb
     from rover_drake.rollout.video import CameraRecorder, write_video
 
     cfg = EvalConfig(**config_dict)
@@ -300,26 +323,47 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
         write_video(video, camera.frames, fps=1.0 / loop.control_period)
     row = result.as_dict()
     row.update({"task": task, "condition": cond, "method": method, "policy": cfg.policy, "N": int(N), "M": int(M),
-                "seed": int(seed), "prm": prm_note, "policy_note": notes["policy"]})
+                "seed": int(seed), "prm": prm_note, "policy_note": notes["policy"],
+                "worker_pid": os.getpid(), "worker_rss_mb": round(rss_mb(), 1)})  # flat per pid over a run
     if ranking is not None:
         row["ranking"] = ranking.summary()
     return row
 
 
-def _run_local(cfg_dict, todo, sigma, workers, record) -> None:
+EPISODES_PER_WORKER = 20  # a worker process (or Ray worker) is replaced after this many episodes
+
+
+def check_episodes_per_worker(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"episodes_per_worker must be an integer >= 1 (episodes before a worker process is "
+                         f"replaced), got {value!r}")
+    return value
+
+
+def _run_local(cfg_dict, todo, sigma, workers, record, per_worker: int = EPISODES_PER_WORKER) -> None:
+    """The episodes in this process (workers <= 1) or in `workers` processes, each replaced after `per_worker`
+    episodes, so that whatever an episode leaves behind (allocator fragmentation, caches) cannot pile up."""
     if workers <= 1:
         for key in todo:
             record(run_one(cfg_dict, key, sigma))
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_one, cfg_dict, key, sigma) for key in todo]
-        for fut in as_completed(futures):
-            record(fut.result())
+    if sys.version_info >= (3, 11):  # max_tasks_per_child needs a non-fork start: spawn
+        pools = [(todo, dict(max_tasks_per_child=per_worker,
+                             mp_context=multiprocessing.get_context("spawn")))]
+    else:  # no max_tasks_per_child: a fresh pool per batch of workers x per_worker episodes
+        batch = workers * per_worker
+        pools = [(todo[i:i + batch], {}) for i in range(0, len(todo), batch)]
+    for keys, options in pools:
+        with ProcessPoolExecutor(max_workers=workers, **options) as pool:
+            futures = [pool.submit(run_one, cfg_dict, key, sigma) for key in keys]
+            for fut in as_completed(futures):
+                record(fut.result())
 
 
-def _run_ray(cfg_dict, todo, sigma, workers, record) -> None:
-    """The same episodes as Ray tasks (one CPU each). Connects to the cluster of RAY_ADDRESS, or to a Ray
-    already initialized in this process; else starts a local one with `workers` CPUs and stops it after."""
+def _run_ray(cfg_dict, todo, sigma, workers, record, per_worker: int = EPISODES_PER_WORKER) -> None:
+    """The same episodes as Ray tasks (one CPU each; a Ray worker is replaced after `per_worker` of them).
+    Connects to the cluster of RAY_ADDRESS, or to a Ray already initialized in this process; else starts a local
+    one with `workers` CPUs and stops it after."""
     import ray
 
     started = False
@@ -330,7 +374,7 @@ def _run_ray(cfg_dict, todo, sigma, workers, record) -> None:
             ray.init(num_cpus=max(1, workers), include_dashboard=False)
         started = True
     try:
-        task = ray.remote(num_cpus=1, max_retries=1)(run_one)
+        task = ray.remote(num_cpus=1, max_retries=1, max_calls=per_worker)(run_one)
         cfg_ref = ray.put(cfg_dict)
         pending = [task.remote(cfg_ref, key, sigma) for key in todo]
         while pending:
@@ -343,12 +387,14 @@ def _run_ray(cfg_dict, todo, sigma, workers, record) -> None:
 
 
 def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend: str = "local",
-             progress: bool = True, videos: bool = False) -> list[dict]:
+             progress: bool = True, videos: bool = False,
+             episodes_per_worker: int = EPISODES_PER_WORKER) -> list[dict]:
     """Runs every episode of `config` not yet in `out_dir/results.jsonl` and returns the config's rows.
 
     backend: "local" (`workers` processes; 1 runs in this process) or "ray". Writes `config.json` (refusing a
     different setting), then `summary.json`, `report.md`, `ranking.json` and the plots (`eval/report.py`); with
     `videos`, one MP4 per method of a seed where the methods' outcomes differ (`write_videos`).
+    `episodes_per_worker`: episodes before a worker process (or Ray worker) is replaced by a fresh one.
     """
     from tqdm import tqdm
 
@@ -356,6 +402,7 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
 
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    check_episodes_per_worker(episodes_per_worker)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cfg_dict = json.loads(json.dumps(asdict(config)))
@@ -409,7 +456,7 @@ def evaluate(config: EvalConfig, out_dir: str | Path, workers: int = 1, backend:
             bar.set_postfix_str(f"{row['method']} {row['task']}/{row['condition']} K={row['N'] + row['M']} "
                                 f"seed {row['seed']}: {'ok' if row['success'] else 'fail'}")
 
-        (_run_ray if backend == "ray" else _run_local)(cfg_dict, todo, sigma, workers, record)
+        (_run_ray if backend == "ray" else _run_local)(cfg_dict, todo, sigma, workers, record, episodes_per_worker)
     bar.close()
     write_report(rows, out, methods=config.methods)
     if videos:
@@ -511,6 +558,8 @@ def add_arguments(p) -> None:
                         "each worker process runs 1 torch thread")
     p.add_argument("--workers", type=int, default=max(1, min(2, os.cpu_count() or 1)),
                    help="local worker processes (with --ray and no RAY_ADDRESS: the local Ray's CPUs)")
+    p.add_argument("--episodes-per-worker", type=int, default=EPISODES_PER_WORKER,
+                   help="episodes before a worker process (or Ray worker) is replaced by a fresh one")
     p.add_argument("--ray", action="store_true",
                    help="run the episodes as Ray tasks (also when RAY_ADDRESS is set); needs the `dist` extra")
     p.add_argument("--videos", action="store_true",
@@ -531,6 +580,7 @@ def config_from_args(args) -> EvalConfig:
 def run(args) -> int:
     config = config_from_args(args)
     backend = "ray" if (args.ray or os.environ.get("RAY_ADDRESS")) else "local"
-    rows = evaluate(config, args.out, workers=args.workers, backend=backend, videos=args.videos)
+    rows = evaluate(config, args.out, workers=args.workers, backend=backend, videos=args.videos,
+                    episodes_per_worker=args.episodes_per_worker)
     print((Path(args.out) / "report.md").read_text())
     return 0 if rows else 1

@@ -78,9 +78,11 @@ class LoopSettings:
     consensus_prior: float | str = 0.0
 
     def __post_init__(self) -> None:
+        from rover_drake.fields import check_fields
         from rover_drake.precision import check_dtype_name
         from rover_drake.tasks import get_task
 
+        check_fields(self)  # types first: "LoopSettings.alpha_deg is 'wide'; expected a number"
         check_dtype_name(self.prm_dtype)
         get_task(self.task).check_condition(self.condition)
         if self.policy is None:  # frozen dataclass: resolve the default once, so the settings say what ran
@@ -97,6 +99,17 @@ class LoopSettings:
             raise ValueError(f"unknown mode {self.mode!r}; expected one of {MODES}")
         if not (math.isfinite(self.alpha_deg) and 0.0 <= self.alpha_deg <= 180.0):
             raise ValueError(f"alpha_deg must be an angle in [0, 180] degrees, got {self.alpha_deg!r}")
+        from rover_drake.fields import require
+
+        label = "LoopSettings"
+        require(self.N >= 1, label, "N", self.N, "an integer >= 1 (policy proposals per tick)")
+        require(self.M >= 0, label, "M", self.M, "an integer >= 0 (expansions per tick)")
+        require(math.isfinite(self.pose_noise) and self.pose_noise >= 0, label, "pose_noise", self.pose_noise,
+                "a finite number >= 0 (normalized action units)")
+        require(self.expansion_sigma is None or (math.isfinite(self.expansion_sigma) and self.expansion_sigma >= 0),
+                label, "expansion_sigma", self.expansion_sigma, "null (the PRM's sigma_base) or a finite number >= 0")
+        require(self.refine_rounds >= 0, label, "refine_rounds", self.refine_rounds, "an integer >= 0")
+        require(self.chunk_score_steps >= 1, label, "chunk_score_steps", self.chunk_score_steps, "an integer >= 1")
         from rover_drake.verifiers.consensus_prior import check_prior_spec
 
         object.__setattr__(self, "consensus_prior", check_prior_spec(self.consensus_prior))

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 GOAL_PERCENT = 5.0
 
@@ -43,10 +43,10 @@ def alive_selectors() -> int:
 
 def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task: str = "pick_place",
          policy: str = "dp", rover: bool = True, N: int = 4, M: int = 8, prm: Any = None,
-         progress: bool = True) -> dict:
+         progress: bool = True, on_episode: Callable[[dict], None] | None = None) -> dict:
     """Runs `episodes` episodes of `policy` ("dp" or "scripted"; `rover` False: the base policy alone), scene
-    seeds from the validation range, and returns the memory report."""
-    import numpy as np
+    seeds from the validation range, and returns the memory report. `on_episode(report)` gets the report so far
+    (`done` episodes of `episodes`) after every episode past the warm-up."""
     import torch
 
     from rover_drake.rollout.episode import run_episode
@@ -74,19 +74,28 @@ def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task:
         if bar is not None:
             bar.update(1)
             bar.set_postfix(rss_mb=f"{rss[-1]:.0f}")
+        if on_episode is not None and len(rss) > warmup:
+            on_episode(_report(rss, warmup, max_steps, task, settings, ik_stuck, episodes))
     del loop
     if bar is not None:
         bar.close()
+    return _report(rss, warmup, max_steps, task, settings, ik_stuck, episodes)
+
+
+def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: int, episodes: int) -> dict:
+    import numpy as np
+
     after = np.asarray(rss[warmup - 1:])  # from the end of the warm-up on
     slope = float(np.polyfit(np.arange(len(after)), after, 1)[0]) if len(after) > 1 else 0.0
     growth = float(after[-1] - after[0])
     percent = 100.0 * growth / max(float(after[0]), 1e-9)
-    return {"episodes": episodes, "warmup": warmup, "max_steps": max_steps, "task": task, "policy": settings.policy,
-            "rover": bool(rover), "N": settings.N, "M": settings.M, "explicit_gc": False,
-            "rss_mb": [round(r, 1) for r in rss], "rss_after_warmup_mb": round(float(after[0]), 1),
+    return {"episodes": episodes, "done": len(rss), "warmup": warmup, "max_steps": max_steps, "task": task,
+            "policy": settings.policy, "rover": bool(settings.rover), "N": settings.N, "M": settings.M,
+            "explicit_gc": False, "rss_mb": [round(r, 1) for r in rss],
+            "rss_after_warmup_mb": round(float(after[0]), 1),
             "rss_final_mb": round(float(after[-1]), 1), "rss_peak_mb": round(float(after.max()), 1),
             "growth_mb": round(growth, 2), "growth_percent": round(percent, 2),
-            "slope_mb_per_episode": round(slope, 3), "loops_alive_at_end": alive_selectors(),
+            "slope_mb_per_episode": round(slope, 3), "loops_alive": alive_selectors(),
             "ik_stuck_ticks": int(ik_stuck), "goal_percent": GOAL_PERCENT, "met": bool(percent < GOAL_PERCENT)}
 
 
@@ -114,12 +123,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    def write(report: dict) -> None:  # after every episode too, so that a long run can be read midway
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(report, indent=1) + "\n")
+
     report = soak(args.episodes, args.warmup, args.max_steps, args.task, policy=args.policy, rover=args.rover,
-                  progress=sys.stderr.isatty())
-    text = json.dumps(report, indent=1)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+                  progress=sys.stderr.isatty(), on_episode=write)
+    write(report)
     print(f"soak ({report['policy']}{', RoVer' if report['rover'] else ', base'}): {report['episodes']} episodes, "
           f"RSS {report['rss_after_warmup_mb']} -> {report['rss_final_mb']} MB after warm-up "
           f"({report['growth_percent']:+.2f}%, {report['slope_mb_per_episode']:+.3f} MB per episode); "

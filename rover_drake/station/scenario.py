@@ -180,5 +180,99 @@ def load_scenario(filename: typing.Union[str, Path, None] = None, data: typing.O
     except yaml.YAMLError as exc:
         raise ValueError(f"malformed scenario YAML in {where}: {exc}") from exc
     except (RuntimeError, TypeError, KeyError, AttributeError, ValueError) as exc:
-        raise ValueError(f"invalid scenario YAML in {where}: {exc}") from exc
+        raise ValueError(f"invalid scenario YAML in {where}: {_name_the_field(text, base) or ''}{exc}") from exc
     return _check(scenario)
+
+
+_LOAD_ERRORS = (RuntimeError, TypeError, KeyError, AttributeError, ValueError, yaml.YAMLError)
+
+
+def _field_types(schema) -> dict:
+    """{field name: annotation} of a dataclass or of a pydrake config (its `__fields__`)."""
+    if dataclasses.is_dataclass(schema):
+        return typing.get_type_hints(schema)
+    return {f.name: f.type for f in getattr(schema, "__fields__", ())}
+
+
+def _expected_form(annotation, plural: bool = False) -> str:
+    """A reader's description of what a field of this annotation takes."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    names = {float: ("a number", "numbers"), int: ("an integer", "integers"), bool: ("true or false", "booleans"),
+             str: ("a string", "strings")}
+    if annotation in names:
+        return names[annotation][plural]
+    if origin in (list, typing.List):
+        return f"a list of {_expected_form(args[0], plural=True) if args else 'items'}"
+    if origin in (dict, typing.Dict):
+        return f"a mapping of names to {_expected_form(args[1], plural=True) if len(args) == 2 else 'values'}"
+    if origin is typing.Union:
+        forms = [_expected_form(a, plural) for a in args if a is not type(None)]
+        return " or ".join(forms) + (" (or null)" if type(None) in args else "")
+    name = getattr(annotation, "__name__", str(annotation))
+    return f"{name} mappings" if plural else f"{'an' if name[:1] in 'AEIOU' else 'a'} {name} mapping"
+
+
+def _inner(annotation, key: typing.Optional[str]):
+    """The annotation of a child: a field of a schema (`key`), an item of a list or a value of a dict (None)."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is typing.Union and len([a for a in args if a is not type(None)]) == 1:
+        return _inner(next(a for a in args if a is not type(None)), key)
+    if origin in (list, typing.List):
+        return args[0] if args else None
+    if origin in (dict, typing.Dict):
+        return args[1] if len(args) == 2 else None
+    return _field_types(annotation).get(key) if annotation is not None and key is not None else None
+
+
+def _shown(node) -> str:
+    if isinstance(node, yaml.ScalarNode):
+        return repr(node.value)
+    text = " ".join(yaml.serialize(node).split())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _name_the_field(text: str, base: Scenario) -> typing.Optional[str]:
+    """"<field path> is <value>; expected <form>: " for the one field without which Drake's typed load succeeds
+    (Drake's errors name the value, not the field), descending into maps and lists; None when no single field is
+    to blame (several bad fields) or the YAML cannot be composed."""
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError:
+        return None
+
+    def loads() -> bool:
+        try:
+            yaml_load_typed(schema=Scenario, data=yaml.serialize(root), defaults=copy.deepcopy(base))
+        except _LOAD_ERRORS:
+            return False
+        return True
+
+    path, node, annotation, blamed = "", root, Scenario, None
+    while isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        culprit = None
+        for i in range(len(node.value)):
+            child = node.value.pop(i)
+            try:
+                passes = loads()
+            finally:
+                node.value.insert(i, child)
+            if passes:
+                culprit = i
+                break
+        if culprit is None:
+            break
+        if isinstance(node, yaml.MappingNode):
+            key, child = node.value[culprit]
+            name = key.value
+            dict_like = typing.get_origin(annotation) in (dict, typing.Dict)
+            annotation = _inner(annotation, None if dict_like else name)
+            path += f".{name}" if path else name
+        else:
+            child = node.value[culprit]
+            annotation = _inner(annotation, None)
+            path += f"[{culprit}]"
+        node, blamed = child, child
+    if blamed is None:
+        return None
+    form = f"; expected {_expected_form(annotation)}" if annotation is not None else ""
+    return f"{path} is {_shown(blamed)}{form}: "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rover_drake.fields import check_fields
 
 MODES = ("dg", "random")
 
@@ -51,6 +52,7 @@ class TtsConfig:
     chunk_score_steps: int = 1
 
     def __post_init__(self) -> None:
+        check_fields(self)  # types first: "TtsConfig.alpha is 'wide'; expected a number"
         if int(self.num_proposals) != self.num_proposals or self.num_proposals < 1:
             raise ValueError(f"num_proposals (N) must be an integer >= 1, got {self.num_proposals!r}")
         if int(self.num_expansions) != self.num_expansions or self.num_expansions < 0:
