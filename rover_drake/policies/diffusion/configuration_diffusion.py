@@ -110,6 +110,9 @@ class DiffusionConfig(JsonConfig):
         return super().from_dict(data)
 
     def __post_init__(self) -> None:
+        from rover_drake.fields import check_fields
+
+        check_fields(self)  # types first (presets' overrides, --set): "DiffusionConfig.lr is 'x'; expected a number"
         self.down_dims = tuple(int(d) for d in self.down_dims)
         self.betas = tuple(float(b) for b in self.betas)
         if isinstance(self.overhead_crop, list):  # from JSON

@@ -43,6 +43,9 @@ class LocatorConfig(JsonConfig):
     sigma_base: float = 0.1  # the expansion scale RoVer uses with it (the PRM's, as the screens ran)
 
     def __post_init__(self) -> None:
+        from rover_drake.fields import check_fields
+
+        check_fields(self)  # types first: "LocatorConfig.gain is 'x'; expected a number"
         if self.kind != LOCATOR_KIND:
             raise ValueError(f"locator config kind must be {LOCATOR_KIND!r}, got {self.kind!r}")
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):

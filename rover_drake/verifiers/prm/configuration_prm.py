@@ -102,6 +102,9 @@ class PrmConfig(JsonConfig):
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from rover_drake.fields import check_fields
+
+        check_fields(self)  # types first (presets' overrides, --set): "PrmConfig.dropout is 'x'; expected a number"
         self.validate()
 
     # ------------------------------------------------------------------ checks
