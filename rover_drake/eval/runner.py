@@ -16,8 +16,8 @@ is the default N = 8, M = 24); K must be a multiple of 4. Without K, (N, M) is u
 depend on K and runs once per scene.
 
 Each episode is one job (a worker process or a Ray task) that builds its own diagram from the settings and the
-scene seed, with one torch thread; a worker is replaced by a fresh one after `EPISODES_PER_WORKER` episodes
-(`--episodes-per-worker`). Resumable: `results.jsonl` gets one whole fsynced line per finished episode, a
+scene seed, with one torch thread; the worker processes are replaced by fresh ones after every workers x
+`EPISODES_PER_WORKER` episodes (`--episodes-per-worker`). Resumable: `results.jsonl` gets one whole fsynced line per finished episode, a
 rerun skips every (task, condition, method, N, M, seed) already there (a torn last line is rerun), and a rerun
 whose settings differ from `config.json` (anything but the lists that only add cells: tasks, methods, K, N/M,
 episodes) is refused.
@@ -29,9 +29,7 @@ import argparse
 import functools
 import json
 import math
-import multiprocessing
 import os
-import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -330,7 +328,7 @@ def run_one(config_dict: dict, key: tuple, sigma: float, video: str | None = Non
     return row
 
 
-EPISODES_PER_WORKER = 20  # a worker process (or Ray worker) is replaced after this many episodes
+EPISODES_PER_WORKER = 20  # about this many episodes per worker process (or Ray worker) before a fresh one
 
 
 def check_episodes_per_worker(value) -> int:
@@ -341,21 +339,20 @@ def check_episodes_per_worker(value) -> int:
 
 
 def _run_local(cfg_dict, todo, sigma, workers, record, per_worker: int = EPISODES_PER_WORKER) -> None:
-    """The episodes in this process (workers <= 1) or in `workers` processes, each replaced after `per_worker`
-    episodes, so that whatever an episode leaves behind (allocator fragmentation, caches) cannot pile up."""
+    """The episodes in this process (workers <= 1) or in `workers` processes, replaced by fresh ones after every
+    `workers` x `per_worker` episodes, so that whatever an episode leaves behind (allocator fragmentation, caches)
+    cannot pile up over a long run.
+
+    Fresh processes come from a new pool per batch, not from `max_tasks_per_child` (Python >= 3.11): up to at least
+    3.14 that option deadlocks once a worker exits at its limit with tasks still queued (CPython gh-115634)."""
     if workers <= 1:
         for key in todo:
             record(run_one(cfg_dict, key, sigma))
         return
-    if sys.version_info >= (3, 11):  # max_tasks_per_child needs a non-fork start: spawn
-        pools = [(todo, dict(max_tasks_per_child=per_worker,
-                             mp_context=multiprocessing.get_context("spawn")))]
-    else:  # no max_tasks_per_child: a fresh pool per batch of workers x per_worker episodes
-        batch = workers * per_worker
-        pools = [(todo[i:i + batch], {}) for i in range(0, len(todo), batch)]
-    for keys, options in pools:
-        with ProcessPoolExecutor(max_workers=workers, **options) as pool:
-            futures = [pool.submit(run_one, cfg_dict, key, sigma) for key in keys]
+    batch = workers * per_worker
+    for start in range(0, len(todo), batch):
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_one, cfg_dict, key, sigma) for key in todo[start:start + batch]]
             for fut in as_completed(futures):
                 record(fut.result())
 

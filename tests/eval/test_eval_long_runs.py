@@ -34,9 +34,11 @@ def test_rows_written_before_the_count_report_none(tmp_path):
     assert "Differential IK" not in (tmp_path / "report.md").read_text()
 
 
-def test_two_workers_are_replaced_after_each_episode(tmp_path):
-    cfg = EvalConfig(tasks=("push_button/seen",), methods=("base",), episodes=3, policy="scripted", max_steps=1)
+def test_two_workers_are_replaced_after_each_batch(tmp_path):
+    cfg = EvalConfig(tasks=("push_button/seen",), methods=("base",), episodes=4, policy="scripted", max_steps=1)
     rows = evaluate(cfg, tmp_path, workers=2, progress=False, episodes_per_worker=1)
-    assert len(rows) == 3
-    assert len({r["worker_pid"] for r in rows}) == 3  # a fresh process per episode
+    assert len(rows) == 4
+    pid = {int(r["seed"]): r["worker_pid"] for r in rows}
+    first, second = cfg.seed_list[:2], cfg.seed_list[2:]  # batches of workers x episodes_per_worker = 2
+    assert not {pid[s] for s in first} & {pid[s] for s in second}  # fresh processes for the second batch
     assert all(r["worker_rss_mb"] > 0 and r["ik_stuck_ticks"] == 0 for r in rows)
