@@ -7,7 +7,9 @@
 
 The base policy is the task's scripted expert with Gaussian pose noise (ScriptedNoisyPolicy); the PRM is the
 shipped PRM checkpoint under models/checkpoints/ when there is one, else an untrained small PRM (said so on
-stderr). One JSON line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ...
+stderr). One JSON line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage),
+ik_stuck_ticks (ticks in which the arm's differential IK saturated; Drake's per-change warnings about it are not
+printed), ...
 """
 
 from __future__ import annotations
