@@ -176,7 +176,7 @@ class JsonConfig:
             raise ValueError(f"{label} has unknown fields {unknown}; known fields: {sorted(known)}")
         from rover_drake.fields import check_mapping
 
-        check_mapping(cls, data, cls.__name__)  # "PrmConfig.dropout is 'x'; expected a number"
+        check_mapping(cls, data, cls.__name__)  # "PrmConfig.dropout must be a number, got 'x'"
         try:
             return cls(**data)
         except TypeError as exc:

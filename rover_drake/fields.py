@@ -2,7 +2,7 @@
 
 The config dataclasses (TtsConfig, LoopSettings, EvalConfig and the checkpoint configs through
 `checkpoints.JsonConfig`) check their fields' types here first, so that a wrong type (a string where a number
-goes, say from a JSON file or a CLI override) raises "<Config>.<field> is <value>; expected <form>" instead of a
+goes, say from a JSON file or a CLI override) raises "<Config>.<field> must be <form>, got <value>" instead of a
 bare comparison error from deeper down. Range checks stay with each config. No torch, no Drake.
 """
 
@@ -85,7 +85,7 @@ def _hints(cls: type) -> dict:
 
 
 def check_fields(config: Any, label: str | None = None, names=None) -> None:
-    """Raises ValueError "<label>.<field> is <value>; expected <form>" for the first field of the dataclass
+    """Raises ValueError "<label>.<field> must be <form>, got <value>" for the first field of the dataclass
     instance `config` (or of `names` only) whose value does not match its annotation."""
     label = label or type(config).__name__
     hints = _hints(type(config))
@@ -95,7 +95,7 @@ def check_fields(config: Any, label: str | None = None, names=None) -> None:
         value = getattr(config, f.name)
         annotation = hints.get(f.name, Any)
         if not matches(value, annotation):
-            raise ValueError(f"{label}.{f.name} is {value!r}; expected {expected_form(annotation)}")
+            raise ValueError(f"{label}.{f.name} must be {expected_form(annotation)}, got {value!r}")
 
 
 def check_mapping(cls: type, data: dict, label: str) -> None:
@@ -105,10 +105,10 @@ def check_mapping(cls: type, data: dict, label: str) -> None:
     for name, value in data.items():
         annotation = hints.get(name, Any)
         if not matches(value, annotation):
-            raise ValueError(f"{label}.{name} is {value!r}; expected {expected_form(annotation)}")
+            raise ValueError(f"{label}.{name} must be {expected_form(annotation)}, got {value!r}")
 
 
 def require(ok: bool, label: str, name: str, value: Any, form: str) -> None:
-    """Raises ValueError "<label>.<name> is <value>; expected <form>" unless `ok`."""
+    """Raises ValueError "<label>.<name> must be <form>, got <value>" unless `ok`."""
     if not ok:
-        raise ValueError(f"{label}.{name} is {value!r}; expected {form}")
+        raise ValueError(f"{label}.{name} must be {form}, got {value!r}")

@@ -22,10 +22,10 @@ def _raises(build, *words):
 
 
 @pytest.mark.parametrize("kwargs, words", [
-    (dict(alpha="wide"), ["TtsConfig.alpha is 'wide'", "expected a number"]),
-    (dict(num_proposals="8"), ["TtsConfig.num_proposals is '8'", "expected an integer"]),
-    (dict(num_expansions=None), ["TtsConfig.num_expansions is None", "expected an integer"]),
-    (dict(clip="yes"), ["TtsConfig.clip is 'yes'", "expected true or false"]),
+    (dict(alpha="wide"), ["TtsConfig.alpha must be a number", "got 'wide'"]),
+    (dict(num_proposals="8"), ["TtsConfig.num_proposals must be an integer", "got '8'"]),
+    (dict(num_expansions=None), ["TtsConfig.num_expansions must be an integer", "got None"]),
+    (dict(clip="yes"), ["TtsConfig.clip must be true or false", "got 'yes'"]),
     (dict(num_proposals=0), ["num_proposals", "0", ">= 1"]),
 ])
 def test_tts_config(kwargs, words):
@@ -37,17 +37,17 @@ def test_tts_config_takes_numpy_and_integral_numbers():
 
 
 @pytest.mark.parametrize("kwargs, words", [
-    (dict(alpha_deg="wide"), ["LoopSettings.alpha_deg is 'wide'", "expected a number"]),
-    (dict(N="8"), ["LoopSettings.N is '8'", "expected an integer"]),
-    (dict(N=0), ["LoopSettings.N is 0", "expected an integer >= 1"]),
-    (dict(M=-1), ["LoopSettings.M is -1", ">= 0"]),
-    (dict(rover="no"), ["LoopSettings.rover is 'no'", "expected true or false"]),
-    (dict(task=3), ["LoopSettings.task is 3", "expected a string"]),
-    (dict(pose_noise=float("nan")), ["LoopSettings.pose_noise is nan", "finite number >= 0"]),
-    (dict(expansion_sigma=-0.1), ["LoopSettings.expansion_sigma is -0.1", "null"]),
-    (dict(refine_rounds=-1), ["LoopSettings.refine_rounds is -1", ">= 0"]),
-    (dict(chunk_score_steps=0), ["LoopSettings.chunk_score_steps is 0", ">= 1"]),
-    (dict(action_steps="4", policy="dp"), ["LoopSettings.action_steps is '4'", "an integer or null"]),
+    (dict(alpha_deg="wide"), ["LoopSettings.alpha_deg must be a number", "got 'wide'"]),
+    (dict(N="8"), ["LoopSettings.N must be an integer", "got '8'"]),
+    (dict(N=0), ["LoopSettings.N must be an integer >= 1", "got 0"]),
+    (dict(M=-1), ["LoopSettings.M must be", "got -1", ">= 0"]),
+    (dict(rover="no"), ["LoopSettings.rover must be true or false", "got 'no'"]),
+    (dict(task=3), ["LoopSettings.task must be a string", "got 3"]),
+    (dict(pose_noise=float("nan")), ["LoopSettings.pose_noise must be", "got nan", "finite number >= 0"]),
+    (dict(expansion_sigma=-0.1), ["LoopSettings.expansion_sigma must be", "got -0.1", "null"]),
+    (dict(refine_rounds=-1), ["LoopSettings.refine_rounds must be", "got -1", ">= 0"]),
+    (dict(chunk_score_steps=0), ["LoopSettings.chunk_score_steps must be", "got 0", ">= 1"]),
+    (dict(action_steps="4", policy="dp"), ["LoopSettings.action_steps must be", "got '4'", "an integer or null"]),
     (dict(mode="cone"), ["mode", "'cone'", "('dg', 'random')"]),
     (dict(policy="mlp"), ["policy", "'mlp'", "('dp', 'scripted')"]),
 ])
@@ -56,19 +56,19 @@ def test_loop_settings(kwargs, words):
 
 
 @pytest.mark.parametrize("kwargs, words", [
-    (dict(episodes="ten"), ["EvalConfig.episodes is 'ten'", "expected an integer"]),
-    (dict(episodes=0), ["EvalConfig.episodes is 0", ">= 1"]),
-    (dict(N=0), ["EvalConfig.N is 0", ">= 1"]),
-    (dict(M=-2), ["EvalConfig.M is -2", ">= 0"]),
-    (dict(K="32"), ["EvalConfig.K is '32'", "expected a list"]),
+    (dict(episodes="ten"), ["EvalConfig.episodes must be an integer", "got 'ten'"]),
+    (dict(episodes=0), ["EvalConfig.episodes must be", "got 0", ">= 1"]),
+    (dict(N=0), ["EvalConfig.N must be", "got 0", ">= 1"]),
+    (dict(M=-2), ["EvalConfig.M must be", "got -2", ">= 0"]),
+    (dict(K="32"), ["EvalConfig.K must be a list", "got '32'"]),
     (dict(K=(30,)), ["K must be a multiple of 4", "30"]),
-    (dict(max_steps=0), ["EvalConfig.max_steps is 0", "null", "integer >= 1"]),
-    (dict(max_steps="long"), ["EvalConfig.max_steps is 'long'", "an integer or null"]),
-    (dict(seed_offset=-1), ["EvalConfig.seed_offset is -1", ">= 0"]),
+    (dict(max_steps=0), ["EvalConfig.max_steps must be", "got 0", "null", "integer >= 1"]),
+    (dict(max_steps="long"), ["EvalConfig.max_steps must be", "got 'long'", "an integer or null"]),
+    (dict(seed_offset=-1), ["EvalConfig.seed_offset must be", "got -1", ">= 0"]),
     (dict(episodes=60000), ["EvalConfig.seeds / episodes / seed_offset", "60000"]),
-    (dict(pose_noise=-1.0), ["EvalConfig.pose_noise is -1.0", ">= 0"]),
-    (dict(alpha_deg=200.0), ["EvalConfig.alpha_deg is 200.0", "[0, 180]"]),
-    (dict(expansion_sigma=-1.0), ["EvalConfig.expansion_sigma is -1.0", "null"]),
+    (dict(pose_noise=-1.0), ["EvalConfig.pose_noise must be", "got -1.0", ">= 0"]),
+    (dict(alpha_deg=200.0), ["EvalConfig.alpha_deg must be", "got 200.0", "[0, 180]"]),
+    (dict(expansion_sigma=-1.0), ["EvalConfig.expansion_sigma must be", "got -1.0", "null"]),
     (dict(methods=("best",)), ["method", "'best'"]),
     (dict(tasks=("fly",)), ["task", "'fly'"]),
 ])
@@ -88,16 +88,16 @@ def test_episodes_per_worker(value):
 
 
 @pytest.mark.parametrize("cls, data, words", [
-    (PrmConfig, {"dropout": "x"}, ["PrmConfig.dropout is 'x'", "expected a number"]),
-    (PrmConfig, {"hidden_size": 64.5}, ["PrmConfig.hidden_size is 64.5", "expected an integer"]),
-    (PrmConfig, {"sigma_base": None}, ["PrmConfig.sigma_base is None", "expected a number"]),
-    (PrmConfig, {"freeze_text": "no"}, ["PrmConfig.freeze_text is 'no'", "true or false"]),
-    (DiffusionConfig, {"lr": "fast"}, ["DiffusionConfig.lr is 'fast'", "expected a number"]),
-    (DiffusionConfig, {"down_dims": 5}, ["DiffusionConfig.down_dims is 5", "a list of integers"]),
-    (DiffusionConfig, {"overhead_crop": [1, 2]}, ["DiffusionConfig.overhead_crop is [1, 2]", "or null"]),
-    (LocatorConfig, {"gain": "x"}, ["LocatorConfig.gain is 'x'", "expected a number"]),
-    (LocatorConfig, {"crop": 3}, ["LocatorConfig.crop is 3", "a list of integers"]),
-    (LocatorConfig, {"agree_cos": "high"}, ["LocatorConfig.agree_cos is 'high'", "a number or null"]),
+    (PrmConfig, {"dropout": "x"}, ["PrmConfig.dropout must be a number", "got 'x'"]),
+    (PrmConfig, {"hidden_size": 64.5}, ["PrmConfig.hidden_size must be an integer", "got 64.5"]),
+    (PrmConfig, {"sigma_base": None}, ["PrmConfig.sigma_base must be a number", "got None"]),
+    (PrmConfig, {"freeze_text": "no"}, ["PrmConfig.freeze_text must be", "got 'no'", "true or false"]),
+    (DiffusionConfig, {"lr": "fast"}, ["DiffusionConfig.lr must be a number", "got 'fast'"]),
+    (DiffusionConfig, {"down_dims": 5}, ["DiffusionConfig.down_dims must be", "got 5", "a list of integers"]),
+    (DiffusionConfig, {"overhead_crop": [1, 2]}, ["DiffusionConfig.overhead_crop must be", "got [1, 2]", "or null"]),
+    (LocatorConfig, {"gain": "x"}, ["LocatorConfig.gain must be a number", "got 'x'"]),
+    (LocatorConfig, {"crop": 3}, ["LocatorConfig.crop must be", "got 3", "a list of integers"]),
+    (LocatorConfig, {"agree_cos": "high"}, ["LocatorConfig.agree_cos must be", "got 'high'", "a number or null"]),
 ])
 def test_checkpoint_configs(cls, data, words, tmp_path):
     _raises(lambda: cls.from_dict(data), *words)
@@ -107,8 +107,8 @@ def test_checkpoint_configs(cls, data, words, tmp_path):
 
 
 def test_presets_check_their_overrides():
-    _raises(lambda: PrmConfig.preset("tiny", lr="fast"), "PrmConfig.lr is 'fast'")
-    _raises(lambda: DiffusionConfig.preset("tiny", horizon="8"), "DiffusionConfig.horizon is '8'")
+    _raises(lambda: PrmConfig.preset("tiny", lr="fast"), "PrmConfig.lr must be a number, got 'fast'")
+    _raises(lambda: DiffusionConfig.preset("tiny", horizon="8"), "DiffusionConfig.horizon must be an integer, got '8'")
 
 
 def test_the_shipped_checkpoint_configs_still_load():

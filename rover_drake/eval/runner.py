@@ -111,7 +111,7 @@ class EvalConfig:
         from rover_drake.precision import check_dtype_name
         from rover_drake.rollout.settings import POLICIES, default_policy_kind
 
-        check_fields(self)  # types first: "EvalConfig.episodes is 'ten'; expected an integer"
+        check_fields(self)  # types first: "EvalConfig.episodes must be an integer, got 'ten'"
         check_dtype_name(self.dtype)
         from rover_drake.tasks.seeds import seeds
 

@@ -82,7 +82,7 @@ class LoopSettings:
         from rover_drake.precision import check_dtype_name
         from rover_drake.tasks import get_task
 
-        check_fields(self)  # types first: "LoopSettings.alpha_deg is 'wide'; expected a number"
+        check_fields(self)  # types first: "LoopSettings.alpha_deg must be a number, got 'wide'"
         check_dtype_name(self.prm_dtype)
         get_task(self.task).check_condition(self.condition)
         if self.policy is None:  # frozen dataclass: resolve the default once, so the settings say what ran

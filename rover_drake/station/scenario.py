@@ -232,7 +232,7 @@ def _shown(node) -> str:
 
 
 def _name_the_field(text: str, base: Scenario) -> typing.Optional[str]:
-    """"<field path> is <value>; expected <form>: " for the one field without which Drake's typed load succeeds
+    """"<field path> must be <form>, got <value>: " for the one field without which Drake's typed load succeeds
     (Drake's errors name the value, not the field), descending into maps and lists; None when no single field is
     to blame (several bad fields) or the YAML cannot be composed."""
     try:
@@ -274,5 +274,6 @@ def _name_the_field(text: str, base: Scenario) -> typing.Optional[str]:
         node, blamed = child, child
     if blamed is None:
         return None
-    form = f"; expected {_expected_form(annotation)}" if annotation is not None else ""
-    return f"{path} is {_shown(blamed)}{form}: "
+    if annotation is None:
+        return f"{path} is {_shown(blamed)}: "
+    return f"{path} must be {_expected_form(annotation)}, got {_shown(blamed)}: "

@@ -52,7 +52,7 @@ class TtsConfig:
     chunk_score_steps: int = 1
 
     def __post_init__(self) -> None:
-        check_fields(self)  # types first: "TtsConfig.alpha is 'wide'; expected a number"
+        check_fields(self)  # types first: "TtsConfig.alpha must be a number, got 'wide'"
         if int(self.num_proposals) != self.num_proposals or self.num_proposals < 1:
             raise ValueError(f"num_proposals (N) must be an integer >= 1, got {self.num_proposals!r}")
         if int(self.num_expansions) != self.num_expansions or self.num_expansions < 0:

@@ -112,7 +112,7 @@ class DiffusionConfig(JsonConfig):
     def __post_init__(self) -> None:
         from rover_drake.fields import check_fields
 
-        check_fields(self)  # types first (presets' overrides, --set): "DiffusionConfig.lr is 'x'; expected a number"
+        check_fields(self)  # types first (presets' overrides, --set): "DiffusionConfig.lr must be a number, got 'x'"
         self.down_dims = tuple(int(d) for d in self.down_dims)
         self.betas = tuple(float(b) for b in self.betas)
         if isinstance(self.overhead_crop, list):  # from JSON

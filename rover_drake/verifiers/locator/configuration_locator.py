@@ -45,7 +45,7 @@ class LocatorConfig(JsonConfig):
     def __post_init__(self) -> None:
         from rover_drake.fields import check_fields
 
-        check_fields(self)  # types first: "LocatorConfig.gain is 'x'; expected a number"
+        check_fields(self)  # types first: "LocatorConfig.gain must be a number, got 'x'"
         if self.kind != LOCATOR_KIND:
             raise ValueError(f"locator config kind must be {LOCATOR_KIND!r}, got {self.kind!r}")
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):

@@ -104,7 +104,7 @@ class PrmConfig(JsonConfig):
     def __post_init__(self) -> None:
         from rover_drake.fields import check_fields
 
-        check_fields(self)  # types first (presets' overrides, --set): "PrmConfig.dropout is 'x'; expected a number"
+        check_fields(self)  # types first (presets' overrides, --set): "PrmConfig.dropout must be a number, got 'x'"
         self.validate()
 
     # ------------------------------------------------------------------ checks
