@@ -10,8 +10,9 @@ scripted expert with Gaussian pose noise (ScriptedNoisyPolicy); `--policy` picks
 of `rover_drake.verifiers.factory.load_verifier`: the shipped locator verifier (models/checkpoints/locator), else
 the shipped PRM, else an untrained small PRM; `--verifier` takes a PRM's or a locator's checkpoint folder (the
 shipped PRM: models/checkpoints/prm_small), prm, or consensus. stderr says which policy and verifier ran. One JSON
-line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ..., and which policy and
-verifier ran.
+line goes to stdout: success, steps, wall_s, sim_s, tick_ms (mean per tick, by stage), ik_stuck_ticks (ticks in
+which an arm's differential IK saturated; Drake's per-change warnings about it are not printed), ..., and which
+policy and verifier ran.
 """
 
 from __future__ import annotations
