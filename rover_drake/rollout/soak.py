@@ -46,8 +46,8 @@ def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task:
          progress: bool = True, on_episode: Callable[[dict], None] | None = None) -> dict:
     """Runs `episodes` episodes of `policy` ("dp" or "scripted"; `rover` False: the base policy alone), scene
     seeds from the validation range, and returns the memory report. `on_episode(report)` gets the report so far
-    (`done` episodes of `episodes`) after every episode past the warm-up; `verifier` reuses a loaded one (default:
-    `load_verifier(None)`, the default verifier)."""
+    (`done` episodes of `episodes`) after every episode past the warm-up. `verifier` is a loaded verifier or a spec of
+    `rover_drake.verifiers.factory.load_verifier` (None: the default verifier)."""
     import torch
 
     from rover_drake.rollout.episode import run_episode
@@ -58,9 +58,14 @@ def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task:
         raise ValueError(f"episodes ({episodes!r}) must be an integer above warmup ({warmup!r}, an integer >= 1) "
                          f"to measure the growth after it")
     torch.set_num_threads(1)
-    settings = LoopSettings(task=task, policy=policy, rover=rover, N=N if rover else 1, M=M if rover else 0)
-    if rover and verifier is None:
-        verifier, _ = make_verifier(settings)
+    spec = verifier if verifier is None or isinstance(verifier, str) else None
+    settings = LoopSettings(task=task, policy=policy, rover=rover, N=N if rover else 1, M=M if rover else 0,
+                            verifier=spec)
+    note = "none (the base alone)" if not rover else f"a loaded {type(verifier).__name__}"
+    if not rover:
+        verifier = None
+    elif spec is verifier:
+        verifier, note = make_verifier(settings)
     rss = []
     ik_stuck = 0
     bar = None
@@ -69,21 +74,23 @@ def soak(episodes: int = 100, warmup: int = 3, max_steps: int | None = 20, task:
 
         bar = tqdm(total=episodes, desc="soak", unit="ep")
     for seed in seeds("val", episodes):
-        loop, _ = make_loop(settings, scene_seed=seed, verifier=verifier)  # rebinding drops the previous loop, as users do
+        # rebinding drops the previous loop, as users do
+        loop, _ = make_loop(settings, scene_seed=seed, verifier=verifier)
         ik_stuck += run_episode(loop, seed=seed, max_steps=max_steps).ik_stuck_ticks
         rss.append(rss_mb())
         if bar is not None:
             bar.update(1)
             bar.set_postfix(rss_mb=f"{rss[-1]:.0f}")
         if on_episode is not None and len(rss) > warmup:
-            on_episode(_report(rss, warmup, max_steps, task, settings, ik_stuck, episodes))
+            on_episode(_report(rss, warmup, max_steps, task, settings, ik_stuck, episodes, note))
     del loop
     if bar is not None:
         bar.close()
-    return _report(rss, warmup, max_steps, task, settings, ik_stuck, episodes)
+    return _report(rss, warmup, max_steps, task, settings, ik_stuck, episodes, note)
 
 
-def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: int, episodes: int) -> dict:
+def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: int, episodes: int,
+            verifier_note: str) -> dict:
     import numpy as np
 
     after = np.asarray(rss[warmup - 1:])  # from the end of the warm-up on
@@ -92,6 +99,7 @@ def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: in
     percent = 100.0 * growth / max(float(after[0]), 1e-9)
     return {"episodes": episodes, "done": len(rss), "warmup": warmup, "max_steps": max_steps, "task": task,
             "policy": settings.policy, "rover": bool(settings.rover), "N": settings.N, "M": settings.M,
+            "verifier": verifier_note,
             "explicit_gc": False, "rss_mb": [round(r, 1) for r in rss],
             "rss_after_warmup_mb": round(float(after[0]), 1),
             "rss_final_mb": round(float(after[-1]), 1), "rss_peak_mb": round(float(after.max()), 1),
@@ -114,7 +122,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", choices=("dp", "scripted"), default="dp",
                    help="base policy: the shipped Diffusion Policy (default) or the scripted expert + noise")
     p.add_argument("--rover", action=argparse.BooleanOptionalAction, default=True,
-                   help="RoVer in the loop (the shipped PRM, N=4, M=8; default); --no-rover: the base policy alone")
+                   help="RoVer in the loop (N=4, M=8; default); --no-rover: the base policy alone")
+    p.add_argument("--verifier", default=None,
+                   help="a verifier checkpoint folder, prm, consensus or oracle (default: the default verifier)")
     p.add_argument("--episodes", type=_positive_int, default=100)
     p.add_argument("--warmup", type=_positive_int, default=3, help="episodes before growth is counted")
     p.add_argument("--max-steps", type=_positive_int, default=20,
@@ -130,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
             args.json.write_text(json.dumps(report, indent=1) + "\n")
 
     report = soak(args.episodes, args.warmup, args.max_steps, args.task, policy=args.policy, rover=args.rover,
-                  progress=sys.stderr.isatty(), on_episode=write)
+                  verifier=args.verifier, progress=sys.stderr.isatty(), on_episode=write)
     write(report)
     print(f"soak ({report['policy']}{', RoVer' if report['rover'] else ', base'}): {report['episodes']} episodes, "
           f"RSS {report['rss_after_warmup_mb']} -> {report['rss_final_mb']} MB after warm-up "
