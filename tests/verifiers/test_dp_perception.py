@@ -89,7 +89,7 @@ def test_the_policys_encoders_stay_frozen(dp_prm):
 
 
 def test_config_errors_name_the_problem():
-    with pytest.raises(ValueError, match='perception must be "vit" or "dp"'):
+    with pytest.raises(ValueError, match='perception must be "vit", "dp" or "locator"'):
         PrmConfig.preset("tiny", perception="resnet")
     with pytest.raises(ValueError, match="needs perception_config"):
         PrmConfig.preset("tiny", perception="dp")

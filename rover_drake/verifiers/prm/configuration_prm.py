@@ -9,6 +9,8 @@ from typing import Any
 from rover_drake.checkpoints import JsonConfig
 from rover_drake.interfaces import ACTION_DIM, CAMERAS, POSE_DIM, STATE_DIM  # noqa: F401  (re-exported)
 
+PERCEPTIONS = ("vit", "dp", "locator")  # PrmConfig.perception
+LOCATOR_PREFIX_TOKENS = 4  # perception "locator": geometry, object, place, estimates (locator_perception.py)
 REWARD_FORMS = ("head", "estimate")  # PrmConfig.reward_form; also what a trained model may score by at test time
 
 
@@ -42,6 +44,8 @@ class PrmConfig(JsonConfig):
     # "vit": the paper's layout (this ViT + Perceiver Resampler). "dp": a trained Diffusion Policy's frozen
     # per-camera encoders, one token per camera (dp_perception.py); perception_config is then that DP's config
     # and perception_checkpoint the folder its weights were copied from (a note; the PRM saves its own copy).
+    # "locator": a trained locator verifier, frozen: its keypoints' geometry, the features under them and its
+    # head's estimates, four tokens (locator_perception.py); perception_config is then the locator's config.
     perception: str = "vit"
     perception_config: dict[str, Any] = field(default_factory=dict)
     perception_checkpoint: str = ""
@@ -139,11 +143,13 @@ class PrmConfig(JsonConfig):
             raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
-        if self.perception not in ("vit", "dp"):
-            raise ValueError(f'PrmConfig.perception must be "vit" or "dp", got {self.perception!r}')
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(f'PrmConfig.perception must be "vit", "dp" or "locator", got {self.perception!r}')
         if self.perception == "dp" and not self.perception_config:
             raise ValueError('PrmConfig.perception = "dp" needs perception_config (the Diffusion Policy\'s config); '
                              "train-prm --perception-checkpoint DP_FOLDER fills it")
+        if self.perception == "locator":
+            self._check_locator_config()
         if self.reward_form not in REWARD_FORMS:
             raise ValueError(f'PrmConfig.reward_form must be "head" or "estimate", got {self.reward_form!r}')
         if not self.lambda_expert >= 0:
@@ -156,6 +162,19 @@ class PrmConfig(JsonConfig):
             raise ValueError(f"PrmConfig expects action_dim={ACTION_DIM}, state_dim={STATE_DIM}, dir_dim={POSE_DIM} "
                              "(docs/interfaces.md)")
 
+    def _check_locator_config(self) -> None:
+        c = self.perception_config
+        if not c:
+            raise ValueError('PrmConfig.perception = "locator" needs perception_config (the locator\'s config); '
+                             "train-prm --perception-checkpoint LOCATOR_FOLDER fills it")
+        if not isinstance(c, dict) or c.get("kind") != "locator":
+            kind = c.get("kind") if isinstance(c, dict) else type(c).__name__
+            raise ValueError('PrmConfig.perception = "locator" needs a locator\'s config in perception_config '
+                             f'(kind "locator"), got kind {kind!r}')
+        if c.get("image_size") != self.image_size:
+            raise ValueError(f"PrmConfig.image_size={self.image_size} must equal the locator's image_size "
+                             f"({c.get('image_size')!r}): the locator reads the PRM's frames as they come")
+
     # ----------------------------------------------------------------- derived
     @property
     def num_patches(self) -> int:
@@ -164,12 +183,15 @@ class PrmConfig(JsonConfig):
     @property
     def prefix_len(self) -> int:
         """Prefix tokens: text, state, then per camera a global token and the resampler latents (perception
-        "vit") or one feature token (perception "dp"); last, with `proposal_context`, the proposals' summary."""
+        "vit") or one feature token (perception "dp"), or the locator's four tokens (perception "locator"); last,
+        with `proposal_context`, the proposals' summary."""
         return self.observation_len + int(self.proposal_context)
 
     @property
     def observation_len(self) -> int:
         """The prefix tokens that come from the observation alone."""
+        if self.perception == "locator":
+            return 2 + LOCATOR_PREFIX_TOKENS
         return 2 + len(CAMERAS) * (1 if self.perception == "dp" else 1 + self.resampler_latents)
 
     @property

@@ -5,6 +5,7 @@ Token order (causal attention, so every observation token comes before the actio
     [text, state, overhead global, overhead latents x9, wrist global, wrist latents x9 | action, reward q, dir q]
 
 (with perception "dp", one token per camera: [text, state, overhead, wrist | action, reward q, dir q]; with
+perception "locator", the frozen locator's four: [text, state, geometry, object, place, estimates | ...]; with
 `proposal_context`, the summary of the base policy's proposals ends the prefix: [..., wrist, proposals | ...]).
 
 `pre_encode(obs)` runs the encoders and the transformer over the observation prefix once per control tick and keeps
@@ -164,7 +165,15 @@ class RoVerPrm(nn.Module):
         # perception: the paper's ViT + resampler, or a Diffusion Policy's frozen encoders (dp_perception.py)
         self.vision = self.resampler = self.camera_global = self.camera_latents = None
         self.dp_perception = self.camera_feature = None
-        if cfg.perception == "dp":
+        self.locator_perception = self.locator_tokens = None
+        if cfg.perception == "locator":
+            from .locator_perception import GEOMETRY_DIM, LOCATOR_TOKENS, LocatorPerception
+
+            self.locator_perception = LocatorPerception(cfg.perception_config)
+            width, est = self.locator_perception.width, self.locator_perception.estimates_dim
+            dims = {"geometry": GEOMETRY_DIM, "estimates": est}
+            self.locator_tokens = nn.ModuleDict({t: nn.Linear(dims.get(t, width), h) for t in LOCATOR_TOKENS})
+        elif cfg.perception == "dp":
             from .dp_perception import DpPerception
 
             self.dp_perception = DpPerception(cfg.perception_config)
@@ -264,7 +273,7 @@ class RoVerPrm(nn.Module):
         super().train(mode)
         # Frozen encoders stay in eval mode (no dropout / statistics drift) while the rest trains.
         for module, frozen in ((self.vision, self.config.freeze_vision), (self.text, self.config.freeze_text),
-                               (self.dp_perception, True)):
+                               (self.dp_perception, True), (self.locator_perception, True)):
             if module is not None and (frozen or not any(p.requires_grad for p in module.parameters())):
                 module.eval()
         return self
@@ -277,7 +286,7 @@ class RoVerPrm(nn.Module):
         (`forward(images[B,3,S,S]) -> (global[B,D], patches[B,N,D])`, `width == config.vision_width`), or a
         safetensors file with this model's ViT layout (e.g. converted local MAE weights)."""
         if self.vision is None:
-            raise ValueError('this PRM sees through a Diffusion Policy\'s encoders (perception "dp"), not a ViT')
+            raise ValueError(f'this PRM sees through perception {self.config.perception!r}, not a ViT')
         self._plug_encoder("vision", encoder, self.config.vision_width, "config.vision_width", freeze)
         self.config.freeze_vision = freeze
 
@@ -382,7 +391,12 @@ class RoVerPrm(nn.Module):
         cams = len(CAMERAS)
         text = self._encode_text(instructions)
         tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(state).unsqueeze(1)]
-        if self.dp_perception is not None:
+        if self.locator_perception is not None:
+            geometry, pooled, est = (t.to(state.dtype) for t in self.locator_perception(images, instructions, state))
+            lt = self.locator_tokens
+            tokens += [lt["geometry"](geometry).unsqueeze(1), lt["object"](pooled[:, 0]).unsqueeze(1),
+                       lt["place"](pooled[:, 1]).unsqueeze(1), lt["estimates"](est).unsqueeze(1)]
+        elif self.dp_perception is not None:
             feats = self.dp_perception(images, instructions).to(state.dtype)  # [B, cams, F], frozen
             tokens += [self.camera_feature[cam](feats[:, i]).unsqueeze(1) for i, cam in enumerate(CAMERAS)]
         else:

@@ -172,6 +172,26 @@ def evaluate_by_task(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: i
     return out
 
 
+def frozen_perception(model: RoVerPrm) -> str | None:
+    """The attribute name of the model's frozen perception module ("dp_perception", "locator_perception"), or
+    None for the PRM's own ViT."""
+    for name in ("dp_perception", "locator_perception"):
+        if getattr(model, name) is not None:
+            return name
+    return None
+
+
+def load_perception(model: RoVerPrm, folder: str | Path) -> None:
+    """Copy a checkpoint folder's weights into the model's frozen perception: a Diffusion Policy's encoders or a
+    locator's network, as the model's perception is."""
+    if model.dp_perception is not None:
+        model.dp_perception.load_policy_weights(folder)
+    elif model.locator_perception is not None:
+        model.locator_perception.load_locator_weights(folder)
+    else:
+        raise ValueError("this PRM sees through its own ViT; it has no frozen perception to load")
+
+
 def make_optimizer(model: RoVerPrm, config: PrmConfig) -> torch.optim.AdamW:
     # No weight decay on biases, norms, embeddings and the query tokens (GPT-2 practice).
     decay, no_decay = [], []
@@ -193,8 +213,9 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
     `resume=True` continues from `out_dir/last` (its config wins, except `epochs`, which may be raised).
     `init_from`: a fresh run starts from that PRM checkpoint's weights (fine-tuning; `config` must build the same
     network, e.g. `PrmConfig.load` of its config.json with other training settings) and a new optimizer.
-    `perception_from` (with `init_from`, for a PRM that sees through a Diffusion Policy): that DP checkpoint's
-    frozen encoders replace the ones inside the `init_from` checkpoint; everything else starts from its weights.
+    `perception_from` (with `init_from`, for a PRM that sees through a Diffusion Policy or a locator): that
+    checkpoint's frozen network replaces the one inside the `init_from` checkpoint; everything else starts from its
+    weights.
     """
     from tqdm.auto import tqdm
 
@@ -233,20 +254,21 @@ def train_prm(config: PrmConfig, train_data: PrmSteps, val_data: PrmSteps, out_d
 
             start = RoVerPrm.from_pretrained(init_from, device="cpu").state_dict()
             own = model.state_dict()
-            if perception_from is not None:  # another DP's encoders: the checkpoint's own are not compared or kept
-                if model.dp_perception is None:
-                    raise ValueError("perception_from needs a PRM that sees through a Diffusion Policy "
-                                     '(PrmConfig.perception = "dp")')
-                start, own = ({k: v for k, v in d.items() if not k.startswith("dp_perception.")} for d in (start, own))
+            frozen = frozen_perception(model)
+            if perception_from is not None:  # another frozen perception: the checkpoint's own is not compared or kept
+                if frozen is None:
+                    raise ValueError("perception_from needs a PRM that sees through a Diffusion Policy or a locator "
+                                     '(PrmConfig.perception = "dp" or "locator")')
+                start, own = ({k: v for k, v in d.items() if not k.startswith(frozen + ".")} for d in (start, own))
             check_state_dict(own, start, f"--init-from {init_from}")  # the same keys and shapes, or a named error
             model.load_state_dict(start, strict=perception_from is None)
             if perception_from is not None:
-                model.dp_perception.load_policy_weights(perception_from)
+                load_perception(model, perception_from)
         elif perception_from is not None:
             raise ValueError("perception_from applies to fine-tuning (init_from); a fresh PRM reads its encoders "
                              "from config.perception_checkpoint")
-        elif model.dp_perception is not None and config.perception_checkpoint:
-            model.dp_perception.load_policy_weights(config.perception_checkpoint)
+        elif frozen_perception(model) is not None and config.perception_checkpoint:
+            load_perception(model, config.perception_checkpoint)
         optimizer = make_optimizer(model, config)
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
@@ -342,9 +364,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(`rover-drake prm-proposals`), for policy-proposal tuples; set their share with "
                              "--set policy_tuple_fraction=F")
     parser.add_argument("--perception-checkpoint", type=Path, default=None,
-                        help="a Diffusion Policy checkpoint folder whose image encoders the PRM sees through, "
-                             "frozen (sets perception=dp; dp_perception.py); with --init-from they replace the "
-                             "checkpoint's own")
+                        help="a checkpoint folder the PRM sees through, frozen: a Diffusion Policy's (its image "
+                             "encoders; sets perception=dp, dp_perception.py) or a locator's (`train-locator`'s "
+                             "final/; sets perception=locator, locator_perception.py), told apart by its "
+                             "config.json; with --init-from it replaces the checkpoint's own")
     parser.add_argument("--val-fraction", type=float, default=0.1, help="episodes held out for validation")
     parser.add_argument("--synthetic-size", type=int, default=4000, help="ticks in the synthetic dataset")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last")
@@ -358,11 +381,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> PrmConfig:
     overrides = dict(parse_override(s, "PrmConfig") for s in args.set)
     if getattr(args, "perception_checkpoint", None) is not None:
-        from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
+        from .locator_perception import LocatorPerception, is_locator_folder
 
         folder = Path(args.perception_checkpoint)
-        overrides.update(perception="dp", perception_checkpoint=str(folder),
-                         perception_config=DiffusionConfig.load(folder / "config.json").to_dict())
+        if not (folder / "config.json").is_file():
+            raise FileNotFoundError(f"--perception-checkpoint {folder}: no config.json there (expected a Diffusion "
+                                    "Policy or a locator checkpoint folder)")
+        if is_locator_folder(folder):
+            overrides.update(perception="locator", perception_checkpoint=str(folder),
+                             perception_config=LocatorPerception.config_of(folder))
+        else:
+            from rover_drake.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+            overrides.update(perception="dp", perception_checkpoint=str(folder),
+                             perception_config=DiffusionConfig.load(folder / "config.json").to_dict())
     for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("lr", "lr"), ("seed", "seed")):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
