@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from rover_drake.checkpoints import JsonConfig
 
 LOCATOR_KIND = "locator"
+COLOUR_GROUNDINGS = ("off", "add", "replace")  # LocatorConfig.colour_grounding
 
 
 @dataclass
@@ -28,6 +29,10 @@ class LocatorConfig(JsonConfig):
     max_words: int = 16
     word_dim: int = 32
     text_width: int = 64
+    # colour words (matplotlib's CSS4 table) embedded from their RGB through a learned linear map, so that a colour
+    # never trained on means the pixels it names: "off" (hash buckets only), "add" (map + the word's bucket),
+    # "replace" (the map alone for colour words)
+    colour_grounding: str = "off"
     # --- pixels to the table: a pixel's ray meets the plane z = plane_z ---
     plane_z: float = 0.76
     camera_rotation: list[list[float]] = field(default_factory=list)  # world-from-camera R (3 x 3)
@@ -45,6 +50,9 @@ class LocatorConfig(JsonConfig):
     def __post_init__(self) -> None:
         if self.kind != LOCATOR_KIND:
             raise ValueError(f"locator config kind must be {LOCATOR_KIND!r}, got {self.kind!r}")
+        if self.colour_grounding not in COLOUR_GROUNDINGS:
+            raise ValueError(f"LocatorConfig.colour_grounding must be one of {COLOUR_GROUNDINGS}, got "
+                             f"{self.colour_grounding!r}")
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):
             raise ValueError(f"tasks must be a non-empty list of distinct task names, got {self.tasks!r}")
         r0, r1, c0, c1 = self.crop

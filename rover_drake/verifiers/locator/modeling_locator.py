@@ -18,6 +18,7 @@ float in [0, 1]; words [B, L] int64 (0 pads); state [B, 8]; points [B, 2, 2] tab
 from __future__ import annotations
 
 import zlib
+from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
 
@@ -37,12 +38,27 @@ POINTS = ("object", "place")  # the keypoints, in order
 
 def word_ids(instruction: str, config: LocatorConfig) -> list[int]:
     """The instruction's words as hash buckets 1..word_buckets-1, in order (two colours trade roles by word order),
-    padded with 0 to max_words."""
+    padded with 0 to max_words. With `config.colour_grounding` on, a colour word of the table (`colour_table`)
+    is word_buckets + its index there instead, so that the locator can embed it from its RGB."""
     if not isinstance(instruction, str):
         raise ValueError(f"instruction must be a str, got {type(instruction).__name__}")
     words = instruction.lower().replace(",", " ").replace(".", " ").split()[: config.max_words]
-    ids = [1 + zlib.crc32(w.encode()) % (config.word_buckets - 1) for w in words]
+    colours = colour_table()[1] if config.colour_grounding != "off" else {}
+    ids = [config.word_buckets + colours[w] if w in colours else word_bucket(w, config) for w in words]
     return ids + [0] * (config.max_words - len(ids))
+
+
+def word_bucket(word: str, config: LocatorConfig) -> int:
+    return 1 + zlib.crc32(word.encode()) % (config.word_buckets - 1)
+
+
+@lru_cache(maxsize=1)
+def colour_table() -> tuple[np.ndarray, dict[str, int]]:
+    """matplotlib's CSS4 colour names: ([C, 3] RGB in [0, 1], name -> row), sorted by name (a fixed table)."""
+    from matplotlib.colors import CSS4_COLORS, to_rgb
+
+    names = sorted(CSS4_COLORS)
+    return np.array([to_rgb(CSS4_COLORS[n]) for n in names]), {n: i for i, n in enumerate(names)}
 
 
 class TablePlane:
@@ -85,6 +101,17 @@ class Locator(nn.Module):
         self.crop, self.plane = tuple(config.crop), TablePlane(config)
         w = config.width
         self.emb = nn.Embedding(config.word_buckets, config.word_dim, padding_idx=0)
+        self.word_buckets, self.grounding = config.word_buckets, config.colour_grounding
+        self.colour_map = None
+        if self.grounding != "off":
+            rgb, names = colour_table()
+            self.register_buffer("colour_rgb", torch.tensor(rgb, dtype=torch.float32), persistent=False)
+            self.register_buffer("colour_bucket", torch.tensor([word_bucket(n, config) for n in names]),
+                                 persistent=False)
+            # orthogonal: RGB distances are kept at the start, so unseen colours begin beside their neighbours
+            self.colour_map = nn.Linear(3, config.word_dim)
+            nn.init.orthogonal_(self.colour_map.weight, gain=3.0)
+            nn.init.zeros_(self.colour_map.bias)
         self.gru = nn.GRU(config.word_dim, config.text_width, batch_first=True)
         self.c1, self.c2, self.c3 = _conv(5, 16, 1), _conv(16, w, 2), _conv(w, w, 1)  # rgb + 2 coordinate channels
         self.film = nn.Linear(config.text_width, 2 * w)
@@ -98,12 +125,29 @@ class Locator(nn.Module):
         v, u = torch.meshgrid(torch.linspace(-1, 1, r1 - r0), torch.linspace(-1, 1, c1 - c0), indexing="ij")
         self.register_buffer("coords", torch.stack([u, v])[None], persistent=False)  # [1, 2, h, w], built once
 
+    def embed_words(self, words: torch.Tensor) -> torch.Tensor:
+        """[B, L] word ids -> [B, L, word_dim]; colour ids (>= word_buckets, colour grounding on) from their RGB."""
+        if self.colour_map is None:
+            return self.emb(words)
+        colour = words >= self.word_buckets
+        ci = (words - self.word_buckets).clamp(min=0)
+        e = self.emb(torch.where(colour, self.colour_bucket[ci], words))
+        c = self.colour_map(self.colour_rgb[ci] - 0.5).to(e.dtype)
+        return torch.where(colour[..., None], c + e if self.grounding == "add" else c, e)
+
     def text(self, words: torch.Tensor) -> torch.Tensor:
         lengths = (words > 0).sum(1).clamp(min=1).cpu()
-        packed = nn.utils.rnn.pack_padded_sequence(self.emb(words), lengths, batch_first=True, enforce_sorted=False)
+        packed = nn.utils.rnn.pack_padded_sequence(self.embed_words(words), lengths, batch_first=True,
+                                                   enforce_sorted=False)
         return self.gru(packed)[1][0]  # [B, text_width]
 
     def forward(self, image: torch.Tensor, words: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        pts, logatt, _ = self.features(image, words)
+        return pts, logatt
+
+    def features(self, image: torch.Tensor, words: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`forward`'s points [B, 2, 2] and log-attention [B, 2, hw], and the last feature map [B, width, hw]
+        that the keypoints read."""
         r0, r1, c0, c1 = self.crop
         x = image[:, :, r0:r1, c0:c1]
         x = torch.cat([x, self.coords.expand(x.shape[0], -1, -1, -1)], 1)
@@ -111,7 +155,7 @@ class Locator(nn.Module):
         g, beta = self.film(self.text(words)).chunk(2, 1)
         x = self.c5(self.c4(x * (1 + g[:, :, None, None]) + beta[:, :, None, None]))
         logatt = torch.log_softmax(self.kp(x).flatten(2), -1)  # [B, 2, hw]
-        return self.plane.table_of(logatt.exp() @ self.grid), logatt
+        return self.plane.table_of(logatt.exp() @ self.grid), logatt, x.flatten(2)
 
     def heatmap_loss(self, logatt: torch.Tensor, xy: torch.Tensor, sigma: float = 1.5) -> torch.Tensor:
         """[B, 2] cross-entropy of each point's attention against a Gaussian (sigma in feature cells) at the

@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, JsonConfig, load_optimizer, log_epoch,
                                      save_training_checkpoint)
 
-from .configuration_locator import LocatorConfig
+from .configuration_locator import COLOUR_GROUNDINGS, LocatorConfig
 from .locator_data import LocatorRows, load_row_sets
 from .modeling_locator import LocatorVerifier
 
@@ -275,6 +275,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--epochs-locator", type=int, default=None, help="locator epochs (default 3)")
     parser.add_argument("--epochs-head", type=int, default=None, help="head epochs (default 80)")
     parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--colour-grounding", choices=COLOUR_GROUNDINGS, default=None,
+                        help="embed colour words from their RGB (matplotlib's CSS4 table) as well as their hash "
+                             "(add) or instead of it (replace); default off")
     parser.add_argument("--resume", action="store_true", help="continue OUT's run after its last finished epoch")
     parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -286,11 +289,15 @@ def run(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {k: v for k, v in (("epochs_locator", args.epochs_locator),
                                                    ("epochs_head", args.epochs_head), ("seed", args.seed))
                                  if v is not None}
+    if args.colour_grounding is not None:
+        overrides["colour_grounding"] = args.colour_grounding
     if args.resume and overrides:
-        raise ValueError("--resume continues the run as it was configured (OUT/train_config.json); "
+        raise ValueError("--resume continues the run as it was configured (OUT/train_config.json, OUT/last); "
                          f"drop {', '.join('--' + k.replace('_', '-') for k in overrides)}")
-    train_locator(args.data, args.out, LocatorTrainConfig(**overrides), resume=args.resume,
-                  progress=not args.quiet, device=args.device)
+    model_config = overrides.pop("colour_grounding", None)
+    model_config = None if model_config is None else LocatorConfig.from_scenario(colour_grounding=model_config)
+    train_locator(args.data, args.out, LocatorTrainConfig(**overrides), model_config=model_config,
+                  resume=args.resume, progress=not args.quiet, device=args.device)
     per_task = json.loads((args.out / VAL_BY_TASK_NAME).read_text())
     for name, m in per_task.items():
         print(f"  {name:>12}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
