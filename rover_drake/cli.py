@@ -16,6 +16,8 @@ COMMANDS = {
     "collect": ("rover_drake.rollout.collect", "record scripted-expert demonstrations"),
     "train-prm": ("rover_drake.verifiers.prm.train", "train the RoVer process reward model"),
     "train-locator": ("rover_drake.verifiers.locator.train_locator", "train the locator verifier on episodes with object poses"),
+    "train-verifier": ("rover_drake.verifiers.train_verifier",
+                       "train a locator, then a PRM that sees through it (train-locator, then train-prm)"),
     "train-policy": ("rover_drake.rollout.train_policy", "train the Diffusion Policy base on demonstrations"),
     "diagram": ("rover_drake.systems.diagram_files", "write the closed loop's diagram (.dot, .svg)"),
     "eval": ("rover_drake.eval.runner", "evaluate a policy with and without RoVer"),
