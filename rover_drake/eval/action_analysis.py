@@ -1,7 +1,7 @@
 """`rover-drake analyze-actions`: the policy-expert action gap of the paper's Appendix A.2, on our own policy.
 
     rover-drake analyze-actions --policy dp --data demos_val/pick_place_seen demos_val/push_button_seen \
-        demos_val/stack_bowls_seen --N 8 --out docs/results/action_analysis
+        demos_val/stack_bowls_seen --N 8 --out runs/action_analysis
 
 At every `stride`-th tick of held-out expert episodes (validation seeds), the base policy draws N proposals from the
 recorded observation (with its observation history, as PolicySystem would give it) and each proposal's first

@@ -10,7 +10,7 @@ estimate (`PerceptionCache.expert`, read after `condition` where the PRM takes t
 weights of `ConsensusPrior` (`rover_drake/verifiers/consensus_prior.py`). `rover-drake prm-ranking --consensus-prior
 FILE` and `rover-drake eval --consensus-prior FILE` rank under it. Why per dimension: at expert states the
 Diffusion Policy's mean is far closer than the PRM's estimate in x, y and the rotations, while in the yaw step of
-stack_bowls the two are about as good (`docs/results/expert_state_residual/`).
+stack_bowls the two are about as good.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """`rover-drake prm-ranking`: how much of the oracle's gain the PRM's argmax captures on policy-like candidate sets.
 
     rover-drake prm-ranking --data demos_val/pick_place_seen demos_val/push_button_seen demos_val/stack_bowls_seen \
-        --proposals scripted:0.1 scripted:0.45 dp --out docs/results/prm_ranking
+        --proposals scripted:0.1 scripted:0.45 dp --out runs/prm_ranking
 
 The validation metrics of `train-prm` use anchor tuples at sigma_base; RoVer ranks something else: the base
 policy's proposals and their expansions. At every `stride`-th tick of held-out expert episodes:
@@ -25,7 +25,7 @@ the PRM's reward and closeness to the expert, and per rule (and for the first pr
 **follows the expert's translation**: per dim x, y, z the least-squares slope of the pick's command on the
 expert's over the ticks (1 = it follows, 0 = it ignores it). A verifier that ranks by distance to a shrunk
 estimate picks candidates that move too little; in closed loop an expert scaled by 0.25 in translation lost the
-whole of the expert's gain (`docs/results/closed_loop_17c_val/`). Written: `ranking.json` and `ranking.png`.
+whole of the expert's gain. Written: `ranking.json` and `ranking.png`.
 """
 
 from __future__ import annotations

@@ -544,7 +544,7 @@ def add_arguments(p) -> None:
                    help="the Diffusion Policy's executed chunk length Ta (default: its checkpoint's n_action_steps)")
     p.add_argument("--dp-time-major", action=argparse.BooleanOptionalAction, default=True,
                    help="the Diffusion Policy's U-Net in its time-major form (default); --no-dp-time-major: "
-                        "PyTorch's conv layers, as docs/results/eval_dp_base/ ran")
+                        "PyTorch's conv layers (the same function, a different summation order)")
     p.add_argument("--alpha", type=float, default=30.0, help="cone half-angle, degrees")
     p.add_argument("--chunk-score-steps", type=int, default=1,
                    help="judge a chunk's candidates by the mean PRM reward over this many of its steps, all at the "

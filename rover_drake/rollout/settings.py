@@ -27,7 +27,7 @@ class LoopSettings:
         policy_checkpoint: a Diffusion Policy checkpoint folder (policy "dp"); None: models/checkpoints/dp.
         action_steps: the Diffusion Policy's executed chunk length Ta; None: its checkpoint's `n_action_steps`.
         dp_time_major: the Diffusion Policy's U-Net in its time-major form (True, the default) or PyTorch's own
-            layers (False, as in the committed evaluation `docs/results/eval_dp_base/`); `DiffusionPolicy(time_major=)`.
+            layers (False; the same function, a different summation order); `DiffusionPolicy(time_major=)`.
         pose_noise: the scripted policy's pose-noise std, normalized action units.
         rover: False runs the base policy alone (its first proposal, no PRM).
         N, M, mode, alpha_deg, refine_rounds: Algorithm 1's proposals, expansions, expansion mode, cone half-angle

@@ -5,7 +5,7 @@ proposals' mean pose.
     # reward'(a) = reward(a) - weight * |pose(a) - m|^2 / (2 tau^2),  m = mean pose of the tick's N proposals
 
 Why: at expert states the mean m of the Diffusion Policy's proposals locates the expert's action better than the
-shipped PRM's own estimate does (`docs/results/prm_run17c/consensus_prior/`), while at the DP's own states the
+shipped PRM's own estimate does, while at the DP's own states the
 PRM ranks far better than m. Read as a product of experts, the PRM is a likelihood and the policy's proposals a
 prior around m; for a PRM of reward form "estimate", -|a - e|^2 / (2 tau^2) + head, the product's centre is the
 precision-weighted blend (e + weight * m) / (1 + weight). tau is the PRM's own learned scale (reward form
