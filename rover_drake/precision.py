@@ -55,6 +55,11 @@ def _read_cpuinfo(path: str | Path = "/proc/cpuinfo") -> str | None:
         return None
 
 
+def cpu_model_name() -> str:
+    """The CPU's model name (as `lscpu` prints it), from /proc/cpuinfo; "unknown" elsewhere."""
+    return parse_cpuinfo(_read_cpuinfo() or "")["model_name"] or "unknown"
+
+
 def probe_bf16_slowdown(n: int = 256, repeats: int = 5) -> float:
     """Time of an n x n bf16 matmul over the fp32 one (best of `repeats` each; about 1 on native-bf16 CPUs)."""
     a32, b32 = torch.randn(n, n), torch.randn(n, n)

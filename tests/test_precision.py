@@ -67,6 +67,14 @@ def test_no_cpuinfo_falls_back_to_the_timed_probe(monkeypatch):
     assert precision.resolve_dtype("auto", "cpu") == torch.bfloat16
 
 
+def test_cpu_model_name_reads_the_first_model_line(monkeypatch):
+    text = "processor : 0\nmodel name : AMD EPYC 7B13\nflags : avx2\n\nprocessor : 1\nmodel name : other\n"
+    monkeypatch.setattr(precision, "_read_cpuinfo", lambda: text)
+    assert precision.cpu_model_name() == "AMD EPYC 7B13"
+    monkeypatch.setattr(precision, "_read_cpuinfo", lambda: None)
+    assert precision.cpu_model_name() == "unknown"
+
+
 def test_probe_measures_a_ratio():
     assert precision.probe_bf16_slowdown(n=32, repeats=2) > 0
 

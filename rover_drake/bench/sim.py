@@ -96,8 +96,6 @@ def _time_renders(scenario, repeats: int) -> dict[str, float]:
 def bench_sim(sim_seconds: float = 5.0, render_repeats: int = 30, width: int | None = None,
               height: int | None = None, scenario=None) -> dict[str, Any]:
     """Times the station with cameras pulled at the control rate and without; returns the report dict."""
-    import pydrake
-
     from rover_drake.station import load_scenario
 
     if not sim_seconds > 0:
@@ -128,27 +126,23 @@ def bench_sim(sim_seconds: float = 5.0, render_repeats: int = 30, width: int | N
             "ik_time_step": scenario.ik_time_step,
             "cameras": {n: [c.width, c.height] for n, c in scenario.cameras.items()},
         },
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(),
-            "cpu_model": _cpu_model(),
-            "torch_cpu_capability": _torch_cpu_capability(),
-            "drake": getattr(pydrake, "__version__", None) or _dist_version("drake"),
-        },
+        "machine": _machine(),
     }
 
 
-def _cpu_model() -> str:
-    """The CPU's model name (as `lscpu` prints it), from /proc/cpuinfo; "unknown" elsewhere."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
+def _machine() -> dict:
+    import pydrake
+
+    from rover_drake.precision import cpu_model_name  # imports torch, so only when a report is written
+
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "cpu_model": cpu_model_name(),
+        "torch_cpu_capability": _torch_cpu_capability(),
+        "drake": getattr(pydrake, "__version__", None) or _dist_version("drake"),
+    }
 
 
 def _torch_cpu_capability() -> str:

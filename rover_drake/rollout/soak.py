@@ -93,6 +93,8 @@ def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: in
             verifier_note: str) -> dict:
     import numpy as np
 
+    from rover_drake.precision import cpu_model_name
+
     after = np.asarray(rss[warmup - 1:])  # from the end of the warm-up on
     slope = float(np.polyfit(np.arange(len(after)), after, 1)[0]) if len(after) > 1 else 0.0
     growth = float(after[-1] - after[0])
@@ -105,7 +107,8 @@ def _report(rss: list, warmup: int, max_steps, task: str, settings, ik_stuck: in
             "rss_final_mb": round(float(after[-1]), 1), "rss_peak_mb": round(float(after.max()), 1),
             "growth_mb": round(growth, 2), "growth_percent": round(percent, 2),
             "slope_mb_per_episode": round(slope, 3), "loops_alive": alive_selectors(),
-            "ik_stuck_ticks": int(ik_stuck), "goal_percent": GOAL_PERCENT, "met": bool(percent < GOAL_PERCENT)}
+            "ik_stuck_ticks": int(ik_stuck), "goal_percent": GOAL_PERCENT, "met": bool(percent < GOAL_PERCENT),
+            "cpu": cpu_model_name()}
 
 
 def _positive_int(text: str) -> int:
