@@ -38,7 +38,13 @@ def expected_form(annotation, plural: bool = False) -> str:
         return " or ".join(forms) + (" or null" if type(None) in args else "")
     if annotation in (list, tuple) or origin in (list, tuple):
         inner = [a for a in args if a is not Ellipsis]
-        return f"a list of {expected_form(inner[0], True)}" if len(inner) == 1 else "a list"
+        if len(inner) == 1:
+            return f"a list of {expected_form(inner[0], True)}"
+        if inner and origin is tuple and len(set(inner)) == 1:  # tuple[int, int, int]
+            return f"a list of {len(inner)} {expected_form(inner[0], True)}"
+        if inner and origin is tuple:
+            return f"a list of {len(inner)}: [{', '.join(expected_form(a) for a in inner)}]"
+        return "a list"
     if annotation is dict or origin is dict:
         return "a mapping"
     return f"a {getattr(annotation, '__name__', annotation)}"

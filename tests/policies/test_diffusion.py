@@ -595,7 +595,8 @@ def test_overhead_crop_cuts_the_native_frame_before_the_resize():
         prepare_images(frames[:, :64, :64], "overhead", config)
     # saved and loaded as JSON: a list comes back as the tuple
     assert DiffusionConfig.from_dict(json.loads(json.dumps(config.to_dict()))).overhead_crop == (38, 22, 64)
-    for bad, message in (((100, 0, 64), "inside"), ((0, 0), r"\[row, col, side\]"), ((0, 0, True), "ints")):
+    for bad, message in (((100, 0, 64), "inside"), ((0, 0), r"overhead_crop must be a list of 3 integers or null, "
+                                                          r"got \(0, 0\)"), ((0, 0, True), "list of 3 integers")):
         with pytest.raises(ValueError, match=message):
             DiffusionConfig.preset("tiny", overhead_crop=bad)
 
