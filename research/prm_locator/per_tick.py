@@ -3,7 +3,7 @@
     python research/prm_locator/per_tick.py --data V/pick_place_unseen_position_52100 ... \
         --verifier RUN/final --verifier models/checkpoints/locator --out OUT.json
 
-At every `stride`-th tick of the recorded (validation) episodes, the shipped DP draws N proposals from the recorded
+Per task, per task/condition and over all, at every `stride`-th tick of the recorded (validation) episodes, the shipped DP draws N proposals from the recorded
 observation; `rover_select` expands them (random, sigma 0.1), and each verifier ranks the same candidates
 (`prm-ranking`'s share of the oracle's gain, `rover_drake.eval.ranking_share.ShareTally`). Also, per verifier,
 the median cosine of its x, y direction at each proposal with the expert's x, y offset from that proposal (where
@@ -63,6 +63,7 @@ def main() -> None:
     n_obs = int(getattr(source, "n_obs_steps", 1))
     for ep, arrays, t, obs in recorded_ticks(episodes, args.stride, n_obs, "per-tick", True):
         task = str(ep.meta["task"])
+        keys = (task, f"{task}/{ep.meta.get('condition', '?')}", "all")
         expert = obs["expert_action"]
         props = first_actions(source, obs, args.N, rng)
         state = copy.deepcopy(rng.bit_generator.state)
@@ -76,7 +77,7 @@ def main() -> None:
             r = np.random.default_rng()
             r.bit_generator.state = copy.deepcopy(state)  # the same candidates for every verifier
             res = rover_select(props, scorer, config, r, condition=scorer.condition)
-            for key in (task, "all"):
+            for key in keys:
                 tallies[spec].setdefault(key, ShareTally()).add(res.candidates, res.rewards, expert, args.N)
             cond = v.condition(cache, props) if callable(getattr(v, "condition", None)) else cache
             _, dirs = v.score(cond, props)
@@ -84,7 +85,7 @@ def main() -> None:
             num = (dirs * offset).sum(1)
             den = np.linalg.norm(dirs, axis=1) * np.linalg.norm(offset, axis=1)
             cos = (num / np.maximum(den, 1e-12))[keep]
-            for key in (task, "all"):
+            for key in keys:
                 cosines[spec].setdefault(key, []).extend(cos.tolist())
         rng.bit_generator.state = state
     out = {"settings": {**{k: v for k, v in vars(args).items() if k != "out"},
