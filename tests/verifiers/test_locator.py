@@ -11,6 +11,7 @@ import torch
 from rover_drake.paths import checkpoints_dir
 from rover_drake.verifiers.locator.configuration_locator import LocatorConfig
 from rover_drake.verifiers.locator.modeling_locator import LocatorCache, LocatorVerifier, TablePlane
+from scene_frames import first_observation
 
 SHIPPED = checkpoints_dir() / "locator"
 
@@ -18,13 +19,6 @@ SHIPPED = checkpoints_dir() / "locator"
 @pytest.fixture(scope="module")
 def shipped():
     return LocatorVerifier.from_pretrained(SHIPPED)
-
-
-def _first_observation(task, condition, seed):
-    from rover_drake.rollout.settings import LoopSettings, make_loop
-
-    loop, _ = make_loop(LoopSettings(task=task, condition=condition, policy="scripted", rover=False), scene_seed=seed)
-    return loop.diagram.GetOutputPort("observation").Eval(loop.create_context(seed)), loop.scene
 
 
 def test_pixels_and_table_points_round_trip_through_the_scenario_camera():
@@ -88,7 +82,7 @@ def test_the_shipped_locator_finds_the_named_bowl_and_follows_the_words(shipped,
     words, the two bowls trade roles (each point within 3 cm of the other bowl). An untrained locator misses by 10-16
     cm."""
     for seed in (50050, 50051):
-        obs, scene = _first_observation("stack_bowls", condition, seed)
+        obs, scene = first_observation("stack_bowls", condition, seed)
         small, large = scene.object(scene.target["object"]), scene.object(scene.target["place"])
         truth = np.array([small.position[:2], large.position[:2]])
         text = scene.instruction
@@ -104,7 +98,7 @@ def _keypoint_errors(shipped, task, seed, condition):
     name (push_button's button is its own place)."""
     from rover_drake.tasks import get_task
 
-    obs, scene = _first_observation(task, condition, seed)
+    obs, scene = first_observation(task, condition, seed)
     roles = ("object", "place") if "place" in scene.target else ("object", "object")
     text, target = get_task(task).swapped_roles(scene)
     pts, _ = shipped.estimate(np.stack([obs["overhead"]] * 2), [scene.instruction, text],
@@ -130,7 +124,7 @@ def test_the_shipped_locator_finds_the_named_things_of_the_other_tasks(shipped, 
 
 
 def test_the_scorer_steers_the_mean_and_refuses_to_score_unconditioned(shipped):
-    obs, _ = _first_observation("push_button", "seen", 50052)
+    obs, _ = first_observation("push_button", "seen", 50052)
     scorer = shipped.for_task("push_button")
     cache = scorer.pre_encode(obs)
     assert isinstance(cache, LocatorCache) and cache.target is None and np.all(np.abs(cache.estimate) <= 1)
@@ -151,7 +145,7 @@ def test_the_scorer_steers_the_mean_and_refuses_to_score_unconditioned(shipped):
 
 def test_a_non_finite_estimate_is_a_refusal_not_an_action(shipped, monkeypatch):
     """A NaN estimate raises FloatingPointError, which the selector counts as a refusal and falls back from."""
-    obs, _ = _first_observation("push_button", "seen", 50052)
+    obs, _ = first_observation("push_button", "seen", 50052)
     scorer = shipped.for_task("push_button")
     monkeypatch.setattr(shipped, "estimate", lambda *a: (np.zeros((1, 2, 2)), np.full((1, 6), np.nan)))
     with pytest.raises(FloatingPointError, match="not finite"):

@@ -10,6 +10,7 @@ from rover_drake.paths import checkpoints_dir
 from rover_drake.tasks import get_task
 from rover_drake.verifiers import check_verifier, load_verifier
 from rover_drake.verifiers.reference import expert_action
+from scene_frames import first_observation
 
 SHIPPED = checkpoints_dir() / "prm_locator"
 RING = 8  # candidates on a ring around the expert, in x, y
@@ -18,16 +19,8 @@ RING = 8  # candidates on a ring around the expert, in x, y
 @pytest.fixture(scope="module")
 def verifier():
     v, note = load_verifier(str(SHIPPED))
-    assert "prm" in note.lower() or "PRM" in note, note
+    assert "prm" in note.lower(), note
     return v
-
-
-def _first_observation(task, condition, seed):
-    from rover_drake.rollout.settings import LoopSettings, make_loop
-
-    loop, _ = make_loop(LoopSettings(task=task, condition=condition, policy="scripted", rover=False,
-                                     privileged=True), scene_seed=seed)
-    return loop.diagram.GetOutputPort("observation").Eval(loop.create_context(seed))
 
 
 def _ring(expert: np.ndarray, radius: float) -> np.ndarray:
@@ -49,7 +42,7 @@ def test_directions_and_rewards_point_at_the_expert_at_unseen_positions(verifier
     cosines, preferred = [], 0
     seeds = range(50060, 50064)
     for seed in seeds:
-        obs = _first_observation(task, "unseen_position", seed)
+        obs, _ = first_observation(task, "unseen_position", seed, privileged=True)
         expert = expert_action(get_task(task), obs)
         ring = _ring(expert, 0.3)
         cache = verifier.pre_encode(obs)

@@ -106,15 +106,3 @@ class LocatorPerception(nn.Module):
     def config_of(folder: str | Path) -> dict[str, Any]:
         """The locator config (dict) of a checkpoint folder, for `PrmConfig.perception_config`."""
         return LocatorConfig.load(Path(folder) / "config.json").to_dict()
-
-
-def is_locator_folder(folder: str | Path) -> bool:
-    """Whether a checkpoint folder holds a locator (its config.json says `kind: "locator"`), not a policy."""
-    import json
-
-    try:
-        data = json.loads((Path(folder) / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return False
-    return isinstance(data, dict) and data.get("kind") == LocatorConfig.kind
-

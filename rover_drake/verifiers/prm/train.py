@@ -381,13 +381,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> PrmConfig:
     overrides = dict(parse_override(s, "PrmConfig") for s in args.set)
     if getattr(args, "perception_checkpoint", None) is not None:
-        from .locator_perception import LocatorPerception, is_locator_folder
+        from rover_drake.verifiers.factory import checkpoint_kind
+
+        from .locator_perception import LocatorPerception
 
         folder = Path(args.perception_checkpoint)
         if not (folder / "config.json").is_file():
             raise FileNotFoundError(f"--perception-checkpoint {folder}: no config.json there (expected a Diffusion "
                                     "Policy or a locator checkpoint folder)")
-        if is_locator_folder(folder):
+        if checkpoint_kind(folder) == "locator":  # else a Diffusion Policy's (its config has no kind)
             overrides.update(perception="locator", perception_checkpoint=str(folder),
                              perception_config=LocatorPerception.config_of(folder))
         else:
