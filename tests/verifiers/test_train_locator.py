@@ -152,3 +152,29 @@ def test_held_out_metrics_measure_the_located_points_against_the_labels(folders,
     off[~lab, 0, 0] += 0.05  # the swapped rows' object 5 cm off, the own rows exact
     shifted = tl.held_out_metrics(model, rows, located=off)["all"]
     assert shifted["swapped_object_cm"] == pytest.approx(5.0, abs=1e-3) and shifted["object_cm"] == 0
+
+
+def test_hue_rotation_reaches_the_locator_loss_as_rotated_frames_with_matching_words(folders, tmp_path, monkeypatch):
+    config = LocatorConfig.from_scenario(width=8, text_width=16, word_dim=8, head_width=16, colour_grounding="replace")
+    seen, real_loss = [], tl.locator_loss
+
+    def spy(model, image, words, points):
+        seen.append((image.detach().clone(), words.clone()))
+        return real_loss(model, image, words, points)
+
+    monkeypatch.setattr(tl, "locator_loss", spy)
+    tc = tl.LocatorTrainConfig(epochs_locator=1, epochs_head=1, batch_locator=16, batch_head=32, val_fraction=0.34)
+    tl.train_locator(folders, tmp_path / "plain", tc, config, progress=False)
+    plain, seen[:] = list(seen), []
+    tl.train_locator(folders, tmp_path / "hue", tl.LocatorTrainConfig(**{**tc.__dict__, "hue_rotation": 1.0}),
+                     config, progress=False)
+    assert len(seen) == len(plain) > 0
+    for (img, words), (img0, words0) in zip(seen, plain):
+        colour = words0 >= config.word_buckets
+        assert colour.any() and torch.equal(words[~colour], words0[~colour])  # only colour words change
+        assert (words[colour] != words0[colour]).float().mean() > 0.5  # almost every angle renames the colour
+        # a pixel's brightness (its mean over channels) survives a rotation about the grey axis, clipping aside
+        lo, hi = img0.min(1).values, img0.max(1).values
+        inside = (hi - lo < 0.1) & (lo > 0.1) & (hi < 0.9)  # near grey: never clipped
+        torch.testing.assert_close(img.mean(1)[inside], img0.mean(1)[inside], atol=1e-5, rtol=0)
+        assert (img - img0).abs().amax() > 0.1

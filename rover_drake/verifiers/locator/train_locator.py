@@ -34,6 +34,7 @@ from rover_drake.checkpoints import (TRAINER_STATE_NAME, CheckpointError, JsonCo
                                      save_training_checkpoint)
 
 from .configuration_locator import COLOUR_GROUNDINGS, LocatorConfig
+from .colour_aug import hue_rotations, recolour_words, rotate_images
 from .locator_data import LocatorRows, load_row_sets
 from .modeling_locator import LocatorVerifier
 
@@ -62,6 +63,9 @@ class LocatorTrainConfig(JsonConfig):
     swap_stride: int = 6  # every swap_stride-th tick also gives a swapped-words row (0: none)
     val_fraction: float = 0.1
     seed: int = 0
+    # the share of locator rows whose hue (image and colour words) is rotated by a random angle (colour_aug.py);
+    # needs a model with colour grounding
+    hue_rotation: float = 0.0
 
     def __post_init__(self) -> None:
         for k in ("epochs_locator", "epochs_head", "batch_locator", "batch_head", "stride"):
@@ -72,6 +76,8 @@ class LocatorTrainConfig(JsonConfig):
                 raise ValueError(f"{k} must be a positive number, got {getattr(self, k)!r}")
         if not 0 <= self.warmup < 1:
             raise ValueError(f"warmup must be a fraction in [0, 1), got {self.warmup!r}")
+        if not (isinstance(self.hue_rotation, (int, float)) and 0 <= self.hue_rotation <= 1):
+            raise ValueError(f"hue_rotation must be a fraction in [0, 1], got {self.hue_rotation!r}")
 
 
 def one_cycle_lr(step: int, total: int, peak: float, warmup: float) -> float:
@@ -181,6 +187,9 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
         tc = train_config or LocatorTrainConfig()
         torch.manual_seed(tc.seed)
         model = LocatorVerifier(model_config or LocatorConfig.from_scenario()).to(device)
+        if tc.hue_rotation > 0 and model.config.colour_grounding == "off":
+            raise ValueError("hue_rotation needs a locator with colour grounding (LocatorConfig.colour_grounding "
+                             f"'add' or 'replace', --colour-grounding); this one has 'off'")
         out.mkdir(parents=True, exist_ok=True)
         tc.save(out / TRAIN_CONFIG_NAME)
         (out / LOG_NAME).write_text("")
@@ -234,9 +243,18 @@ def train_locator(folders: list[str | Path], out_dir: str | Path, train_config: 
         print(f"train-locator: {len(train_loc)} locator rows ({int(train_loc.labelled.sum())} with labels), "
               f"{len(val_loc)} held out")
 
+    def rotate_hues(image, words, gen):  # a random share of the rows, each by its own angle
+        n = image.shape[0]
+        theta = 2 * math.pi * torch.rand(n, generator=gen, device=device)
+        theta = torch.where(torch.rand(n, generator=gen, device=device) < tc.hue_rotation, theta, 0.0)
+        rot = hue_rotations(theta)
+        return rotate_images(image, rot), recolour_words(words, rot, model.loc.colour_rgb, cfg.word_buckets)
+
     def loc_loss(rows, b, gen):
-        return locator_loss(model, _images(rows.image[b], device), torch.from_numpy(rows.words[b]).to(device),
-                            torch.from_numpy(rows.points[b]).to(device))
+        image, words = _images(rows.image[b], device), torch.from_numpy(rows.words[b]).to(device)
+        if tc.hue_rotation > 0:
+            image, words = rotate_hues(image, words, gen)
+        return locator_loss(model, image, words, torch.from_numpy(rows.points[b]).to(device))
 
     if stage == "locator":
         if epoch < tc.epochs_locator:
@@ -278,6 +296,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--colour-grounding", choices=COLOUR_GROUNDINGS, default=None,
                         help="embed colour words from their RGB (matplotlib's CSS4 table) as well as their hash "
                              "(add) or instead of it (replace); default off")
+    parser.add_argument("--hue-rotation", type=float, default=None, metavar="P",
+                        help="rotate the hue of a share P of the locator's rows, image and colour words together "
+                             "(colour_aug.py; needs --colour-grounding add or replace); default 0")
     parser.add_argument("--resume", action="store_true", help="continue OUT's run after its last finished epoch")
     parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -287,7 +308,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     overrides: dict[str, Any] = {k: v for k, v in (("epochs_locator", args.epochs_locator),
-                                                   ("epochs_head", args.epochs_head), ("seed", args.seed))
+                                                   ("epochs_head", args.epochs_head), ("seed", args.seed),
+                                                   ("hue_rotation", args.hue_rotation))
                                  if v is not None}
     if args.colour_grounding is not None:
         overrides["colour_grounding"] = args.colour_grounding
