@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="run folder (locator/, prm/, timings.json)")
     parser.add_argument("--colour-grounding", choices=("off", "add", "replace"), default="off",
                         help="the locator's colour words from their RGB (LocatorConfig.colour_grounding)")
+    parser.add_argument("--hue-rotation", type=float, default=None, metavar="P",
+                        help="the share of the locator's rows trained hue-rotated (train-locator --hue-rotation; needs "
+                             "--colour-grounding add or replace)")
     parser.add_argument("--epochs-locator", type=int, default=None, help="locator epochs (train-locator's default)")
     parser.add_argument("--epochs-head", type=int, default=None, help="locator head epochs (train-locator's default)")
     parser.add_argument("--prm-preset", default="small", help="PrmConfig preset (default small)")
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.time()
         resume = (loc_dir / TRAIN_CONFIG_NAME).is_file() and (loc_dir / LAST).is_dir()
         overrides = {k: v for k, v in (("epochs_locator", args.epochs_locator), ("epochs_head", args.epochs_head),
-                                       ("seed", args.seed)) if v is not None}
+                                       ("seed", args.seed), ("hue_rotation", args.hue_rotation)) if v is not None}
         print(f"train-verifier: {'resuming' if resume else 'training'} the locator in {loc_dir}", flush=True)
         train_locator(args.data, loc_dir, None if resume else LocatorTrainConfig(**overrides),
                       model_config=None if resume else LocatorConfig.from_scenario(

@@ -23,10 +23,11 @@ def test_the_chain_trains_a_prm_through_its_own_locator_and_resumes(folders, tmp
     out = tmp_path / "run"
     argv = ["train-verifier", "--data", *map(str, folders), "--out", str(out), "--epochs-locator", "1",
             "--epochs-head", "1", "--prm-preset", "tiny", "--prm-epochs", "1", "--subsample", "0.5",
-            "--val-fraction", "0.34", "--colour-grounding", "replace"]
+            "--val-fraction", "0.34", "--colour-grounding", "replace", "--hue-rotation", "0.5"]
     assert cli_main(argv) == 0
     loc = LocatorVerifier.from_pretrained(out / "locator" / "final")
     assert loc.config.colour_grounding == "replace"
+    assert json.loads((out / "locator" / "train_config.json").read_text())["hue_rotation"] == 0.5
     prm = RoVerPrm.from_pretrained(out / "prm" / "final", device="cpu")
     assert prm.config.perception == "locator" and prm.config.image_size == 128
     assert prm.config.perception_checkpoint == str(out / "locator" / "final")
