@@ -20,12 +20,12 @@ def hue_rotations(theta: torch.Tensor) -> torch.Tensor:
     """theta [B] radians -> [B, 3, 3]: rotations of RGB about the grey axis (1, 1, 1) / sqrt(3) (Rodrigues)."""
     if theta.ndim != 1:
         raise ValueError(f"theta must have shape [B], got {tuple(theta.shape)}")
-    k = torch.full((3,), 1.0 / math.sqrt(3.0), dtype=theta.dtype, device=theta.device)
-    kx = torch.tensor([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], dtype=theta.dtype,
-                      device=theta.device)
+    a = 1.0 / math.sqrt(3.0)
+    opts = {"dtype": theta.dtype, "device": theta.device}
+    kx = torch.tensor([[0.0, -a, a], [a, 0.0, -a], [-a, a, 0.0]], **opts)  # the cross product with the axis
+    kk = torch.full((3, 3), 1.0 / 3.0, **opts)  # the axis times itself
     c, s = theta.cos()[:, None, None], theta.sin()[:, None, None]
-    eye = torch.eye(3, dtype=theta.dtype, device=theta.device)
-    return c * eye + s * kx + (1 - c) * torch.outer(k, k)
+    return c * torch.eye(3, **opts) + s * kx + (1 - c) * kk
 
 
 def rotate_images(images: torch.Tensor, rotations: torch.Tensor) -> torch.Tensor:
