@@ -8,3 +8,6 @@ for s in 0.05 0.2; do
   rover-drake eval --policy dp --seeds val --episodes 15 --methods rover_dg --expansion-sigma $s --verifier $V \
       --workers 1 --out $OUT/rover_dg_sigma$s
 done
+# the cone's half-angle at sigma 0.1 (default 30 degrees)
+rover-drake eval --policy dp --seeds val --episodes 15 --methods rover_dg --alpha 60 --verifier $V --workers 1 \
+    --out $OUT/rover_dg_alpha60
