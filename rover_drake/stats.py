@@ -1,6 +1,9 @@
-"""Rank statistics shared by the evaluation and the PRM's validation metrics (pure numpy)."""
+"""Rank statistics shared by the evaluation and the PRM's validation metrics, and the sign test for paired
+closed-loop outcomes (pure numpy and math)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -32,3 +35,16 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float:
     rb -= rb.mean()
     den = float(np.sqrt((ra * ra).sum() * (rb * rb).sum()))
     return float((ra * rb).sum() / den) if den > 0 else float("nan")
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact sign test of paired outcomes: the chance, with a fair coin per differing scene, of a split
+    at least as uneven as `wins` / `losses` (scenes only one method solved). 1.0 when no scene differs."""
+    if int(wins) != wins or int(losses) != losses or wins < 0 or losses < 0:
+        raise ValueError(f"wins and losses must be integers >= 0, got {wins!r} and {losses!r}")
+    w, l = int(wins), int(losses)
+    n = w + l
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(max(w, l), n + 1)) / 2 ** n
+    return min(1.0, 2.0 * tail)

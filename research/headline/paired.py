@@ -8,8 +8,9 @@ verifier) are `docs/results/headline/results.jsonl`; the locator rule's RoVer-DG
 """
 
 import json
-import math
 from pathlib import Path
+
+from rover_drake.stats import sign_test
 
 RESULTS = Path("docs/results")
 
@@ -18,14 +19,6 @@ def outcomes(folder: str, method: str) -> dict:
     with open(RESULTS / folder / "results.jsonl") as f:
         return {(r["task"], r["condition"], r["seed"]): bool(r["success"])
                 for r in map(json.loads, f) if r["method"] == method}
-
-
-def sign_test_two_sided(wins: int, losses: int) -> float:
-    n = wins + losses
-    if n == 0:
-        return 1.0
-    tail = sum(math.comb(n, i) for i in range(max(wins, losses), n + 1)) / 2 ** n
-    return min(1.0, 2 * tail)
 
 
 runs = {
@@ -44,6 +37,6 @@ for a in ("rover_dg (learned PRM)", "rover_random (learned PRM)"):
             continue
         wins = sum(runs[a][s] and not runs[b][s] for s in scenes)
         losses = sum(runs[b][s] and not runs[a][s] for s in scenes)
-        out["paired"].append({"a": a, "b": b, "won": wins, "lost": losses, "p_two_sided": sign_test_two_sided(wins, losses)})
+        out["paired"].append({"a": a, "b": b, "won": wins, "lost": losses, "p_two_sided": sign_test(wins, losses)})
         print(f"{a:28s} against {b:28s} won {wins:3d} lost {losses:3d}  p = {out['paired'][-1]['p_two_sided']:.2g}")
 (RESULTS / "headline" / "paired.json").write_text(json.dumps(out, indent=1) + "\n")

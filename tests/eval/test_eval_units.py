@@ -8,7 +8,7 @@ import pytest
 
 from rover_drake.eval.report import SUMMARY_KEYS, markdown_tables, summarize, wilson_interval, write_report
 from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, video_seed_candidates
-from rover_drake.stats import rankdata, spearman
+from rover_drake.stats import rankdata, sign_test, spearman
 from rover_drake.verifiers.reference import ConsensusScorer, OracleScorer, pose_distance
 from rover_drake.tasks import task_conditions
 from rover_drake.tts import TtsConfig, rover_select
@@ -79,6 +79,16 @@ def test_consensus_picks_the_candidate_nearest_to_the_proposal_mean():
     res = rover_select(props, lambda c: ConsensusScorer(4).score(None, c), TtsConfig(4, 12, mode="random"), rng)
     mean = res.candidates[:4, :6].mean(axis=0)  # the proposals come first (clipped as scored)
     assert res.chosen == int(np.argmin(np.linalg.norm(res.candidates[:, :6] - mean, axis=1)))
+
+
+def test_sign_test_two_sided():
+    assert sign_test(0, 0) == 1.0
+    assert sign_test(3, 3) == 1.0  # an even split is as likely as it gets
+    assert sign_test(5, 0) == pytest.approx(2 / 32)  # two tails of 1/32
+    assert sign_test(56, 12) == sign_test(12, 56) == pytest.approx(6.2e-8, rel=0.02)
+    assert sign_test(27, 21) == pytest.approx(0.47, abs=0.01)
+    with pytest.raises(ValueError, match="integers >= 0"):
+        sign_test(-1, 3)
 
 
 def test_spearman_and_ranks():
