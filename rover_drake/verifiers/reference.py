@@ -2,19 +2,21 @@
 
 `OracleScorer` and `ConsensusScorer` have the verifier interface (`pre_encode(obs) -> cache`, `score(cache, actions)
 -> (rewards, directions)`), so they plug into the same PrmSystem and RoVerSelector as a real PRM and the
-candidates come from the one code path of Algorithm 1 (`rover_select`). Both run in mode "random": the candidate
-set is the N policy proposals plus M Gaussian expansions N(0, sigma^2 I6) (the rover_random set; direction-guided
-expansion would need a PRM's directions, which these scorers do not have). Their directions are zeros, which
-random expansion never reads.
+candidates come from the one code path of Algorithm 1 (`rover_select`). As the methods "oracle" and "consensus"
+they run in mode "random": the candidate set is the N policy proposals plus M Gaussian expansions
+N(0, sigma^2 I6) (the rover_random set).
 
 - oracle: reward = -|pose(candidate) - pose(expert)| (Euclidean, 6-D pose, normalized action units) where the
   expert action is the task's scripted expert on this tick's observation (`obs["privileged"]`; the loop carries it
   for learned policies through `LoopSettings(privileged=True)`). It picks the candidate nearest to the expert:
-  an upper bound on what any verifier could buy from this candidate set.
+  an upper bound on what any verifier could buy from this candidate set. Its direction is the unit vector from
+  the candidate's pose to the expert's (zeros at the expert itself), so that RoVer-DG with the verifier
+  "oracle" is the upper bound of direction-guided expansion: a perfect reward and a perfect direction.
 - consensus: reward = -|pose(candidate) - mean pose of the N proposals|: the candidate nearest to the proposals'
   mean, no verifier. The proposals are the first N rows that `rover_select` scores (it puts them first); when
   some proposals were non-finite and dropped (counted in `nonfinite_proposals`), the first N rows include
-  expansions, a small bias in that fault case only.
+  expansions, a small bias in that fault case only. Its directions are zeros (no cone can be oriented by them:
+  direction-guided expansion falls back to Gaussian).
 """
 
 from __future__ import annotations
@@ -59,7 +61,17 @@ class OracleScorer:
         return expert_action(self.task, obs)
 
     def score(self, cache: np.ndarray, actions: np.ndarray):
-        return -pose_distance(actions, cache), np.zeros((len(actions), POSE_DIM))
+        return -pose_distance(actions, cache), way_to(actions, cache)
+
+
+def way_to(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Unit directions [K, 6] from candidates' poses [K, 7] to one target action's pose (clipped to [-1, 1], as in
+    `pose_distance`); a zero row where a candidate is already there."""
+    actions = np.asarray(actions, dtype=np.float64)
+    t = np.clip(np.asarray(target, dtype=np.float64).reshape(-1)[:POSE_DIM], -1.0, 1.0)
+    d = t[None] - actions[:, :POSE_DIM]
+    n = np.linalg.norm(d, axis=1, keepdims=True)
+    return np.divide(d, n, out=np.zeros_like(d), where=n > 1e-12)
 
 
 class ConsensusScorer:

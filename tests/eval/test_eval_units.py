@@ -73,6 +73,30 @@ def test_oracle_scores_pick_the_candidate_nearest_to_the_expert():
         oracle.pre_encode({})
 
 
+def test_oracle_directions_point_at_the_expert_and_guide_the_cone():
+    rng = np.random.default_rng(2)
+    expert = np.r_[rng.uniform(-0.5, 0.5, 6), 1.0]
+    oracle = OracleScorer(_FixedExpert(expert))
+    cache = oracle.pre_encode({"privileged": {"scene": object()}})
+    cands = np.c_[rng.uniform(-1, 1, (20, 6)), np.ones(20)]
+    cands[3, :6] = expert[:6]  # one candidate already at the expert
+    _, dirs = oracle.score(cache, cands)
+    way = expert[:6] - cands[:, :6]
+    far = np.arange(20) != 3
+    np.testing.assert_allclose(np.linalg.norm(dirs[far], axis=1), 1.0)
+    np.testing.assert_allclose(np.sum(dirs[far] * way[far], axis=1), np.linalg.norm(way[far], axis=1))
+    np.testing.assert_array_equal(dirs[3], np.zeros(6))
+    # RoVer-DG with these directions: the cone expansions step toward the expert, Gaussian ones mostly do not
+    props = np.c_[expert[:6] + 0.5 * rng.standard_normal((8, 6)) / np.sqrt(6), np.ones(8)]
+    closer = {}
+    for mode in ("dg", "random"):
+        res = rover_select(props, lambda c: oracle.score(cache, c), TtsConfig(8, 240, mode=mode), rng)
+        d = pose_distance(res.candidates, expert)
+        exp = np.arange(len(d)) >= 8
+        closer[mode] = float(np.mean(d[exp] < d[:8][res.parents[exp]]))
+    assert closer["dg"] > 0.95 and closer["random"] < 0.5
+
+
 def test_consensus_picks_the_candidate_nearest_to_the_proposal_mean():
     rng = np.random.default_rng(1)
     props = np.c_[rng.normal(0, 0.4, (4, 6)), -np.ones(4)]
