@@ -55,32 +55,33 @@ class _FixedExpert:
         return self.action
 
 
-def test_oracle_scores_pick_the_candidate_nearest_to_the_expert():
-    rng = np.random.default_rng(0)
+def _oracle_and_candidates(seed: int, k: int):
+    """(rng, a random expert action, the oracle's score function for it, k random candidates)."""
+    rng = np.random.default_rng(seed)
     expert = np.r_[rng.uniform(-0.5, 0.5, 6), 1.0]
     oracle = OracleScorer(_FixedExpert(expert))
     cache = oracle.pre_encode({"privileged": {"scene": object()}})
-    cands = np.c_[rng.uniform(-1, 1, (40, 6)), np.ones(40)]
-    rewards, dirs = oracle.score(cache, cands)
+    return rng, expert, lambda c: oracle.score(cache, c), np.c_[rng.uniform(-1, 1, (k, 6)), np.ones(k)]
+
+
+def test_oracle_scores_pick_the_candidate_nearest_to_the_expert():
+    rng, expert, score, cands = _oracle_and_candidates(0, 40)
+    rewards, dirs = score(cands)
     assert int(np.argmax(rewards)) == int(np.argmin(np.linalg.norm(cands[:, :6] - expert[:6], axis=1)))
     assert dirs.shape == (40, 6)
     # through Algorithm 1's code path: N proposals + M Gaussian expansions, the nearest one executes
     props = np.c_[expert[:6] + rng.normal(0, 0.3, (4, 6)), np.ones(4)]
-    res = rover_select(props, lambda c: oracle.score(cache, c), TtsConfig(4, 12, mode="random"), rng)
+    res = rover_select(props, score, TtsConfig(4, 12, mode="random"), rng)
     d = pose_distance(res.candidates, expert)
     assert len(res.candidates) == 16 and res.chosen == int(np.argmin(d))
     with pytest.raises(ValueError, match="privileged"):
-        oracle.pre_encode({})
+        OracleScorer(_FixedExpert(expert)).pre_encode({})
 
 
 def test_oracle_directions_point_at_the_expert_and_guide_the_cone():
-    rng = np.random.default_rng(2)
-    expert = np.r_[rng.uniform(-0.5, 0.5, 6), 1.0]
-    oracle = OracleScorer(_FixedExpert(expert))
-    cache = oracle.pre_encode({"privileged": {"scene": object()}})
-    cands = np.c_[rng.uniform(-1, 1, (20, 6)), np.ones(20)]
+    rng, expert, score, cands = _oracle_and_candidates(2, 20)
     cands[3, :6] = expert[:6]  # one candidate already at the expert
-    _, dirs = oracle.score(cache, cands)
+    _, dirs = score(cands)
     way = expert[:6] - cands[:, :6]
     far = np.arange(20) != 3
     np.testing.assert_allclose(np.linalg.norm(dirs[far], axis=1), 1.0)
@@ -90,7 +91,7 @@ def test_oracle_directions_point_at_the_expert_and_guide_the_cone():
     props = np.c_[expert[:6] + 0.5 * rng.standard_normal((8, 6)) / np.sqrt(6), np.ones(8)]
     closer = {}
     for mode in ("dg", "random"):
-        res = rover_select(props, lambda c: oracle.score(cache, c), TtsConfig(8, 240, mode=mode), rng)
+        res = rover_select(props, score, TtsConfig(8, 240, mode=mode), rng)
         d = pose_distance(res.candidates, expert)
         exp = np.arange(len(d)) >= 8
         closer[mode] = float(np.mean(d[exp] < d[:8][res.parents[exp]]))
