@@ -39,12 +39,15 @@ def proposal_mean(proposals: np.ndarray) -> np.ndarray:
     return np.asarray(proposals, dtype=np.float64)[:, :POSE_DIM].mean(axis=0)
 
 
-def pose_distance(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Euclidean distance in the 6-D pose between candidates [K, 7] and one target action (its pose clipped to
-    [-1, 1], the range candidates live in)."""
-    actions = np.asarray(actions, dtype=np.float64)
+def _offsets(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """[K, 6]: one target action's pose (clipped to [-1, 1], the range candidates live in) minus each candidate's."""
     t = np.clip(np.asarray(target, dtype=np.float64).reshape(-1)[:POSE_DIM], -1.0, 1.0)
-    return np.linalg.norm(actions[:, :POSE_DIM] - t[None], axis=1)
+    return t[None] - np.asarray(actions, dtype=np.float64)[:, :POSE_DIM]
+
+
+def pose_distance(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Euclidean distance in the 6-D pose between candidates [K, 7] and one target action (its pose clipped)."""
+    return np.linalg.norm(_offsets(actions, target), axis=1)
 
 
 class OracleScorer:
@@ -65,11 +68,9 @@ class OracleScorer:
 
 
 def way_to(actions: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Unit directions [K, 6] from candidates' poses [K, 7] to one target action's pose (clipped to [-1, 1], as in
+    """Unit directions [K, 6] from candidates' poses [K, 7] to one target action's pose (clipped, as in
     `pose_distance`); a zero row where a candidate is already there."""
-    actions = np.asarray(actions, dtype=np.float64)
-    t = np.clip(np.asarray(target, dtype=np.float64).reshape(-1)[:POSE_DIM], -1.0, 1.0)
-    d = t[None] - actions[:, :POSE_DIM]
+    d = _offsets(actions, target)
     n = np.linalg.norm(d, axis=1, keepdims=True)
     return np.divide(d, n, out=np.zeros_like(d), where=n > 1e-12)
 
