@@ -8,7 +8,7 @@ import torch
 from rover_drake.stats import spearman
 from rover_drake.verifiers.prm.losses import bradley_terry_loss, direction_loss
 from rover_drake.verifiers.prm.metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
-from rover_drake.verifiers.prm.sampling import (adaptive_sigma, direction_targets, rmse_to_expert, sample_anchor_tuples,
+from rover_drake.verifiers.prm.sampling import (adaptive_sigma, anchor_scales, direction_targets, rmse_to_expert, sample_anchor_tuples,
                                       sample_distance_sweep)
 
 
@@ -82,3 +82,27 @@ def test_sampler_rejects_bad_experts():
         sample_anchor_tuples(torch.zeros(3, 6))
     with pytest.raises(ValueError, match="NaN"):
         sample_anchor_tuples(torch.full((2, 7), float("nan")))
+
+
+def test_far_anchors_mix_two_scales_and_keep_the_halfspaces():
+    g = torch.Generator().manual_seed(1)
+    expert = torch.rand(4000, 7, generator=g) * 2 - 1
+    scales = anchor_scales(4000, 0.1, 0.5, 0.25, generator=g)
+    assert scales.unique().tolist() == pytest.approx([0.1, 0.5])
+    far = scales > 0.3
+    assert 0.2 < far.float().mean() < 0.3
+    t = sample_anchor_tuples(expert, scales, k=0.5, sigma_min=0.01, generator=g)
+    d0 = t.d0
+    # each anchor lies about its own scale from the expert (RMSE of N(0, s^2) noise is about s)
+    assert d0[far].median() == pytest.approx(0.5, rel=0.15) and d0[~far].median() == pytest.approx(0.1, rel=0.15)
+    assert (t.sigma_adapt[~far] <= 0.1 + 1e-6).all() and (t.sigma_adapt[far] > 0.1).any()
+    anc = t.anchor[:, :6]
+    better = ((t.better[..., :6] - anc[:, None]) * t.u_gt[:, None]).sum(-1)
+    worse = ((t.worse[..., :6] - anc[:, None]) * t.u_gt[:, None]).sum(-1)
+    assert (better > 0).all() and (worse < 0).all()
+    # off: every tuple at sigma_base, and no random draw spent
+    g1, g2 = torch.Generator().manual_seed(2), torch.Generator().manual_seed(2)
+    assert torch.equal(anchor_scales(5, 0.1, 0.0, 0.5, generator=g1), torch.full((5,), 0.1))
+    assert torch.equal(torch.rand(3, generator=g1), torch.rand(3, generator=g2))
+    with pytest.raises(ValueError, match="one per expert action"):
+        sample_anchor_tuples(expert, torch.full((3,), 0.1))

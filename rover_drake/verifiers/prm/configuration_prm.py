@@ -71,6 +71,11 @@ class PrmConfig(JsonConfig):
     sigma_min: float = 0.01
     num_better: int = 2
     num_worse: int = 2
+    # ours (sampling.anchor_scales): a share `far_fraction` of the anchors drawn at sigma_far instead, as far from
+    # the expert as a base policy's proposals; 0 = the paper's single scale. The test-time expansion scale still
+    # defaults to sigma_base.
+    sigma_far: float = 0.0
+    far_fraction: float = 0.5
     # --- policy-proposal tuples (ours, policy_tuples.py): where a tick has recorded base-policy proposals, this
     # share of its tuples is drawn from them instead of around the expert; 0 = the paper's anchors only ---
     policy_tuple_fraction: float = 0.0
@@ -144,6 +149,10 @@ class PrmConfig(JsonConfig):
             raise ValueError("PrmConfig.sigma_base, sigma_min and k_adapt must be > 0")
         if self.sigma_min > self.sigma_base:
             raise ValueError(f"PrmConfig.sigma_min={self.sigma_min} must be <= sigma_base={self.sigma_base}")
+        if not (self.sigma_far == 0 or self.sigma_far >= self.sigma_base):
+            raise ValueError(f"PrmConfig.sigma_far={self.sigma_far} must be 0 (off) or >= sigma_base={self.sigma_base}")
+        if not 0.0 <= self.far_fraction <= 1.0:
+            raise ValueError(f"PrmConfig.far_fraction={self.far_fraction} must be in [0, 1]")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
         if self.perception not in PERCEPTIONS:

@@ -33,7 +33,7 @@ from .losses import expert_loss, preference_mask, total_loss
 from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
 from .modeling_prm import RoVerPrm
 from .policy_tuples import mix_policy_tuples
-from .sampling import direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
+from .sampling import anchor_scales, direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
 VAL_BY_TASK_NAME = "val_by_task.json"  # the finished model's validation metrics per task and overall
@@ -55,7 +55,9 @@ def lr_at(step: int, total: int, config: PrmConfig) -> float:
 
 
 def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
-    return sample_anchor_tuples(expert, config.sigma_base, config.k_adapt, config.sigma_min, config.num_better,
+    scales = anchor_scales(expert.shape[0], config.sigma_base, config.sigma_far, config.far_fraction, gen,
+                           expert.device, expert.dtype)
+    return sample_anchor_tuples(expert, scales, config.k_adapt, config.sigma_min, config.num_better,
                                 config.num_worse, generator=gen)
 
 
