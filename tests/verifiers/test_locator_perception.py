@@ -153,7 +153,7 @@ def test_training_lowers_the_loss(loc_folder):
 
     def loss() -> float:
         model.eval()
-        acts = _tuples(cfg, expert, torch.Generator().manual_seed(7)).actions
+        acts = _tuples(cfg, expert, torch.Generator().manual_seed(7))[0].actions
         with torch.no_grad():
             r, d = model(obs, acts, share_prefix=True)
         return float(total_loss(r, d, rmse_to_expert(expert, acts), direction_targets(expert, acts), 1.0, 1.0)["loss"])

@@ -106,3 +106,28 @@ def test_far_anchors_mix_two_scales_and_keep_the_halfspaces():
     assert torch.equal(torch.rand(3, generator=g1), torch.rand(3, generator=g2))
     with pytest.raises(ValueError, match="one per expert action"):
         sample_anchor_tuples(expert, torch.full((3,), 0.1))
+
+
+def test_reward_rows_limit_the_ranking_term_and_not_the_direction_term():
+    from rover_drake.verifiers.prm.configuration_prm import PrmConfig
+    from rover_drake.verifiers.prm.losses import total_loss
+
+    g = torch.Generator().manual_seed(3)
+    rewards, dist = torch.randn(6, 5, generator=g), torch.rand(6, 5, generator=g)
+    dirs, u = torch.randn(6, 5, 6, generator=g), torch.nn.functional.normalize(torch.randn(6, 5, 6, generator=g), dim=-1)
+    near = torch.tensor([True, False, True, True, False, True])
+    full = total_loss(rewards, dirs, dist, u)
+    part = total_loss(rewards, dirs, dist, u, reward_rows=near)
+    assert float(part["loss_rew"]) == pytest.approx(float(bradley_terry_loss(rewards[near], dist[near])))
+    assert float(part["loss_rew"]) != pytest.approx(float(full["loss_rew"]))
+    assert float(part["loss_dir"]) == pytest.approx(float(full["loss_dir"]))
+    # the excluded rows' rewards do not matter
+    scrambled = rewards.clone()
+    scrambled[~near] = 100.0 * torch.randn(2, 5, generator=g)
+    assert float(total_loss(scrambled, dirs, dist, u, reward_rows=near)["loss"]) == pytest.approx(float(part["loss"]))
+    with pytest.raises(ValueError, match="far_losses"):
+        PrmConfig(far_losses="reward")
+    with pytest.raises(ValueError, match="policy_tuple_fraction"):
+        PrmConfig(sigma_far=0.5, far_losses="direction", policy_tuple_fraction=0.5)
+    with pytest.raises(ValueError, match="sigma_far"):
+        PrmConfig(sigma_far=0.05)

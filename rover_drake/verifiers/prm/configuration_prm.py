@@ -76,6 +76,7 @@ class PrmConfig(JsonConfig):
     # defaults to sigma_base.
     sigma_far: float = 0.0
     far_fraction: float = 0.5
+    far_losses: str = "both"  # "direction": the far tuples train the direction head only, the reward ranks near ones
     # --- policy-proposal tuples (ours, policy_tuples.py): where a tick has recorded base-policy proposals, this
     # share of its tuples is drawn from them instead of around the expert; 0 = the paper's anchors only ---
     policy_tuple_fraction: float = 0.0
@@ -153,6 +154,11 @@ class PrmConfig(JsonConfig):
             raise ValueError(f"PrmConfig.sigma_far={self.sigma_far} must be 0 (off) or >= sigma_base={self.sigma_base}")
         if not 0.0 <= self.far_fraction <= 1.0:
             raise ValueError(f"PrmConfig.far_fraction={self.far_fraction} must be in [0, 1]")
+        if self.far_losses not in ("both", "direction"):
+            raise ValueError(f'PrmConfig.far_losses must be "both" or "direction", got {self.far_losses!r}')
+        if self.far_losses == "direction" and self.policy_tuple_fraction > 0:
+            raise ValueError('PrmConfig.far_losses "direction" marks anchor tuples only; use it with '
+                             "policy_tuple_fraction = 0")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
         if self.perception not in PERCEPTIONS:

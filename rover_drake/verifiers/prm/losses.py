@@ -30,8 +30,12 @@ def expert_loss(pred: torch.Tensor, expert_pose: torch.Tensor) -> torch.Tensor:
 
 
 def total_loss(rewards: torch.Tensor, directions: torch.Tensor, dist: torch.Tensor, u_gt: torch.Tensor,
-               lambda_dir: float = 1.0, lambda_rew: float = 1.0) -> dict[str, torch.Tensor]:
-    """L_total = lambda_dir L_dir + lambda_rew L_rew; returns the three terms."""
+               lambda_dir: float = 1.0, lambda_rew: float = 1.0,
+               reward_rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """L_total = lambda_dir L_dir + lambda_rew L_rew; returns the three terms. `reward_rows` [B] bool: the tuples
+    the Bradley-Terry term ranks (default all; the direction term always reads every tuple)."""
+    if reward_rows is not None:
+        rewards, dist = rewards[reward_rows], dist[reward_rows]
     l_rew = bradley_terry_loss(rewards, dist)
     l_dir = direction_loss(directions, u_gt)
     return {"loss": lambda_dir * l_dir + lambda_rew * l_rew, "loss_rew": l_rew, "loss_dir": l_dir}

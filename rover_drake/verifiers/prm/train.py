@@ -55,10 +55,12 @@ def lr_at(step: int, total: int, config: PrmConfig) -> float:
 
 
 def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
+    """Anchor tuples for a batch, and which of them were drawn at sigma_far ([B] bool)."""
     scales = anchor_scales(expert.shape[0], config.sigma_base, config.sigma_far, config.far_fraction, gen,
                            expert.device, expert.dtype)
-    return sample_anchor_tuples(expert, scales, config.k_adapt, config.sigma_min, config.num_better,
-                                config.num_worse, generator=gen)
+    tuples = sample_anchor_tuples(expert, scales, config.k_adapt, config.sigma_min, config.num_better,
+                                  config.num_worse, generator=gen)
+    return tuples, scales > config.sigma_base
 
 
 def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
@@ -66,7 +68,8 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
     """One optimisation step on a batch of observations: sample tuples (anchors, and policy-proposal tuples where
     `proposals` [B, P, 7] has rows), full forward, loss (plus the auxiliary expert regression where
     `lambda_expert` > 0), clip, AdamW."""
-    actions = _tuples(config, expert, gen).actions
+    tuples, far = _tuples(config, expert, gen)
+    actions = tuples.actions
     actions = mix_policy_tuples(actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
     aux = config.lambda_expert > 0
     out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux,
@@ -74,7 +77,8 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
     rewards, directions = out[0], out[1]
     dist = rmse_to_expert(expert, actions)
     losses = total_loss(rewards, directions, dist, direction_targets(expert, actions),
-                        config.lambda_dir, config.lambda_rew)
+                        config.lambda_dir, config.lambda_rew,
+                        reward_rows=~far if config.far_losses == "direction" else None)
     if aux:
         losses["loss_expert"] = expert_loss(out[2], expert[:, :POSE_DIM])
         losses["loss"] = losses["loss"] + config.lambda_expert * losses["loss_expert"]
@@ -111,7 +115,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
             idx = np.arange(start, min(start + batch_size, len(data)))
             obs, expert = data.batch(idx)
             expert = torch.from_numpy(expert).to(model.device)
-            tup = _tuples(config, expert, gen)
+            tup, _ = _tuples(config, expert, gen)
             sweep_actions = sample_distance_sweep(expert, sweep, max_radius=5 * config.sigma_base, generator=gen)
             actions = torch.cat([tup.actions, sweep_actions], dim=1)
             props = None if data.proposals is None else torch.from_numpy(data.proposals[idx]).to(model.device)
