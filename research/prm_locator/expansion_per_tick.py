@@ -87,7 +87,7 @@ def main() -> None:
             r.bit_generator.state = copy.deepcopy(state)  # the same draws for every expansion
             if mode in REACH:
                 res = reach_select(props, prm, expert, mode == "reach_oracle", args.N, r)
-                record(add, keys, mode, res, expert, args.N, pose_distance)
+                record(add, keys, mode, res, expert, args.N)
                 if mode == "reach_prm":
                     for key in keys:
                         rows.setdefault(key, []).append(res.rows)
@@ -100,7 +100,7 @@ def main() -> None:
             cfg = TtsConfig(num_proposals=args.N, num_expansions=3 * args.N,
                             mode="random" if mode == "random" else "dg", expansion_sigma=args.sigma)
             res = rover_select(props, score, cfg, r, condition=prm.condition)
-            record(add, keys, mode, res, expert, args.N, pose_distance)
+            record(add, keys, mode, res, expert, args.N)
             if mode == "random":
                 for key in keys:
                     add(key, "first", float(pose_distance(res.candidates[:1], expert)[0]))
@@ -135,7 +135,9 @@ def direction_stats(rows: np.ndarray) -> dict:
             "prm_dir_sign_agree": (agree.sum(axis=0) / np.maximum(big.sum(axis=0), 1)).round(4).tolist()}
 
 
-def record(add, keys, mode, res, expert, N, pose_distance) -> None:
+def record(add, keys, mode, res, expert, N) -> None:
+    from rover_drake.verifiers.reference import pose_distance
+
     d = pose_distance(res.candidates, expert)
     n = len(d) - 3 * N  # the finite proposals come first
     exp = np.arange(len(d)) >= n
@@ -150,7 +152,7 @@ def reach_select(props, prm, expert, oracle_direction: bool, N: int, rng):
     """Algorithm 1 at K = 4N with the cone's sigma at each proposal set to its distance to the expert."""
     from types import SimpleNamespace
 
-    from rover_drake.tts import cone_sample
+    from rover_drake.tts import TtsConfig, expand_proposals
     from rover_drake.tts.gripper import apply_gripper, gripper_vote
     from rover_drake.tts.pool import clip_pose
     from rover_drake.verifiers.reference import pose_distance, way_to
@@ -161,21 +163,14 @@ def reach_select(props, prm, expert, oracle_direction: bool, N: int, rng):
     reach = pose_distance(p, expert)
     offset = way_to(p, expert) * reach[:, None]
     rows = np.concatenate([offset, dirs], axis=1)[reach >= 0.1]  # [n, 12]: offset to the expert, PRM direction
-    cands, parents = [p], [np.arange(len(p))]
-    for j in range(len(p)):
-        if reach[j] < 1e-9 or not np.all(np.isfinite(dirs[j])) or np.linalg.norm(dirs[j]) < 1e-12:
-            eps = np.zeros((3, 6))
-        else:
-            eps = cone_sample(dirs[j], 3, np.radians(30.0), float(reach[j]), rng)
-        c = np.repeat(p[j : j + 1], 3, axis=0)
-        c[:, :6] += eps
-        cands.append(clip_pose(c)[0])
-        parents.append(np.full(3, j))
+    alpha = TtsConfig().alpha
+    cands = [p] + [expand_proposals(p[j:j + 1], np.array([3]), rng, mode="dg", sigma=float(reach[j]), alpha=alpha,
+                                    directions=dirs[j:j + 1])[0] for j in range(len(p))]
     cand = np.concatenate(cands)
     rewards = np.asarray(prm(cand)[0], dtype=np.float64)
     rewards = np.where(np.isfinite(rewards), rewards, -np.inf)
-    return SimpleNamespace(candidates=cand, parents=np.concatenate(parents), chosen=int(np.argmax(rewards)),
-                           rows=rows)
+    parents = np.concatenate([np.arange(len(p)), np.repeat(np.arange(len(p)), 3)])
+    return SimpleNamespace(candidates=cand, parents=parents, chosen=int(np.argmax(rewards)), rows=rows)
 
 
 if __name__ == "__main__":

@@ -48,8 +48,8 @@ def main() -> None:
     ap.add_argument("--reward", default="oracle", help='"oracle" (default) or a PRM checkpoint folder')
     args, rest = ap.parse_known_args()
     rest = [a for a in rest if a != "--"]
-    if "oracle" not in rest or rest[rest.index("--verifier") + 1] != "oracle" or "--workers" not in rest \
-            or rest[rest.index("--workers") + 1] != "1":
+    flags = dict(zip(rest, rest[1:]))  # each flag with the word after it
+    if flags.get("--verifier") != "oracle" or flags.get("--workers") != "1":
         raise SystemExit("pass `--verifier oracle --workers 1` to the eval (the swap happens in this process)")
 
     import torch

@@ -8,8 +8,8 @@ import torch
 from rover_drake.stats import spearman
 from rover_drake.verifiers.prm.losses import bradley_terry_loss, direction_loss
 from rover_drake.verifiers.prm.metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
-from rover_drake.verifiers.prm.sampling import (adaptive_sigma, anchor_scales, direction_targets, rmse_to_expert, sample_anchor_tuples,
-                                      sample_distance_sweep)
+from rover_drake.verifiers.prm.sampling import (adaptive_sigma, anchor_scales, direction_targets, rmse_to_expert,
+                                                sample_anchor_tuples, sample_distance_sweep)
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +114,8 @@ def test_reward_rows_limit_the_ranking_term_and_not_the_direction_term():
 
     g = torch.Generator().manual_seed(3)
     rewards, dist = torch.randn(6, 5, generator=g), torch.rand(6, 5, generator=g)
-    dirs, u = torch.randn(6, 5, 6, generator=g), torch.nn.functional.normalize(torch.randn(6, 5, 6, generator=g), dim=-1)
+    dirs = torch.randn(6, 5, 6, generator=g)
+    u = torch.nn.functional.normalize(torch.randn(6, 5, 6, generator=g), dim=-1)
     near = torch.tensor([True, False, True, True, False, True])
     full = total_loss(rewards, dirs, dist, u)
     part = total_loss(rewards, dirs, dist, u, reward_rows=near)

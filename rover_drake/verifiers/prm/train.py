@@ -69,8 +69,7 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
     `proposals` [B, P, 7] has rows), full forward, loss (plus the auxiliary expert regression where
     `lambda_expert` > 0), clip, AdamW."""
     tuples, far = _tuples(config, expert, gen)
-    actions = tuples.actions
-    actions = mix_policy_tuples(actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
+    actions = mix_policy_tuples(tuples.actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
     aux = config.lambda_expert > 0
     out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux,
                 proposals=proposals if config.proposal_context else None)
