@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from prm_helpers import train_on_biased_proposals
 
 from rover_drake.eval.policy_proposals import record
 from rover_drake.verifiers.prm.dataset import load_demonstrations, proposals_file, synthetic_expert, synthetic_steps
@@ -154,18 +155,6 @@ def test_training_on_policy_tuples_learns_to_rank_the_policys_proposals():
     """Proposals share a bias of 0.3 per pose axis, so their mean is far from the expert. On held-out ticks the PRM
     trained on their tuples ranks them by closeness to the expert: measured 0.91 pairwise and 0.79 top-1 after 3
     epochs, where the same run on anchors only (policy_tuple_fraction=0) reaches 0.73 and 0.43."""
-    from rover_drake.verifiers.prm.configuration_prm import PrmConfig
-    from rover_drake.verifiers.prm.train import train_prm
-
-    cfg = PrmConfig.preset("tiny", epochs=3, batch_size=64, lr=4e-3, resampler_latents=1, k_adapt=1.0,
-                           policy_tuple_fraction=1.0)
-    data = synthetic_steps(2400, image_size=cfg.image_size, seed=5)
-    rng = np.random.default_rng(0)
-    props = np.repeat(data.action[:, None].copy(), 8, axis=1)
-    props[..., :6] = np.clip(props[..., :6] + 0.3 + rng.normal(0, 0.15, (len(data), 8, 6)), -1, 1)
-    data.proposals = props.astype(np.float32)
-    train, val = data.split_by_episode(0.1, seed=0)
-    result = train_prm(cfg, train, val.subset(np.arange(160)), progress=False)
-    last = result.history[-1]
-    assert last["val_policy_pairwise_acc"] >= 0.85, result.history
-    assert last["val_policy_top1"] >= 0.6, result.history  # chance is 1 in 5
+    last = train_on_biased_proposals(policy_tuple_fraction=1.0)
+    assert last["val_policy_pairwise_acc"] >= 0.85, last
+    assert last["val_policy_top1"] >= 0.6, last  # chance is 1 in 5

@@ -81,6 +81,12 @@ class PrmConfig(JsonConfig):
     # share of its tuples is drawn from them instead of around the expert; 0 = the paper's anchors only ---
     policy_tuple_fraction: float = 0.0
     policy_expansion_sigma: float = 0.1  # RoVer's random-expansion sigma, so the tuples look like what it ranks
+    # ours (policy_tuples.sample_cone_tuples): this share of the ticks with proposals trains on one proposal and a
+    # cone grown from it (steps of policy_expansion_sigma within cone_alpha_deg of an axis drawn within
+    # cone_axis_deg of the way to the expert): the fine ranking RoVer-DG asks of the reward. 0 = none.
+    cone_tuple_fraction: float = 0.0
+    cone_alpha_deg: float = 30.0  # RoVer-DG's default cone (TtsConfig.alpha)
+    cone_axis_deg: float = 90.0  # past the learned direction's median error (56 degrees) at a policy's proposals
     # --- training ---
     lambda_dir: float = 1.0
     lambda_rew: float = 1.0
@@ -159,6 +165,18 @@ class PrmConfig(JsonConfig):
         if self.far_losses == "direction" and self.policy_tuple_fraction > 0:
             raise ValueError('PrmConfig.far_losses "direction" marks anchor tuples only; use it with '
                              "policy_tuple_fraction = 0")
+        if not 0.0 <= self.cone_tuple_fraction <= 1.0:
+            raise ValueError(f"PrmConfig.cone_tuple_fraction must be in [0, 1], got {self.cone_tuple_fraction}")
+        if self.cone_tuple_fraction > 0 and (self.policy_tuple_fraction > 0 or self.far_losses != "both"):
+            raise ValueError("PrmConfig.cone_tuple_fraction > 0 replaces anchor tuples as policy_tuple_fraction does; "
+                             'use one of the two, with far_losses = "both"')
+        if self.cone_tuple_fraction > 0 and self.tuple_size < 2:
+            raise ValueError("PrmConfig.cone_tuple_fraction needs tuples of at least 2 (num_better + num_worse >= 1)")
+        for name in ("cone_alpha_deg", "cone_axis_deg"):
+            if not 0.0 <= getattr(self, name) <= 180.0:
+                raise ValueError(f"PrmConfig.{name} must be in [0, 180] degrees, got {getattr(self, name)}")
+        if self.cone_tuple_fraction > 0 and not self.policy_expansion_sigma > 0:
+            raise ValueError("PrmConfig.cone_tuple_fraction needs policy_expansion_sigma > 0 (the cone's step scale)")
         if not 0.0 <= self.policy_tuple_fraction <= 1.0:
             raise ValueError(f"PrmConfig.policy_tuple_fraction must be in [0, 1], got {self.policy_tuple_fraction}")
         if self.perception not in PERCEPTIONS:

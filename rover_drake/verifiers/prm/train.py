@@ -32,7 +32,7 @@ from .dataset import PrmSteps, load_demonstrations, synthetic_steps
 from .losses import expert_loss, preference_mask, total_loss
 from .metrics import angle_error_deg, cosine_alignment, monotonicity, pairwise_accuracy
 from .modeling_prm import RoVerPrm
-from .policy_tuples import mix_policy_tuples
+from .policy_tuples import mix_cone_tuples, mix_policy_tuples
 from .sampling import anchor_scales, direction_targets, rmse_to_expert, sample_anchor_tuples, sample_distance_sweep
 
 LAST, FINAL, LOG_NAME, PLOT_NAME = "last", "final", "metrics.jsonl", "curves.png"
@@ -63,6 +63,11 @@ def _tuples(config: PrmConfig, expert: torch.Tensor, gen: torch.Generator):
     return tuples, scales > config.sigma_base
 
 
+def _cone(config: PrmConfig) -> tuple[float, float, float]:
+    """(alpha, sigma, axis_angle) of the cone tuples, angles in radians."""
+    return math.radians(config.cone_alpha_deg), config.policy_expansion_sigma, math.radians(config.cone_axis_deg)
+
+
 def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, expert: torch.Tensor,
                config: PrmConfig, gen: torch.Generator, proposals: torch.Tensor | None = None) -> dict[str, float]:
     """One optimisation step on a batch of observations: sample tuples (anchors, and policy-proposal tuples where
@@ -70,6 +75,7 @@ def train_step(model: RoVerPrm, optimizer: torch.optim.Optimizer, obs: dict, exp
     `lambda_expert` > 0), clip, AdamW."""
     tuples, far = _tuples(config, expert, gen)
     actions = mix_policy_tuples(tuples.actions, proposals, config.policy_tuple_fraction, config.policy_expansion_sigma, gen)
+    actions = mix_cone_tuples(actions, proposals, expert, config.cone_tuple_fraction, *_cone(config), gen)
     aux = config.lambda_expert > 0
     out = model(obs, actions, share_prefix=config.train_share_prefix, return_expert=aux,
                 proposals=proposals if config.proposal_context else None)
@@ -96,7 +102,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     """Validation on fixed anchor tuples: pairwise accuracy, cosine alignment, angle error (deg), and the
     Spearman monotonicity of the score against distance to the expert (over a `sweep` of radii per tick).
     Where ticks carry policy proposals, also on policy-proposal tuples: `val_policy_pairwise_acc` and
-    `val_policy_top1` (how often the top reward is the candidate nearest the expert). With an expert head,
+    `val_policy_top1` (how often the top reward is the candidate nearest the expert), and on cone tuples:
+    `val_policy_cone_pairwise_acc`. With an expert head,
     `val_expert_error`: the mean 6-D distance of its estimate to the expert's pose."""
     was_training = model.training
     model.eval()
@@ -104,6 +111,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     pgen = torch.Generator(device=model.device).manual_seed(seed + 1)  # the anchor draws stay as they were
     acc_n = acc_sum = 0.0
     pol = {"pairs": 0.0, "correct": 0.0, "ticks": 0, "top1": 0}
+    cone = {"pairs": 0.0, "correct": 0.0}
+    cgen = torch.Generator(device=model.device).manual_seed(seed + 2)
     cos_parts, ang_parts, mono_parts, weights = [], [], [], []
     aux = model.expert_head is not None
     expert_err = []
@@ -143,6 +152,12 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
                 pol["ticks"] += int(has.sum())
                 pol["top1"] += int((p_dist.gather(1, p_rewards.argmax(1, keepdim=True)).squeeze(1)
                                     <= p_dist.min(1).values).sum())
+                c_actions = mix_cone_tuples(tup.actions, props, expert, 1.0, *_cone(config), cgen)
+                c_rewards, _ = model(obs, c_actions, share_prefix=True, proposals=props if context else None)
+                c_rewards, c_dist = c_rewards[has], rmse_to_expert(expert, c_actions)[has]
+                pairs = int(preference_mask(c_dist).sum())
+                cone["pairs"] += pairs
+                cone["correct"] += pairwise_accuracy(c_rewards, c_dist) * pairs
     finally:
         model.train(was_training)
     w = np.asarray(weights, dtype=float)
@@ -157,6 +172,7 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     if pol["ticks"]:
         out["val_policy_pairwise_acc"] = pol["correct"] / max(pol["pairs"], 1.0)
         out["val_policy_top1"] = pol["top1"] / pol["ticks"]
+        out["val_policy_cone_pairwise_acc"] = cone["correct"] / max(cone["pairs"], 1.0)
         out["val_policy_ticks"] = pol["ticks"]
     return out
 
@@ -332,7 +348,8 @@ def plot_curves(history: list[dict[str, Any]], path: Path) -> None:
     epochs = [r["epoch"] for r in history]
     panels = [("loss", ["train_loss", "train_loss_rew", "train_loss_dir", "train_loss_expert", "val_expert_error"]),
               ("pairwise acc / cosine / spearman", ["val_pairwise_acc", "val_cosine", "val_spearman",
-                                                    "val_policy_pairwise_acc", "val_policy_top1"]),
+                                                    "val_policy_pairwise_acc", "val_policy_top1",
+                                                    "val_policy_cone_pairwise_acc"]),
               ("angle error (deg)", ["val_angle_deg"])]
     fig, axes = plt.subplots(1, len(panels), figsize=(13, 3.6))
     for ax, (title, keys) in zip(axes, panels):
@@ -367,7 +384,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--proposals", type=Path, nargs="+", default=[],
                         help="folders of base-policy proposals recorded on some of the --data folders "
                              "(`rover-drake prm-proposals`), for policy-proposal tuples; set their share with "
-                             "--set policy_tuple_fraction=F")
+                             "--set policy_tuple_fraction=F or cone_tuple_fraction=F")
     parser.add_argument("--perception-checkpoint", type=Path, default=None,
                         help="a checkpoint folder the PRM sees through, frozen: a Diffusion Policy's (its image "
                              "encoders; sets perception=dp, dp_perception.py) or a locator's (`train-locator`'s "
@@ -420,8 +437,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         data = load_demonstrations(args.data, subsample=args.subsample, seed=config.seed,
                                    image_size=config.image_size, proposals=args.proposals)
-    if args.proposals and config.policy_tuple_fraction <= 0:
-        print("train-prm: --proposals given but policy_tuple_fraction is 0: the proposals are only validated on")
+    if args.proposals and config.policy_tuple_fraction <= 0 and config.cone_tuple_fraction <= 0:
+        print("train-prm: --proposals given but policy_tuple_fraction and cone_tuple_fraction are 0: the proposals "
+              "are only validated on")
     train, val = data.split_by_episode(args.val_fraction, seed=config.seed)
     print(f"train-prm: {len(train)} training ticks, {len(val)} validation ticks, preset {config.preset_name}")
     init = getattr(args, "init_from", None)
@@ -432,7 +450,8 @@ def run(args: argparse.Namespace) -> int:
     for name, m in per_task.items():
         print(f"  {name:>12}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
                                               ("val_pairwise_acc", "val_cosine", "val_angle_deg", "val_spearman",
-                                               "val_policy_pairwise_acc", "val_policy_top1") if k in m))
+                                               "val_policy_pairwise_acc", "val_policy_top1",
+                                               "val_policy_cone_pairwise_acc") if k in m))
     last = result.history[-1] if result.history else {}
     print(f"train-prm: done; model in {args.out / FINAL}; final "
           + ", ".join(f"{k}={last[k]:.3f}" for k in ("val_pairwise_acc", "val_cosine", "val_spearman") if k in last))
