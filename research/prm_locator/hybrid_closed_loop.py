@@ -1,7 +1,8 @@
 """Closed loop with one verifier's reward and a PRM's directions: does a nearly-right direction cost scenes even
-when the choice is perfect (the oracle's reward), and does it help another PRM's reward?
+when the choice is perfect (the oracle's reward), and does it help another PRM's reward? Given several PRMs,
+`--reward` averages their rewards and `--directions` their unit directions: an ensemble over training seeds.
 
-    python research/prm_locator/hybrid_closed_loop.py --directions RUN/final [--reward PRM] -- \
+    python research/prm_locator/hybrid_closed_loop.py --directions RUN/final [RUN2/final] [--reward PRM [PRM2]] -- \
         --policy dp --seeds val --episodes 15 --methods rover_dg --verifier oracle --expansion-sigma 0.1 \
         --workers 1 --out OUT
 
@@ -19,38 +20,47 @@ import numpy as np
 
 
 class HybridVerifier:
-    """The verifier protocol: rewards from one verifier (`OracleScorer`, or a PRM), directions from a PRM
-    checkpoint, both read from this tick's observation."""
+    """The verifier protocol: the mean reward of some verifiers (`OracleScorer`, or PRMs) and the normalised mean
+    of some PRMs' unit directions, all read from this tick's observation. A PRM in both lists scores once."""
 
-    def __init__(self, rewarder, prm) -> None:
-        self.rewarder, self.prm = rewarder, prm
+    def __init__(self, members: dict, reward_from: list[str], directions_from: list[str]) -> None:
+        self.members, self.reward_from, self.directions_from = members, reward_from, directions_from
 
     def pre_encode(self, obs):
-        return self.rewarder.pre_encode(obs), self.prm.pre_encode(obs)
+        return {name: m.pre_encode(obs) for name, m in self.members.items()}
 
     def condition(self, cache, proposals):
-        reward_cache, prm_cache = cache
-        condition = getattr(self.rewarder, "condition", None)
-        if condition is not None:
-            reward_cache = condition(reward_cache, proposals)
-        return reward_cache, self.prm.condition(prm_cache, proposals)
+        out = {}
+        for name, m in self.members.items():
+            condition = getattr(m, "condition", None)
+            out[name] = cache[name] if condition is None else condition(cache[name], proposals)
+        return out
 
     def score(self, cache, actions):
-        reward_cache, prm_cache = cache
-        rewards, _ = self.rewarder.score(reward_cache, np.asarray(actions, dtype=np.float32))
-        _, directions = self.prm.score(prm_cache, actions)
-        return np.asarray(rewards, dtype=np.float64), np.asarray(directions, dtype=np.float64)
+        actions = np.asarray(actions, dtype=np.float32)
+        scored = {}
+        for name, m in self.members.items():
+            r, d = m.score(cache[name], actions)
+            scored[name] = np.asarray(r, dtype=np.float64), np.asarray(d, dtype=np.float64)
+        rewards = np.mean([scored[n][0] for n in self.reward_from], axis=0)
+        units = [d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+                 for d in (scored[n][1] for n in self.directions_from)]
+        return rewards, np.mean(units, axis=0)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--directions", required=True, help="the PRM checkpoint folder whose directions steer the cone")
-    ap.add_argument("--reward", default="oracle", help='"oracle" (default) or a PRM checkpoint folder')
+    ap.add_argument("--directions", nargs="+", required=True,
+                    help="PRM checkpoint folders whose directions, averaged, steer the cone")
+    ap.add_argument("--reward", nargs="+", default=["oracle"],
+                    help='"oracle" (default) or PRM checkpoint folders whose rewards are averaged')
     args, rest = ap.parse_known_args()
     rest = [a for a in rest if a != "--"]
     flags = dict(zip(rest, rest[1:]))  # each flag with the word after it
     if flags.get("--verifier") != "oracle" or flags.get("--workers") != "1":
         raise SystemExit("pass `--verifier oracle --workers 1` to the eval (the swap happens in this process)")
+    if "oracle" in args.reward and len(args.reward) > 1:
+        raise SystemExit('--reward is "oracle" alone or PRM folders')
 
     import torch
 
@@ -59,15 +69,15 @@ def main() -> None:
 
     torch.set_num_threads(1)
     original = factory.load_verifier
-    prm, _ = original(args.directions, kinds=("prm",))
-    rewarder = None if args.reward == "oracle" else original(args.reward, kinds=("prm",))[0]
+    prms = {f: original(f, kinds=("prm",))[0] for f in dict.fromkeys(args.directions + args.reward) if f != "oracle"}
 
     def load_verifier(spec, *a, **kw):
         verifier, note = original(spec, *a, **kw)
         if spec == "oracle":
-            what = "the oracle's reward" if rewarder is None else f"the reward of {args.reward}"
-            return HybridVerifier(verifier if rewarder is None else rewarder, prm), \
-                f"hybrid: {what}, the directions of {args.directions}"
+            members = dict(prms, oracle=verifier) if args.reward == ["oracle"] else prms
+            what = "the oracle's reward" if args.reward == ["oracle"] else f"the mean reward of {' '.join(args.reward)}"
+            return HybridVerifier(members, args.reward, args.directions), \
+                f"hybrid: {what}, the directions of {' '.join(args.directions)}"
         return verifier, note
 
     factory.load_verifier = load_verifier

@@ -210,6 +210,8 @@ def test_bad_configs_are_refused_by_name(loc_folder, tmp_path):
         PrmConfig.preset("tiny", image_size=64, perception="locator", perception_config=lc)
     with pytest.raises(ValueError, match='"vit", "dp" or "locator"'):
         PrmConfig.preset("tiny", perception="keypoints")
+    with pytest.raises(ValueError, match='locator_absolute = False needs perception = "locator"'):
+        PrmConfig.preset("tiny", locator_absolute=False)
     with pytest.raises(ValueError, match="unknown fields"):
         RoVerPrm(PrmConfig.preset("tiny", image_size=128, perception="locator",
                                   perception_config={**lc, "colour": 1}), device="cpu")
@@ -218,3 +220,36 @@ def test_bad_configs_are_refused_by_name(loc_folder, tmp_path):
     prm = RoVerPrm(PrmConfig.preset("tiny", image_size=128, perception="locator", perception_config=lc), device="cpu")
     with pytest.raises(ValueError, match=r"differs from this PRM's perception_config in \['width'\]"):
         prm.locator_perception.load_locator_weights(other)
+
+
+def test_without_absolute_positions_the_prefix_reads_only_where_things_are_from_each_other(loc_prm, loc_folder):
+    """locator_absolute = False: moving the tool and the keypoints' table x, y (offsets kept) leaves the prefix as
+    it was; moving an offset does not. With the default, the absolute values reach the prefix."""
+    rel = RoVerPrm(locator_prm_config(loc_folder, lambda_expert=1.0, locator_absolute=False), device="cpu",
+                   dtype="fp32")
+    rel.load_state_dict(loc_prm.state_dict())
+    rel.eval()
+    obs = _batch([make_obs(rel.config, seed=3)])
+    images, state, instructions = rel._check_obs(obs, batched=True)
+    seen = rel.locator_perception(images, instructions, state)
+
+    def tokens(model, state_shift=0.0, absolute_shift=0.0, offset_shift=0.0):
+        geometry = seen[0].clone()
+        geometry[:, :4] += absolute_shift
+        geometry[:, 4:8] += offset_shift
+        moved = {**obs, "state": obs["state"].copy()}
+        moved["state"][:, :2] += state_shift
+        real = model.locator_perception.forward
+        model.locator_perception.forward = lambda *a: (geometry, seen[1], seen[2])  # what a moved scene would give
+        try:
+            with torch.no_grad():
+                return model.encode_observation(moved)
+        finally:
+            model.locator_perception.forward = real
+
+    base = tokens(rel)
+    torch.testing.assert_close(tokens(rel, state_shift=0.1, absolute_shift=0.1), base, atol=0, rtol=0)
+    assert float((tokens(rel, offset_shift=0.5) - base).abs().max()) > 1e-3
+    ref = tokens(loc_prm)
+    assert float((tokens(loc_prm, state_shift=0.1) - ref).abs().max()) > 1e-3
+    assert float((tokens(loc_prm, absolute_shift=0.1) - ref).abs().max()) > 1e-3

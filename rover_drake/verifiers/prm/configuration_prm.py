@@ -47,6 +47,10 @@ class PrmConfig(JsonConfig):
     # "locator": a trained locator verifier, frozen: its keypoints' geometry, the features under them and its
     # head's estimates, four tokens (locator_perception.py); perception_config is then the locator's config.
     perception: str = "vit"
+    # ours, perception "locator" only: False drops the table's absolute x, y from the prefix (the tool's in the state
+    # token, the keypoints' in the geometry token; the offsets between them stay), so that what the PRM reads does
+    # not change when a whole scene moves on the table: positions it never trained on read as ones it did.
+    locator_absolute: bool = True
     perception_config: dict[str, Any] = field(default_factory=dict)
     perception_checkpoint: str = ""
     # --- Perceiver Resampler over the patch tokens ---
@@ -186,6 +190,9 @@ class PrmConfig(JsonConfig):
                              "train-prm --perception-checkpoint DP_FOLDER fills it")
         if self.perception == "locator":
             self._check_locator_config()
+        if not self.locator_absolute and self.perception != "locator":
+            raise ValueError('PrmConfig.locator_absolute = False needs perception = "locator" (it drops the '
+                             f"locator's absolute keypoints), got perception {self.perception!r}")
         if self.reward_form not in REWARD_FORMS:
             raise ValueError(f'PrmConfig.reward_form must be "head" or "estimate", got {self.reward_form!r}')
         if not self.lambda_expert >= 0:

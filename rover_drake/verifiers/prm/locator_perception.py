@@ -15,7 +15,9 @@ Per observation, four feature vectors, each projected to one prefix token by the
 - estimates [6 * tasks]: the locator head's expert-action estimate under each task it knows (the PRM is not told
   the task; its text token is).
 
-The locator reads the overhead frame (its `camera`) and its own word ids of the instruction.
+The locator reads the overhead frame (its `camera`) and its own word ids of the instruction. With
+`PrmConfig.locator_absolute = False` the PRM zeroes the keypoints' absolute x, y (the first `ABSOLUTE_DIM` entries
+of geometry) and the tool's in its state token.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from rover_drake.verifiers.locator.modeling_locator import POINTS, LocatorVerifi
 
 from .encoders import freeze_module
 
-GEOMETRY_DIM = 2 * len(POINTS) * 2 + 2 + len(POINTS)  # absolute x, y; offsets from the tool; place - object; spread
+ABSOLUTE_DIM = 2 * len(POINTS)  # geometry's first entries: the keypoints' table x, y
+GEOMETRY_DIM = 2 * ABSOLUTE_DIM + 2 + len(POINTS)  # absolute x, y; offsets from the tool; place - object; spread
 LOCATOR_TOKENS = ("geometry", *POINTS, "estimates")  # the prefix tokens, in order
 DM = 10.0  # offsets in decimetres, as the locator's head reads them
 
@@ -56,6 +59,7 @@ class LocatorPerception(nn.Module):
         self.camera = CAMERAS.index(cfg.camera)
         self.width = cfg.width
         self.estimates_dim = POSE_DIM * len(cfg.tasks)
+        self.absolute_dim = ABSOLUTE_DIM
         self.verifier = LocatorVerifier(cfg)
         freeze_module(self)
 

@@ -390,9 +390,16 @@ class RoVerPrm(nn.Module):
         b = images.shape[0]
         cams = len(CAMERAS)
         text = self._encode_text(instructions)
-        tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(state).unsqueeze(1)]
+        seen_state = state
+        if self.locator_perception is not None and not self.config.locator_absolute:
+            seen_state = state.clone()
+            seen_state[:, :2] = 0  # the tool's table x, y (see PrmConfig.locator_absolute)
+        tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(seen_state).unsqueeze(1)]
         if self.locator_perception is not None:
             geometry, pooled, est = (t.to(state.dtype) for t in self.locator_perception(images, instructions, state))
+            if not self.config.locator_absolute:
+                geometry = geometry.clone()
+                geometry[:, :self.locator_perception.absolute_dim] = 0  # the keypoints' table x, y
             lt = self.locator_tokens
             tokens += [lt["geometry"](geometry).unsqueeze(1), lt["object"](pooled[:, 0]).unsqueeze(1),
                        lt["place"](pooled[:, 1]).unsqueeze(1), lt["estimates"](est).unsqueeze(1)]
