@@ -90,7 +90,7 @@ class PrmConfig(JsonConfig):
     # cone_axis_deg of the way to the expert): the fine ranking RoVer-DG asks of the reward. 0 = none.
     cone_tuple_fraction: float = 0.0
     cone_alpha_deg: float = 30.0  # RoVer-DG's default cone (TtsConfig.alpha)
-    cone_axis_deg: float = 90.0  # past the learned direction's median error (56 degrees) at a policy's proposals
+    cone_axis_deg: float = 90.0  # wider than a learned direction's typical error at a policy's proposals
     # --- training ---
     lambda_dir: float = 1.0
     lambda_rew: float = 1.0
