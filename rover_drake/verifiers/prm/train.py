@@ -152,12 +152,13 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
                 pol["ticks"] += int(has.sum())
                 pol["top1"] += int((p_dist.gather(1, p_rewards.argmax(1, keepdim=True)).squeeze(1)
                                     <= p_dist.min(1).values).sum())
-                c_actions = mix_cone_tuples(tup.actions, props, expert, 1.0, *_cone(config), cgen)
-                c_rewards, _ = model(obs, c_actions, share_prefix=True, proposals=props if context else None)
-                c_rewards, c_dist = c_rewards[has], rmse_to_expert(expert, c_actions)[has]
-                pairs = int(preference_mask(c_dist).sum())
-                cone["pairs"] += pairs
-                cone["correct"] += pairwise_accuracy(c_rewards, c_dist) * pairs
+                if config.policy_expansion_sigma > 0:  # the cone's step scale; 0 leaves no cone to rank
+                    c_actions = mix_cone_tuples(tup.actions, props, expert, 1.0, *_cone(config), cgen)
+                    c_rewards, _ = model(obs, c_actions, share_prefix=True, proposals=props if context else None)
+                    c_rewards, c_dist = c_rewards[has], rmse_to_expert(expert, c_actions)[has]
+                    pairs = int(preference_mask(c_dist).sum())
+                    cone["pairs"] += pairs
+                    cone["correct"] += pairwise_accuracy(c_rewards, c_dist) * pairs
     finally:
         model.train(was_training)
     w = np.asarray(weights, dtype=float)
@@ -172,7 +173,8 @@ def evaluate(model: RoVerPrm, data: PrmSteps, config: PrmConfig, seed: int = 123
     if pol["ticks"]:
         out["val_policy_pairwise_acc"] = pol["correct"] / max(pol["pairs"], 1.0)
         out["val_policy_top1"] = pol["top1"] / pol["ticks"]
-        out["val_policy_cone_pairwise_acc"] = cone["correct"] / max(cone["pairs"], 1.0)
+        if cone["pairs"]:
+            out["val_policy_cone_pairwise_acc"] = cone["correct"] / cone["pairs"]
         out["val_policy_ticks"] = pol["ticks"]
     return out
 
