@@ -174,8 +174,6 @@ class PrmConfig(JsonConfig):
         if self.cone_tuple_fraction > 0 and (self.policy_tuple_fraction > 0 or self.far_losses != "both"):
             raise ValueError("PrmConfig.cone_tuple_fraction > 0 replaces anchor tuples as policy_tuple_fraction does; "
                              'use one of the two, with far_losses = "both"')
-        if self.cone_tuple_fraction > 0 and self.tuple_size < 2:
-            raise ValueError("PrmConfig.cone_tuple_fraction needs tuples of at least 2 (num_better + num_worse >= 1)")
         for name in ("cone_alpha_deg", "cone_axis_deg"):
             if not 0.0 <= getattr(self, name) <= 180.0:
                 raise ValueError(f"PrmConfig.{name} must be in [0, 180] degrees, got {getattr(self, name)}")

@@ -390,14 +390,15 @@ class RoVerPrm(nn.Module):
         b = images.shape[0]
         cams = len(CAMERAS)
         text = self._encode_text(instructions)
+        relative = not self.config.locator_absolute  # only with perception "locator" (PrmConfig.validate)
         seen_state = state
-        if self.locator_perception is not None and not self.config.locator_absolute:
+        if relative:
             seen_state = state.clone()
-            seen_state[:, :2] = 0  # the tool's table x, y (see PrmConfig.locator_absolute)
+            seen_state[:, :2] = 0  # the tool's table x, y
         tokens = [self.text_proj(text).unsqueeze(1), self.state_embed(seen_state).unsqueeze(1)]
         if self.locator_perception is not None:
             geometry, pooled, est = (t.to(state.dtype) for t in self.locator_perception(images, instructions, state))
-            if not self.config.locator_absolute:
+            if relative:
                 geometry = geometry.clone()
                 geometry[:, :self.locator_perception.absolute_dim] = 0  # the keypoints' table x, y
             lt = self.locator_tokens

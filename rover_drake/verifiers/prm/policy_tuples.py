@@ -24,6 +24,8 @@ import torch
 
 from rover_drake.interfaces import POSE_DIM
 
+from .sampling import direction_targets
+
 
 def sample_policy_tuples(proposals: torch.Tensor, k: int, expansion_sigma: float,
                          generator: torch.Generator | None = None) -> torch.Tensor:
@@ -110,8 +112,7 @@ def sample_cone_tuples(proposals: torch.Tensor, expert: torch.Tensor, k: int, al
     dev, dt = proposals.device, proposals.dtype
     pick = torch.randint(0, p, (b,), generator=generator, device=dev)
     parent = proposals[torch.arange(b, device=dev), pick]  # [B, 7]
-    way = expert[:, :POSE_DIM] - parent[:, :POSE_DIM]
-    way = way / way.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    way = direction_targets(expert, parent.unsqueeze(1))[:, 0]
     axis = cone_directions(way, 1, axis_angle, generator)[:, 0]
     steps = sigma * torch.randn(b, k - 1, 1, generator=generator, device=dev, dtype=dt).abs()
     cands = parent.unsqueeze(1).repeat(1, k, 1)
