@@ -1,5 +1,6 @@
-"""Rank statistics shared by the evaluation and the PRM's validation metrics, and the sign test for paired
-closed-loop outcomes (pure numpy and math)."""
+"""Rank statistics shared by the evaluation and the PRM's validation metrics, and the interval and test statistics
+of closed-loop success rates: the Wilson interval of one rate, and for two methods on the same scenes the sign test
+and the interval of their difference (pure numpy and math)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,40 @@ def sign_test(wins: int, losses: int) -> float:
         return 1.0
     tail = sum(math.comb(n, i) for i in range(max(w, l), n + 1)) / 2 ** n
     return min(1.0, 2.0 * tail)
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95% Wilson score interval of a success rate; (0, 1) when n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def paired_difference_interval(both: int, won: int, lost: int, neither: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95% interval of the difference of two success rates measured on the same scenes, rate(a) - rate(b).
+
+    Counts per scene: `both` solved it, `won` only a, `lost` only b, `neither`. Newcombe's hybrid score interval for
+    paired data (Stat. Med. 1998, method 10): the Wilson intervals of the two rates combined with the phi
+    correlation of the pairs, so that it narrows when the two methods succeed on the same scenes, which a test on
+    independent samples would not see. Inside [-1, 1]; (-1, 1) with no scenes.
+    """
+    counts = (both, won, lost, neither)
+    if any(int(c) != c or c < 0 for c in counts):
+        raise ValueError(f"both, won, lost and neither must be integers >= 0, got {counts!r}")
+    a, b, c, d = (int(x) for x in counts)
+    n = a + b + c + d
+    if n == 0:
+        return -1.0, 1.0
+    p1, p2 = (a + b) / n, (a + c) / n
+    l1, u1 = wilson_interval(a + b, n, z)
+    l2, u2 = wilson_interval(a + c, n, z)
+    margins = (a + b) * (c + d) * (a + c) * (b + d)
+    phi = (a * d - b * c) / math.sqrt(margins) if margins > 0 else 0.0
+    delta = p1 - p2
+    lo = delta - math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    hi = delta + math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
+    return max(-1.0, lo), min(1.0, hi)

@@ -1,6 +1,6 @@
 """The headline run's paired comparisons: scenes won and lost, with a two-sided sign test.
 
-    python research/headline/paired.py            # from the repository root; writes docs/results/headline/paired.json
+    python research/headline/paired.py            # from the repository root; writes docs/results/headline/paired_rule.json
 
 The learned verifier's rows (RoVer-DG, rover_random, and the base, consensus and oracle rows, which read no
 verifier) are `docs/results/headline/results.jsonl`; the locator rule's RoVer-DG rows are
@@ -39,4 +39,4 @@ for a in ("rover_dg (learned PRM)", "rover_random (learned PRM)"):
         losses = sum(runs[b][s] and not runs[a][s] for s in scenes)
         out["paired"].append({"a": a, "b": b, "won": wins, "lost": losses, "p_two_sided": sign_test(wins, losses)})
         print(f"{a:28s} against {b:28s} won {wins:3d} lost {losses:3d}  p = {out['paired'][-1]['p_two_sided']:.2g}")
-(RESULTS / "headline" / "paired.json").write_text(json.dumps(out, indent=1) + "\n")
+(RESULTS / "headline" / "paired_rule.json").write_text(json.dumps(out, indent=1) + "\n")

@@ -1,5 +1,6 @@
 """Evaluation reports from the result rows: `summary.json` (success rate per task, condition, method and budget with
-a 95% Wilson interval), `report.md` (the paper's real-robot table, per budget), `ranking.json` and the plots
+a 95% Wilson interval), `paired.json` (methods against each other on the same scenes), `report.md` (the paper's
+real-robot table per budget, and the paired comparisons), `ranking.json` and the plots
 `success.png`, `success_vs_k.png` (several budgets only) and `ranking.png`.
 
 Averages ("Avg.") are the mean of the per-task-condition success rates, as in the paper's table; the interval
@@ -14,22 +15,13 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+from rover_drake.stats import paired_difference_interval, sign_test, wilson_interval
+
 METHOD_ORDER = ("base", "rover_random", "rover_dg", "oracle", "consensus")
 METHOD_LABELS = {"base": "base", "rover_random": "RoVer random", "rover_dg": "RoVer DG", "oracle": "oracle",
                  "consensus": "consensus"}
 SUMMARY_KEYS = ("task", "condition", "method", "policy", "N", "M", "episodes", "successes", "success_rate",
                 "ci_low", "ci_high", "ik_stuck_ticks", "ik_stuck_episodes")
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The 95% Wilson score interval of a success rate; (0, 1) when n = 0."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _order(methods) -> list[str]:
@@ -164,6 +156,58 @@ def _ranking_markdown(ranking: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+PAIRED_KEYS = ("K", "a", "b", "scenes", "a_successes", "b_successes", "won", "lost", "difference", "diff_low",
+               "diff_high", "p_sign_test")
+PAIRED_FIRST = ("rover_dg", "rover_random")  # the methods whose gains the paired section is about
+
+
+def paired_summary(rows: list[dict]) -> list[dict]:
+    """Per budget K: each of `PAIRED_FIRST` against every other method, on the scenes (task, condition, seed) both
+    ran; base's rows (K = 1) pair with every budget. `PAIRED_KEYS`: scenes won and lost (solved by one only), the
+    difference of success rates a - b with its paired 95% interval, and the two-sided sign test."""
+    outcome: dict[tuple[str, int], dict] = defaultdict(dict)  # (method, K) -> {scene: success}
+    for r in rows:
+        outcome[(r["method"], int(r["N"]) + int(r["M"]))][(r["task"], r["condition"], r["seed"])] = bool(r["success"])
+    ks = sorted({k for m, k in outcome if m != "base"})
+    out = []
+    for k in ks:
+        at = {m: o for (m, kk), o in outcome.items() if kk == k or (m == "base" and kk == 1)}
+        for a in (m for m in PAIRED_FIRST if m in at):
+            for b in _order(at):
+                if b == a or (b in PAIRED_FIRST and PAIRED_FIRST.index(b) < PAIRED_FIRST.index(a)):
+                    continue  # each pair once
+                scenes = sorted(set(at[a]) & set(at[b]))
+                if not scenes:
+                    continue
+                xa = [at[a][s] for s in scenes]
+                xb = [at[b][s] for s in scenes]
+                both = sum(u and v for u, v in zip(xa, xb))
+                won = sum(u and not v for u, v in zip(xa, xb))
+                lost = sum(v and not u for u, v in zip(xa, xb))
+                lo, hi = paired_difference_interval(both, won, lost, len(scenes) - both - won - lost)
+                out.append({"K": k, "a": a, "b": b, "scenes": len(scenes), "a_successes": both + won,
+                            "b_successes": both + lost, "won": won, "lost": lost,
+                            "difference": (won - lost) / len(scenes), "diff_low": lo, "diff_high": hi,
+                            "p_sign_test": sign_test(won, lost)})
+    return out
+
+
+def _paired_markdown(paired: list[dict]) -> str:
+    if not paired:
+        return ""
+    lines = ["## Paired scenes", "",
+             "Two methods on the same scenes: scenes won and lost (solved by one method only), the difference of "
+             "success rates with its paired 95% interval (Newcombe), and the two-sided sign test on the scenes won "
+             "and lost.", "",
+             "| K | method | against | scenes | won / lost | difference [95% interval] | sign test p |",
+             "|---|---|---|---|---|---|---|"]
+    for e in paired:
+        lines.append(f"| {e['K']} | {METHOD_LABELS.get(e['a'], e['a'])} | {METHOD_LABELS.get(e['b'], e['b'])} | "
+                     f"{e['scenes']} | {e['won']} / {e['lost']} | {100 * e['difference']:+.1f} "
+                     f"[{100 * e['diff_low']:+.1f}, {100 * e['diff_high']:+.1f}] | {e['p_sign_test']:.2g} |")
+    return "\n".join(lines) + "\n"
+
+
 def _ik_markdown(summary: list[dict]) -> str:
     """Per method: the control ticks in which an arm's differential IK saturated (found no solution or was stuck),
     summed over the episodes that recorded them, and how many episodes had any."""
@@ -193,14 +237,16 @@ def write_report(rows: list[dict], out_dir, methods=None) -> list[dict]:
         rows = [r for r in rows if r["method"] in methods]
     summary = summarize(rows)
     ranking = ranking_summary(rows)
+    paired = paired_summary(rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "paired.json").write_text(json.dumps(paired, indent=2))
     (out_dir / "ranking.json").write_text(json.dumps(ranking, indent=2))
     policies = sorted({str(r.get("policy")) for r in rows})
     head = [f"# Evaluation: policy {', '.join(policies) or '-'}", "",
             f"{len(rows)} episodes; seeds per cell: {max((s['episodes'] for s in summary), default=0)}.", ""]
     ik = _ik_markdown(summary)
     (out_dir / "report.md").write_text("\n".join(head) + "\n" + markdown_tables(summary) + "\n"
-                                       + _ranking_markdown(ranking) + ("\n" + ik if ik else ""))
+                                       + _paired_markdown(paired) + ("\n" if paired else "") + _ranking_markdown(ranking) + ("\n" + ik if ik else ""))
     if summary:
         _plot_success(summary, out_dir / "success.png")
         if len(budgets(summary)) > 1:

@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from rover_drake.eval.report import SUMMARY_KEYS, markdown_tables, summarize, wilson_interval, write_report
+from rover_drake.eval.report import (PAIRED_KEYS, SUMMARY_KEYS, markdown_tables, paired_summary, summarize,
+                                     write_report)
 from rover_drake.eval.runner import EvalConfig, episode_keys, k_to_nm, parse_cells, video_seed_candidates
-from rover_drake.stats import rankdata, sign_test, spearman
+from rover_drake.stats import paired_difference_interval, rankdata, sign_test, spearman, wilson_interval
 from rover_drake.verifiers.reference import ConsensusScorer, OracleScorer, pose_distance
 from rover_drake.tasks import task_conditions
 from rover_drake.tts import TtsConfig, rover_select
@@ -116,6 +117,53 @@ def test_sign_test_two_sided():
         sign_test(-1, 3)
 
 
+def test_paired_difference_interval_covers_and_narrows_with_agreement():
+    # the estimate is inside, and the bounds are rates of a difference
+    lo, hi = paired_difference_interval(236, 19, 26, 69)
+    assert lo < (19 - 26) / 350 < hi and -1.0 <= lo and hi <= 1.0
+    # close to the Wald interval of the paired difference at this size (about 1.9 points of standard error)
+    se = ((19 + 26) - (19 - 26) ** 2 / 350) ** 0.5 / 350
+    assert lo == pytest.approx(-7 / 350 - 1.96 * se, abs=0.004) and hi == pytest.approx(-7 / 350 + 1.96 * se, abs=0.004)
+    # the same two rates (30 of 50 each side, 8 scenes differing) are far better known on the same scenes than
+    # when the methods disagree on every scene they can
+    agree = paired_difference_interval(26, 4, 4, 16)
+    disagree = paired_difference_interval(10, 20, 20, 0)
+    assert agree[1] - agree[0] < 0.6 * (disagree[1] - disagree[0])
+    assert paired_difference_interval(0, 0, 0, 0) == (-1.0, 1.0)
+    assert paired_difference_interval(0, 30, 0, 0)[1] == 1.0  # never beyond a rate
+    with pytest.raises(ValueError, match="integers >= 0"):
+        paired_difference_interval(3, -1, 2, 4)
+    # its coverage: paired outcomes drawn with known rates (0.7 and 0.6, correlated); the 95% interval holds the
+    # true difference in about 95% of 2 000 samples of 100 scenes
+    rng = np.random.default_rng(0)
+    probs = np.array([0.55, 0.15, 0.05, 0.25])  # both, a only, b only, neither: rates 0.70 and 0.60
+    hits = 0
+    for counts in rng.multinomial(100, probs, size=2000):
+        lo, hi = paired_difference_interval(*counts)
+        hits += lo <= 0.1 <= hi
+    assert 0.93 <= hits / 2000 <= 0.975
+
+
+def test_paired_summary_pairs_scenes_per_budget():
+    rows = []
+    for s in range(6):
+        rows.append(_row("pick_place", "seen", "base", s, s < 2))
+        for n, m in ((2, 6), (8, 24)):
+            rows.append(_row("pick_place", "seen", "rover_dg", s, s < 4 if n == 8 else s < 3, n, m))
+            rows.append(_row("pick_place", "seen", "rover_random", s, s in (0, 5), n, m))
+    rows.append(_row("pick_place", "seen", "rover_dg", 9, True))  # a scene no other method ran: not paired
+    paired = paired_summary(rows)
+    assert all(tuple(e) == PAIRED_KEYS for e in paired)
+    by = {(e["K"], e["a"], e["b"]): e for e in paired}
+    assert set(by) == {(k, a, b) for k in (8, 32) for a, b in
+                       (("rover_dg", "base"), ("rover_dg", "rover_random"), ("rover_random", "base"))}
+    e = by[(32, "rover_dg", "rover_random")]  # dg solves 0-3, random 0 and 5
+    assert (e["scenes"], e["a_successes"], e["b_successes"], e["won"], e["lost"]) == (6, 4, 2, 3, 1)
+    assert e["difference"] == pytest.approx(2 / 6) and e["p_sign_test"] == pytest.approx(sign_test(3, 1))
+    assert (e["diff_low"], e["diff_high"]) == pytest.approx(paired_difference_interval(1, 3, 1, 1))
+    assert by[(8, "rover_dg", "base")]["won"] == 1 and by[(8, "rover_dg", "base")]["lost"] == 0  # base at K = 1
+
+
 def test_spearman_and_ranks():
     assert list(rankdata([3.0, 1.0, 2.0, 2.0])) == [3.0, 0.0, 1.5, 1.5]
     x = np.arange(10.0)
@@ -193,7 +241,12 @@ def test_report_has_the_avg_row_paper_layout_and_plots(tmp_path, saved_figures):
     assert isinstance(summary, list) and len(summary) == 2 * (1 + 3 * 2)
     ranking = json.loads((tmp_path / "ranking.json").read_text())
     assert {r["method"] for r in ranking} == {"rover_dg", "rover_random"}
-    assert "Avg." in (tmp_path / "report.md").read_text()
+    report = (tmp_path / "report.md").read_text()
+    assert "Avg." in report
+    paired = json.loads((tmp_path / "paired.json").read_text())
+    assert paired == paired_summary(rows)
+    # per cell at K = 32 RoVer DG solves seeds 0-1 and RoVer random seed 0: over both cells 2 won, 0 lost
+    assert "| 32 | RoVer DG | RoVer random | 6 | 2 / 0 | +33.3 [" in report
     one = tmp_path / "one"
     one.mkdir()
     write_report([r for r in rows if r["N"] + r["M"] in (1, 32)], one)
