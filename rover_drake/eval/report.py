@@ -11,7 +11,6 @@ equals the mean).
 from __future__ import annotations
 
 import json
-import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -245,8 +244,8 @@ def write_report(rows: list[dict], out_dir, methods=None) -> list[dict]:
     head = [f"# Evaluation: policy {', '.join(policies) or '-'}", "",
             f"{len(rows)} episodes; seeds per cell: {max((s['episodes'] for s in summary), default=0)}.", ""]
     ik = _ik_markdown(summary)
-    (out_dir / "report.md").write_text("\n".join(head) + "\n" + markdown_tables(summary) + "\n"
-                                       + _paired_markdown(paired) + ("\n" if paired else "") + _ranking_markdown(ranking) + ("\n" + ik if ik else ""))
+    sections = [markdown_tables(summary), _paired_markdown(paired), _ranking_markdown(ranking), ik]
+    (out_dir / "report.md").write_text("\n".join(head) + "\n" + "\n".join(s for s in sections if s))
     if summary:
         _plot_success(summary, out_dir / "success.png")
         if len(budgets(summary)) > 1:
