@@ -17,3 +17,8 @@ for s in 0.2 0.3; do
   python research/prm_locator/expansion_per_tick.py --data $V/* --verifier $FAR --stride 4 --sigma $s \
       --out $OUT/per_tick/sigma_base0.5_sigma$s.json
 done
+# how accurate a direction must be at this reach: the oracle's turned by a fixed angle
+for e in 10 20; do
+  python research/prm_locator/direction_error_closed_loop.py --error-deg $e -- $EVAL --verifier oracle \
+      --out $OUT/oracle_turned$e
+done
