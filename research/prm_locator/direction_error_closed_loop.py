@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
 import numpy as np
 
@@ -43,29 +42,15 @@ class TurnedDirections:
 
 
 def main() -> None:
+    from hybrid_closed_loop import eval_with_oracle_as  # this folder's; the script's own folder is on sys.path
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--error-deg", type=float, required=True, help="angle between the given and the true direction")
     ap.add_argument("--seed", type=int, default=0)
     args, rest = ap.parse_known_args()
-    rest = [a for a in rest if a != "--"]
-    flags = dict(zip(rest, rest[1:]))
-    if flags.get("--verifier") != "oracle" or flags.get("--workers") != "1":
-        raise SystemExit("pass `--verifier oracle --workers 1` to the eval (the swap happens in this process)")
-
-    from rover_drake import cli
-    from rover_drake.verifiers import factory
-
-    original = factory.load_verifier
-
-    def load_verifier(spec, *a, **kw):
-        verifier, note = original(spec, *a, **kw)
-        if spec == "oracle":
-            return TurnedDirections(verifier, args.error_deg, args.seed), \
-                f"the oracle's reward, its direction turned by {args.error_deg:g} degrees"
-        return verifier, note
-
-    factory.load_verifier = load_verifier
-    sys.exit(cli.main(["eval", *rest]))
+    eval_with_oracle_as(rest, lambda oracle: (
+        TurnedDirections(oracle, args.error_deg, args.seed),
+        f"the oracle's reward, its direction turned by {args.error_deg:g} degrees"))
 
 
 if __name__ == "__main__":

@@ -48,6 +48,26 @@ class HybridVerifier:
         return rewards, np.mean(units, axis=0)
 
 
+def eval_with_oracle_as(rest: list[str], wrap) -> None:
+    """Runs `rover-drake eval` with the words `rest` (after `--`), the verifier `oracle` replaced in this process by
+    `wrap(oracle) -> (verifier, note)`; the eval must name `--verifier oracle --workers 1`."""
+    rest = [a for a in rest if a != "--"]
+    flags = dict(zip(rest, rest[1:]))  # each flag with the word after it
+    if flags.get("--verifier") != "oracle" or flags.get("--workers") != "1":
+        raise SystemExit("pass `--verifier oracle --workers 1` to the eval (the swap happens in this process)")
+    from rover_drake import cli
+    from rover_drake.verifiers import factory
+
+    original = factory.load_verifier
+
+    def load_verifier(spec, *a, **kw):
+        verifier, note = original(spec, *a, **kw)
+        return wrap(verifier) if spec == "oracle" else (verifier, note)
+
+    factory.load_verifier = load_verifier
+    sys.exit(cli.main(["eval", *rest]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--directions", nargs="+", required=True,
@@ -55,33 +75,24 @@ def main() -> None:
     ap.add_argument("--reward", nargs="+", default=["oracle"],
                     help='"oracle" (default) or PRM checkpoint folders whose rewards are averaged')
     args, rest = ap.parse_known_args()
-    rest = [a for a in rest if a != "--"]
-    flags = dict(zip(rest, rest[1:]))  # each flag with the word after it
-    if flags.get("--verifier") != "oracle" or flags.get("--workers") != "1":
-        raise SystemExit("pass `--verifier oracle --workers 1` to the eval (the swap happens in this process)")
     if "oracle" in args.reward and len(args.reward) > 1:
         raise SystemExit('--reward is "oracle" alone or PRM folders')
 
     import torch
 
-    from rover_drake import cli
     from rover_drake.verifiers import factory
 
     torch.set_num_threads(1)
-    original = factory.load_verifier
-    prms = {f: original(f, kinds=("prm",))[0] for f in dict.fromkeys(args.directions + args.reward) if f != "oracle"}
+    prms = {f: factory.load_verifier(f, kinds=("prm",))[0]
+            for f in dict.fromkeys(args.directions + args.reward) if f != "oracle"}
 
-    def load_verifier(spec, *a, **kw):
-        verifier, note = original(spec, *a, **kw)
-        if spec == "oracle":
-            members = dict(prms, oracle=verifier) if args.reward == ["oracle"] else prms
-            what = "the oracle's reward" if args.reward == ["oracle"] else f"the mean reward of {' '.join(args.reward)}"
-            return HybridVerifier(members, args.reward, args.directions), \
-                f"hybrid: {what}, the directions of {' '.join(args.directions)}"
-        return verifier, note
+    def wrap(oracle):
+        members = dict(prms, oracle=oracle) if args.reward == ["oracle"] else prms
+        what = "the oracle's reward" if args.reward == ["oracle"] else f"the mean reward of {' '.join(args.reward)}"
+        return HybridVerifier(members, args.reward, args.directions), \
+            f"hybrid: {what}, the directions of {' '.join(args.directions)}"
 
-    factory.load_verifier = load_verifier
-    sys.exit(cli.main(["eval", *rest]))
+    eval_with_oracle_as(rest, wrap)
 
 
 if __name__ == "__main__":
