@@ -219,3 +219,39 @@ def test_estimate_reward_form_scores_by_distance_to_the_expert_estimate(tiny_con
         model.set_score_form("expert")
     with pytest.raises(ValueError, match='reward_form must be "head" or "estimate"'):
         PrmConfig.preset("tiny", reward_form="argmin")
+
+
+def test_direction_form_estimate_points_at_the_expert_estimate(tiny_config):
+    """direction_form "estimate": every candidate's direction is the unit way to the cached expert estimate, the
+    cached score equals the full forward (shared prefix or not), and the reward is the head's, untouched."""
+    import dataclasses
+
+    from prm_helpers import sharpen
+
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(tiny_config, lambda_expert=1.0, direction_form="estimate")
+    model = sharpen(RoVerPrm(cfg, device="cpu", dtype="fp32")).eval()
+    head = RoVerPrm(dataclasses.replace(cfg, direction_form="head"), device="cpu", dtype="fp32")
+    head.load_state_dict(model.state_dict())
+    head.eval()
+    obs = make_obs(cfg, seed=3)
+    cache = model.pre_encode(obs)
+    acts = torch.from_numpy(_actions(12))
+    acts[3, :6] = cache.expert  # at the estimate: no way to point, so the head's direction
+    r, d = model.score(cache, acts)
+    r_head, d_head = head.score(head.pre_encode(obs), acts)
+    way = cache.expert - acts[:, :6]
+    expected = way / way.norm(dim=-1, keepdim=True)
+    expected[3] = d_head[3]
+    torch.testing.assert_close(d, expected, atol=1e-5, rtol=0)
+    assert (d - d_head).norm(dim=-1).max() > 0.1, "the head's directions must differ for this test to mean anything"
+    torch.testing.assert_close(r, r_head, atol=0, rtol=0)
+    batch = {k: (v[None] if k != "instruction" else [v]) for k, v in obs.items() if k != "time"}
+    with torch.no_grad():
+        for share in (False, True):
+            _, df = model(batch, acts[None], share_prefix=share)
+            torch.testing.assert_close(df[0], d, atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match='direction_form = "estimate" needs the expert head'):
+        PrmConfig.preset("tiny", direction_form="estimate")
+    with pytest.raises(ValueError, match='direction_form must be "head" or "estimate"'):
+        PrmConfig.preset("tiny", direction_form="gradient", lambda_expert=1.0)

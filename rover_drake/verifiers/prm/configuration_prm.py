@@ -12,6 +12,7 @@ from rover_drake.interfaces import ACTION_DIM, CAMERAS, POSE_DIM, STATE_DIM  # n
 PERCEPTIONS = ("vit", "dp", "locator")  # PrmConfig.perception
 LOCATOR_PREFIX_TOKENS = 4  # perception "locator": geometry, object, place, estimates (locator_perception.py)
 REWARD_FORMS = ("head", "estimate")  # PrmConfig.reward_form; also what a trained model may score by at test time
+DIRECTION_FORMS = ("head", "estimate")  # PrmConfig.direction_form
 
 
 def check_score_form(form: str | None) -> str | None:
@@ -104,6 +105,11 @@ class PrmConfig(JsonConfig):
     # e, and the reward is a distance to a point estimate: the expert head alone, used as a ranker, ordered the
     # DP's proposals better than the reward head of the same model (PRM card).
     reward_form: str = "head"
+    # "head": the paper's direction head. "estimate" (ours): the unit way from the candidate to the expert head's
+    # estimate e, (e - a_pose) / |e - a_pose| (the head's where they coincide); the cosine direction loss then
+    # trains e. Far from the expert, the way to a point estimate errs by the estimate's error over the distance,
+    # where a head conditioned on the candidate has to extrapolate. Needs the expert head (lambda_expert > 0).
+    direction_form: str = "head"
     # ours: one more prefix token, a summary of the base policy's N proposals at this tick (their pose mean and
     # spread, `proposal_summary`), and the expert head then estimates a correction to their mean. Where the
     # proposals' mean locates the expert better than this PRM's perception does (a policy at its training states),
@@ -193,6 +199,11 @@ class PrmConfig(JsonConfig):
                              f"locator's absolute keypoints), got perception {self.perception!r}")
         if self.reward_form not in REWARD_FORMS:
             raise ValueError(f'PrmConfig.reward_form must be "head" or "estimate", got {self.reward_form!r}')
+        if self.direction_form not in DIRECTION_FORMS:
+            raise ValueError(f'PrmConfig.direction_form must be "head" or "estimate", got {self.direction_form!r}')
+        if self.direction_form == "estimate" and not (self.lambda_expert > 0 or self.reward_form == "estimate"):
+            raise ValueError('PrmConfig.direction_form = "estimate" needs the expert head: set lambda_expert > 0 '
+                             '(or reward_form "estimate")')
         if not self.lambda_expert >= 0:
             raise ValueError(f"PrmConfig.lambda_expert must be >= 0, got {self.lambda_expert}")
         if not self.policy_expansion_sigma >= 0:

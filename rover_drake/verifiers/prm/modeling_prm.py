@@ -476,6 +476,13 @@ class RoVerPrm(nn.Module):
         out = self.expert_head(self.ln_f(h_prefix_last)).float()
         return out if context is None else out + context[:, :POSE_DIM].float()
 
+    def _estimate_direction(self, pose: torch.Tensor, expert: torch.Tensor, head: torch.Tensor) -> torch.Tensor:
+        """direction_form "estimate": the unit way from candidate poses [..., 6] to the estimates e [..., 6]; the
+        head's direction `head` [..., 6] where the two coincide (no way to point)."""
+        way = expert.float() - pose.float()
+        norm = way.norm(dim=-1, keepdim=True)
+        return torch.where(norm > 1e-6, way / norm.clamp_min(1e-6), head.float())
+
     def _estimate_reward(self, pose: torch.Tensor, expert: torch.Tensor) -> torch.Tensor:
         """reward_form "estimate": -|pose - e|^2 / (2 tau^2) for candidate poses [..., 6] and estimates e [..., 6]."""
         tau2 = (2.0 * self.estimate_log_tau).exp()
@@ -511,18 +518,21 @@ class RoVerPrm(nn.Module):
         k = a.shape[1]
         suffix = self._suffix_embeds(self.action_encode(a))  # [B, K, 3, H]
         estimate = self.estimate_log_tau is not None
+        need_expert = return_expert or estimate or self.config.direction_form == "estimate"
         if share_prefix:
             reward, direction, h_last = self._transformer_shared(prefix, suffix.reshape(b * k, 3, -1), k,
-                                                                 full_prefix=return_expert or estimate)
+                                                                 full_prefix=need_expert)
         else:
             prefix = prefix.unsqueeze(1).expand(b, k, *prefix.shape[1:]).reshape(b * k, *prefix.shape[1:])
             reward, direction, h_last = self._transformer(prefix, suffix.reshape(b * k, 3, -1))
             h_last = h_last.view(b, k, -1)[:, 0]  # causal: the same for an observation's K sequences
-        reward = reward.view(b, k)
-        expert = self._expert(h_last, context) if return_expert or estimate else None
+        reward, direction = reward.view(b, k), direction.view(b, k, -1)
+        expert = self._expert(h_last, context) if need_expert else None
         if estimate:
             reward = reward + self._estimate_reward(a[..., :POSE_DIM], expert[:, None])
-        out = (reward, direction.view(b, k, -1))
+        if self.config.direction_form == "estimate":
+            direction = self._estimate_direction(a[..., :POSE_DIM], expert[:, None], direction)
+        out = (reward, direction)
         return (*out, expert) if return_expert else out
 
     def _transformer_shared(self, prefix: torch.Tensor, suffix: torch.Tensor, k: int,
@@ -668,6 +678,8 @@ class RoVerPrm(nn.Module):
         rewards, dirs = torch.cat(rewards), torch.cat(dirs)
         if self.estimate_log_tau is not None and self.score_form != "head":
             rewards = rewards + self._estimate_reward(a[:, :POSE_DIM], cache.expert)
+        if self.config.direction_form == "estimate":
+            dirs = self._estimate_direction(a[:, :POSE_DIM], cache.expert, dirs)
         if not (torch.isfinite(rewards).all() and torch.isfinite(dirs).all()):
             # a NaN score would make the selector's argmax arbitrary: never let it reach the robot
             raise FloatingPointError("PRM produced NaN/inf scores; the weights or the cached observation are bad")
