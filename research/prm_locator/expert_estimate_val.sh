@@ -15,6 +15,8 @@ TRAIN="--data $D/*_seen_8000 --perception-checkpoint models/checkpoints/locator_
 rover-drake train-prm $TRAIN --out $OUT/expert_head &
 rover-drake train-prm $TRAIN --proposals $P/*_seen_8000 --set proposal_context=true --out $OUT/expert_head_context
 wait
+# does the estimate improve with every tick of the same episodes (five times the ticks, the same number of steps)?
+rover-drake train-prm ${TRAIN/--subsample 0.2/--subsample 1.0} --epochs 4 --out $OUT/expert_head_all_ticks
 for run in expert_head expert_head_context; do
   mkdir -p $OUT/${run}_estimate
   cp $OUT/$run/final/model.safetensors $OUT/${run}_estimate/
