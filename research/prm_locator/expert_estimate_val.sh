@@ -42,3 +42,5 @@ wait
 # the expert-head recipe on its own, with the paper's direction head, at the shipped sigma: what the auxiliary costs
 rover-drake eval --policy dp --seeds val --episodes 15 --methods rover_dg --expansion-sigma 0.1 --workers 1 \
     --verifier $OUT/expert_head/final --out $OUT/expert_head_closed_loop
+# the same estimate from the true scene, not pixels: a small MLP on the collection, 40 episodes held out
+python research/prm_locator/expert_predictability.py --data $D/*_seen_8000 --out $OUT/predictability.json
