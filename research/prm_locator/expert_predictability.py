@@ -11,6 +11,8 @@ the rest (whole episodes held out, every tenth by index). Feature sets, each add
 - `symmetry`: and the named object's yaw relative to the tool's, as the sine and cosine of 2x and 4x that angle
   (what a symmetric block's grasp yaw depends on);
 - `time`: and the episode time;
+- `history`: and the robot state's change over the last 1, 2 and 4 ticks (what a verifier with a history of
+  observations could see);
 - `previous`: and the expert's previous action (what a hidden phase would show through).
 Reported per set: the held-out mean 6-D distance of the estimate to the expert's action (what `val_expert_error`
 of `train-prm` reports for a PRM's expert head), per task, and the per-dimension RMS error.
@@ -25,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 TASKS = ("pick_place", "stack_bowls", "push_button")
-SETS = ("state", "symmetry", "time", "previous")
+SETS = ("state", "symmetry", "time", "history", "previous")
+HISTORY = (1, 2, 4)  # ticks back: the robot state's change over each
 
 
 def episode_features(ep) -> tuple[np.ndarray, np.ndarray, str]:
@@ -51,8 +54,9 @@ def episode_features(ep) -> tuple[np.ndarray, np.ndarray, str]:
         sym += [np.sin(k * rel)[:, None], np.cos(k * rel)[:, None]]
     task = np.zeros((len(state), len(TASKS)))
     task[:, TASKS.index(ep.meta["task"])] = 1.0
+    history = [state - np.concatenate([np.repeat(state[:1], k, axis=0), state[:-k]]) for k in HISTORY]
     previous = np.concatenate([np.zeros((1, action.shape[1])), action[:-1]])
-    feats = np.concatenate([state, task, *cols, *sym, a["time"][:, None], previous], axis=1)
+    feats = np.concatenate([state, task, *cols, *sym, a["time"][:, None], *history, previous], axis=1)
     return feats, action[:, :6], ep.meta["task"]
 
 
@@ -78,8 +82,10 @@ def main() -> None:
             f, y, task = episode_features(ep)
             rows.append((f, y, task, n % 10 == 0))
             n += 1
-    total = rows[0][0].shape[1]  # the columns of each set, cumulative: ... | 4 symmetry | 1 time | 7 previous
-    width = {"state": total - 12, "symmetry": total - 8, "time": total - 7, "previous": total}
+    total = rows[0][0].shape[1]  # the columns of each set, cumulative: ... | 4 symmetry | 1 time | 24 history | 7 previous
+    h = 8 * len(HISTORY)
+    width = {"state": total - 12 - h, "symmetry": total - 8 - h, "time": total - 7 - h, "history": total - 7,
+             "previous": total}
     out = {"settings": {"data": [Path(d).name for d in args.data], "episodes": n, "epochs": args.epochs,
                         "seed": args.seed}, "results": {}}
     for name in SETS:
