@@ -31,33 +31,36 @@ SETS = ("state", "symmetry", "time", "history", "previous")
 HISTORY = (1, 2, 4)  # ticks back: the robot state's change over each
 
 
-def episode_features(ep) -> tuple[np.ndarray, np.ndarray, str]:
-    """[T, F] features (every set's columns, in SETS order) and [T, 6] expert pose actions of one episode."""
+def episode_features(ep) -> tuple[dict[str, np.ndarray], np.ndarray, str]:
+    """Each feature set's own columns {set: [T, F_set]} (a set's inputs are its columns and every earlier set's) and
+    the [T, 6] expert pose actions of one episode."""
     a = ep.arrays()
     state, action = a["state"].astype(np.float64), a["action"].astype(np.float64)
     xyz, yaw = a["object_xyz"].astype(np.float64), a["object_yaw"].astype(np.float64)
     scene = ep.meta["scene"]
     names = [o["name"] for o in scene["objects"]]
     target = scene.get("target", {})
-    cols = []
+    task = np.zeros((len(state), len(TASKS)))
+    task[:, TASKS.index(ep.meta["task"])] = 1.0
+    cols = [state, task]
     for role in ("object", "place"):
         name = target.get(role)
         if name in names:
             i = names.index(name)
             cols += [xyz[:, i], xyz[:, i] - state[:, :3], np.stack([np.sin(yaw[:, i]), np.cos(yaw[:, i])], 1)]
         else:
-            cols += [np.zeros((len(state), 3)), np.zeros((len(state), 3)), np.zeros((len(state), 2))]
-    sym = []
+            cols.append(np.zeros((len(state), 8)))
     name = target.get("object")
     rel = yaw[:, names.index(name)] - state[:, 5] if name in names else np.zeros(len(state))
-    for k in (2, 4):
-        sym += [np.sin(k * rel)[:, None], np.cos(k * rel)[:, None]]
-    task = np.zeros((len(state), len(TASKS)))
-    task[:, TASKS.index(ep.meta["task"])] = 1.0
-    history = [state - np.concatenate([np.repeat(state[:1], k, axis=0), state[:-k]]) for k in HISTORY]
-    previous = np.concatenate([np.zeros((1, action.shape[1])), action[:-1]])
-    feats = np.concatenate([state, task, *cols, *sym, a["time"][:, None], *history, previous], axis=1)
-    return feats, action[:, :6], ep.meta["task"]
+    blocks = {
+        "state": np.concatenate(cols, axis=1),
+        "symmetry": np.stack([f(k * rel) for k in (2, 4) for f in (np.sin, np.cos)], axis=1),
+        "time": a["time"][:, None].astype(np.float64),
+        "history": np.concatenate([state - np.concatenate([np.repeat(state[:1], k, axis=0), state[:-k]])
+                                   for k in HISTORY], axis=1),
+        "previous": np.concatenate([np.zeros((1, action.shape[1])), action[:-1]]),
+    }
+    return blocks, action[:, :6], ep.meta["task"]
 
 
 def main() -> None:
@@ -79,19 +82,17 @@ def main() -> None:
     n = 0
     for folder in args.data:
         for ep in EpisodeDataset(folder):
-            f, y, task = episode_features(ep)
-            rows.append((f, y, task, n % 10 == 0))
+            blocks, y, task = episode_features(ep)
+            rows.append((np.concatenate([blocks[s] for s in SETS], axis=1), y, task, n % 10 == 0))
             n += 1
-    total = rows[0][0].shape[1]  # the columns of each set, cumulative: ... | 4 symmetry | 1 time | 24 history | 7 previous
-    h = 8 * len(HISTORY)
-    width = {"state": total - 12 - h, "symmetry": total - 8 - h, "time": total - 7 - h, "history": total - 7,
-             "previous": total}
+    # a set's inputs: the leading columns, up to the end of its own block
+    width = dict(zip(SETS, np.cumsum([blocks[s].shape[1] for s in SETS]).tolist()))
     out = {"settings": {"data": [Path(d).name for d in args.data], "episodes": n, "epochs": args.epochs,
                         "seed": args.seed}, "results": {}}
+    tr = [r for r in rows if not r[3]]
+    te = [r for r in rows if r[3]]
     for name in SETS:
         cols = width[name]
-        tr = [r for r in rows if not r[3]]
-        te = [r for r in rows if r[3]]
         xtr = np.concatenate([r[0][:, :cols] for r in tr]); ytr = np.concatenate([r[1] for r in tr])
         mu, sd = xtr.mean(0), xtr.std(0) + 1e-6
         x = torch.tensor((xtr - mu) / sd, dtype=torch.float32); y = torch.tensor(ytr, dtype=torch.float32)
